@@ -1,0 +1,210 @@
+"""Environments of the paper, absorbing-state helpers, and frames for videos.
+
+Supported environments (``SUPPORTED_ENVS``):
+
+=====================  ===========  =======  ========  ==========================================
+env id                 obs / act    horizon  hardcore  notes
+=====================  ===========  =======  ========  ==========================================
+BipedalWalker-v3       24 / 4       1600     yes       Box2D; -100 on a fall; ~300 = solved
+Hopper-v5              11 / 3       1000     no        MuJoCo sanity check
+InvertedPendulum-v5    4 / 1        1000     no        MuJoCo sanity check; 1000 = perfect
+=====================  ===========  =======  ========  ==========================================
+
+Absorbing states (Kostrikov et al., 2019, "Discriminator-Actor-Critic")
+-----------------------------------------------------------------------
+An adversarial reward can be positive everywhere (the agent then wants to live forever) or negative
+everywhere (the agent wants to die early). DAC removes that bias by making the end of an episode an
+explicit state: a *true termination* (the walker fell, or reached the end of the terrain) leads to the
+absorbing state ``s_a = [0, ..., 0, 1]``, which loops to itself under the zero action. Its reward is
+learned like any other, so the value of terminating is learned instead of being fixed to 0.
+
+The one thing that is easy to get wrong: **only true terminations are absorbed**. A time-limit
+truncation is not the end of the task, only the end of our patience; its next state is an ordinary
+state and the learner bootstraps through it.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Callable, NamedTuple
+
+import gymnasium as gym
+import numpy as np
+
+
+@dataclass(frozen=True)
+class EnvInfo:
+    """Static facts about a supported environment."""
+
+    env_id: str
+    obs_dim: int
+    act_dim: int
+    max_episode_steps: int
+    has_hardcore: bool
+    engine: str
+
+
+SUPPORTED_ENVS: dict[str, EnvInfo] = {
+    "BipedalWalker-v3": EnvInfo("BipedalWalker-v3", 24, 4, 1600, True, "box2d"),
+    "Hopper-v5": EnvInfo("Hopper-v5", 11, 3, 1000, False, "mujoco"),
+    "InvertedPendulum-v5": EnvInfo("InvertedPendulum-v5", 4, 1, 1000, False, "mujoco"),
+}
+
+#: Hardcore terrain seeds of the paper's Table 1.
+HARDCORE_SEEDS: tuple[int, ...] = (42, 1126, 1140, 37)
+
+
+def env_info(env_id: str) -> EnvInfo:
+    """Facts about ``env_id``; an unknown id raises ``ValueError`` listing the supported ones."""
+    try:
+        return SUPPORTED_ENVS[env_id]
+    except KeyError:
+        raise ValueError(
+            f"unknown environment {env_id!r}; supported: {', '.join(SUPPORTED_ENVS)}"
+        ) from None
+
+
+def make_env(env_id: str, hardcore: bool = False, seed: int | None = None, render: bool = False) -> gym.Env:
+    """Make a supported environment.
+
+    | argument | meaning |
+    |---|---|
+    | env_id   | one of ``SUPPORTED_ENVS`` |
+    | hardcore | BipedalWalker only: stumps, pits and stairs (the paper's shifted domain) |
+    | seed     | seeds the first ``reset`` and the action space; later resets continue that stream |
+    | render   | ``render_mode="rgb_array"`` so ``env.render()`` returns frames |
+    """
+    info = env_info(env_id)
+    if hardcore and not info.has_hardcore:
+        raise ValueError(f"{env_id} has no hardcore variant (only BipedalWalker-v3 does)")
+    kwargs: dict = {"render_mode": "rgb_array"} if render else {}
+    if info.engine == "mujoco" and render:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+    if info.engine == "box2d":
+        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+        kwargs["hardcore"] = hardcore
+    env = gym.make(env_id, **kwargs)
+    if seed is not None:
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+    return env
+
+
+# ----------------------------------------------------------------------------------------------
+# Absorbing states
+# ----------------------------------------------------------------------------------------------
+
+
+class AbsorbingTransitions(NamedTuple):
+    """Transitions in the absorbing-state representation (observations carry one indicator feature)."""
+
+    obs: np.ndarray
+    actions: np.ndarray
+    next_obs: np.ndarray
+    #: 1 on the extra (absorbing -> absorbing) transitions, 0 elsewhere.
+    is_absorbing: np.ndarray
+
+
+def absorbing_state(obs_dim: int, dtype=np.float32) -> np.ndarray:
+    """The absorbing state ``[0, ..., 0, 1]`` of an environment with ``obs_dim`` features."""
+    state = np.zeros(obs_dim + 1, dtype=dtype)
+    state[-1] = 1.0
+    return state
+
+
+def add_indicator(obs: np.ndarray) -> np.ndarray:
+    """Append the (zero) absorbing indicator to ordinary observations, shape ``(..., d) -> (..., d+1)``."""
+    obs = np.asarray(obs)
+    return np.concatenate([obs, np.zeros(obs.shape[:-1] + (1,), dtype=obs.dtype)], axis=-1)
+
+
+def wrap_absorbing(
+    obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
+) -> AbsorbingTransitions:
+    """Rewrite transitions in the absorbing-state representation.
+
+    Every observation gets an indicator feature (0). For each *true termination* ``(s, a, s_T)``:
+    the next state becomes the absorbing state ``s_a``, and one extra transition ``(s_a, 0, s_a)``
+    is appended. Truncations (time limits) are ordinary transitions. After wrapping, a learner
+    bootstraps through every transition (no ``done`` mask): the absorbing state's own learned
+    reward gives it its value.
+    """
+    obs, actions, next_obs = np.asarray(obs), np.asarray(actions), np.asarray(next_obs)
+    terminated = np.asarray(terminated, dtype=bool)
+    n = len(obs)
+    if not (len(actions) == len(next_obs) == len(terminated) == n):
+        raise ValueError(
+            f"wrap_absorbing: lengths differ (obs {n}, actions {len(actions)}, "
+            f"next_obs {len(next_obs)}, terminated {len(terminated)})"
+        )
+    absorbing = absorbing_state(obs.shape[-1], dtype=obs.dtype)
+    wrapped_next = add_indicator(next_obs)
+    wrapped_next[terminated] = absorbing
+    k = int(terminated.sum())
+    extra_obs = np.repeat(absorbing[None], k, axis=0)
+    extra_actions = np.zeros((k,) + actions.shape[1:], dtype=actions.dtype)
+    return AbsorbingTransitions(
+        obs=np.concatenate([add_indicator(obs), extra_obs]),
+        actions=np.concatenate([actions, extra_actions]),
+        next_obs=np.concatenate([wrapped_next, extra_obs]),
+        is_absorbing=np.concatenate([np.zeros(n, np.float32), np.ones(k, np.float32)]),
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# Frames and videos
+# ----------------------------------------------------------------------------------------------
+
+
+def rollout_frames(
+    act: Callable[[np.ndarray], np.ndarray],
+    env_id: str,
+    hardcore: bool = False,
+    seed: int = 0,
+    max_steps: int | None = None,
+    every: int = 1,
+) -> tuple[list[np.ndarray], float]:
+    """Run one episode with ``act(obs) -> action`` and return (RGB frames, episode return).
+
+    ``every`` keeps one frame in ``every`` (GIFs of a 1600-step episode get large).
+    """
+    env = make_env(env_id, hardcore=hardcore, render=True)
+    obs, _ = env.reset(seed=seed)
+    frames, total, t = [env.render()], 0.0, 0
+    limit = max_steps or env_info(env_id).max_episode_steps
+    while t < limit:
+        obs, reward, terminated, truncated, _ = env.step(act(obs))
+        total += float(reward)
+        t += 1
+        if t % every == 0:
+            frames.append(env.render())
+        if terminated or truncated:
+            break
+    env.close()
+    return frames, total
+
+
+def save_gif(frames: list[np.ndarray], path: str | os.PathLike, fps: int = 25, scale: float = 0.5) -> str:
+    """Write frames as an animated GIF (written atomically); returns the path."""
+    from PIL import Image
+
+    if not frames:
+        raise ValueError("save_gif: no frames")
+    images = [Image.fromarray(f) for f in frames]
+    if scale != 1.0:
+        w, h = images[0].size
+        images = [im.resize((int(w * scale), int(h * scale))) for im in images]
+    path = os.fspath(path)
+    tmp = path + ".tmp"
+    images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+    os.replace(tmp, path)
+    return path
+
+
+def filmstrip(frames: list[np.ndarray], n: int = 6) -> np.ndarray:
+    """``n`` evenly spaced frames side by side, as one image (for a static figure)."""
+    if not frames:
+        raise ValueError("filmstrip: no frames")
+    idx = np.linspace(0, len(frames) - 1, n).round().astype(int)
+    return np.concatenate([frames[i] for i in idx], axis=1)

@@ -1,0 +1,112 @@
+"""Evaluation protocol: deterministic policy, fixed episode seeds, batched inference.
+
+Episode ``i`` of an evaluation with ``seed=s`` resets its environment with seed ``s + i`` (or with
+``seeds[i]`` when a list is given, e.g. the paper's hardcore terrain seeds ``HARDCORE_SEEDS``).
+All episodes run in lockstep so the policy is called once per step on a batch, which is several
+times faster than one call per environment.
+
+Seeds: training runs reset with seeds from ``[seed * 1000, ...)``; evaluation uses
+``EVAL_SEED_BASE + ...`` by default, so evaluation episodes are never training episodes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .envs import HARDCORE_SEEDS, make_env
+
+#: Default first evaluation seed: far from every training seed range.
+EVAL_SEED_BASE = 10_000_000
+
+
+@dataclass
+class EvalResult:
+    """Returns and lengths of a fixed set of evaluation episodes."""
+
+    env_id: str
+    hardcore: bool
+    seeds: list[int]
+    returns: list[float]
+    lengths: list[int]
+    mean: float = field(init=False)
+    std: float = field(init=False)
+    min: float = field(init=False)
+    max: float = field(init=False)
+    mean_length: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        r = np.asarray(self.returns, dtype=np.float64)
+        self.mean, self.std = float(r.mean()), float(r.std())
+        self.min, self.max = float(r.min()), float(r.max())
+        self.mean_length = float(np.mean(self.lengths))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def __str__(self) -> str:
+        terrain = "hardcore" if self.hardcore else "normal"
+        return (
+            f"{self.env_id} ({terrain}, {len(self.returns)} episodes): "
+            f"return {self.mean:.1f} +- {self.std:.1f} [min {self.min:.1f}, max {self.max:.1f}], "
+            f"length {self.mean_length:.0f}"
+        )
+
+
+def evaluate(
+    policy: Callable[..., np.ndarray],
+    env_id: str,
+    hardcore: bool = False,
+    episodes: int = 10,
+    seed: int = EVAL_SEED_BASE,
+    seeds: Sequence[int] | None = None,
+    deterministic: bool = True,
+) -> EvalResult:
+    """Run ``episodes`` episodes of ``policy`` and return their returns and lengths.
+
+    | argument      | meaning |
+    |---|---|
+    | policy        | a ``Policy`` or any ``act(obs_batch, deterministic=...) -> actions`` |
+    | env_id        | a supported env id |
+    | hardcore      | BipedalWalker hardcore terrain |
+    | episodes      | number of episodes (ignored when ``seeds`` is given) |
+    | seed          | episode ``i`` resets with ``seed + i`` |
+    | seeds         | explicit reset seeds, one episode each |
+    | deterministic | use the policy's mean action (the paper's protocol) |
+    """
+    if seeds is None:
+        if episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {episodes}")
+        seeds = [seed + i for i in range(episodes)]
+    seeds = [int(s) for s in seeds]
+    envs = [make_env(env_id, hardcore=hardcore) for _ in seeds]
+    obs = np.stack([env.reset(seed=s)[0] for env, s in zip(envs, seeds)]).astype(np.float32)
+    returns = np.zeros(len(envs))
+    lengths = np.zeros(len(envs), dtype=int)
+    active = np.ones(len(envs), dtype=bool)
+    while active.any():
+        idx = np.flatnonzero(active)
+        actions = np.asarray(_call(policy, obs[idx], deterministic))
+        for j, i in enumerate(idx):
+            o, r, terminated, truncated, _ = envs[i].step(actions[j])
+            obs[i] = o
+            returns[i] += r
+            lengths[i] += 1
+            if terminated or truncated:
+                active[i] = False
+    for env in envs:
+        env.close()
+    return EvalResult(env_id, hardcore, seeds, returns.tolist(), lengths.tolist())
+
+
+def _call(policy, obs: np.ndarray, deterministic: bool) -> np.ndarray:
+    if hasattr(policy, "act"):
+        return policy.act(obs, deterministic=deterministic)
+    return policy(obs)
+
+
+def evaluate_hardcore_seeds(policy, env_id: str = "BipedalWalker-v3", seeds: Sequence[int] = HARDCORE_SEEDS) -> EvalResult:
+    """The paper's Table 1 protocol: one episode on each hardcore terrain seed (42, 1126, 1140, 37)."""
+    return evaluate(policy, env_id, hardcore=True, seeds=seeds)

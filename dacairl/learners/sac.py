@@ -1,0 +1,184 @@
+"""Soft Actor-Critic (Haarnoja et al., 2018), fast on a CPU.
+
+Pseudocode (one gradient step per environment step)::
+
+    for t in 1..T:
+        a ~ pi(.|s)   (uniform random for the first `learning_starts` steps)
+        step the env, store (s, a, r, s', terminated) in the replay buffer
+        sample a minibatch B;  r <- reward_fn(B) if a reward hook is set (DAC / AIRL)
+        y = r + gamma (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a'|s')),  a' ~ pi(.|s')
+        critic: minimise sum_i mean (Q_i(s, a) - y)^2
+        actor:  minimise mean (alpha log pi(a~|s) - min_i Q_i(s, a~)),  a~ ~ pi(.|s)
+        alpha:  minimise mean -log(alpha) (log pi(a~|s) + target_entropy)
+        Q' <- (1 - tau) Q' + tau Q
+
+What makes this fast: both critics are one batched module (``TwinQ``), the replay buffer is one
+tensor (one gather per batch), Adam is the fused CPU kernel, target updates are one fused lerp, the
+actor's backward pass skips the critic's weight gradients, and nothing calls ``.item()`` except on
+logging steps.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+from torch import nn
+
+from ..nets import SquashedGaussianActor, TwinQ, polyak_update
+from .replay import Batch
+
+RewardFn = Callable[[Batch], torch.Tensor]
+
+
+@dataclass
+class SACConfig:
+    """Hyperparameters of SAC (defaults: the project's BipedalWalker expert setting)."""
+
+    hidden: tuple[int, ...] = (256, 256)
+    """Hidden layer sizes of the actor and of each critic."""
+    gamma: float = 0.99
+    """Discount factor."""
+    tau: float = 0.005
+    """Polyak averaging rate of the target critics."""
+    actor_lr: float = 3e-4
+    """Adam learning rate of the actor."""
+    critic_lr: float = 3e-4
+    """Adam learning rate of the critics."""
+    alpha_lr: float = 3e-4
+    """Adam learning rate of log(alpha) (automatic entropy tuning)."""
+    init_alpha: float = 1.0
+    """Initial entropy coefficient."""
+    autotune: bool = True
+    """Tune alpha so the policy's entropy tracks ``target_entropy``."""
+    target_entropy: float | None = None
+    """Target entropy; None means -act_dim (the usual heuristic)."""
+    batch_size: int = 256
+    """Minibatch size of each gradient step."""
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity (transitions)."""
+    learning_starts: int = 10_000
+    """Uniform-random actions and no updates for this many initial env steps."""
+    compile: bool = False
+    """torch.compile the loss functions: ~1.35x more updates/s on a CPU after ~30 s of compiling."""
+
+
+class SAC:
+    """The SAC learner: networks, optimisers and one ``update`` per call.
+
+    | argument      | meaning |
+    |---|---|
+    | obs_dim       | observation size (including an absorbing indicator if the caller adds one) |
+    | act_dim       | action size |
+    | low, high     | the env's action box |
+    | config        | ``SACConfig`` |
+    | reward_fn     | optional ``reward_fn(batch) -> rewards``: replaces the stored env reward (DAC/AIRL) |
+    """
+
+    kind = "gaussian"
+
+    def __init__(self, obs_dim: int, act_dim: int, low, high, config: SACConfig | None = None,
+                 reward_fn: RewardFn | None = None):
+        self.config = cfg = config or SACConfig()
+        self.obs_dim, self.act_dim = obs_dim, act_dim
+        self.low, self.high = [float(x) for x in low], [float(x) for x in high]
+        self.reward_fn = reward_fn
+        self.actor = SquashedGaussianActor(obs_dim, act_dim, low, high, cfg.hidden)
+        self.critic = TwinQ(obs_dim, act_dim, cfg.hidden)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.log_alpha = torch.tensor(math.log(cfg.init_alpha), requires_grad=True)
+        self.target_entropy = -float(act_dim) if cfg.target_entropy is None else cfg.target_entropy
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=cfg.alpha_lr)
+        self._actor_params = list(self.actor.parameters())
+        if cfg.compile:
+            self.compute_loss_q = torch.compile(self.compute_loss_q)
+            self.compute_loss_pi = torch.compile(self.compute_loss_pi)
+
+    @property
+    def alpha(self) -> torch.Tensor:
+        return self.log_alpha.detach().exp()
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        action, _ = self.actor(obs, deterministic=deterministic, with_log_prob=False)
+        return action
+
+    def compute_loss_q(self, batch: Batch, rewards: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        """Twin-critic TD loss; the target bootstraps only where ``terminated == 0``."""
+        with torch.no_grad():
+            next_action, next_logp = self.actor(batch.next_obs)
+            q_next = self.critic_target(batch.next_obs, next_action).min(0).values
+            target = rewards + self.config.gamma * (1.0 - batch.terminated) * (q_next - self.alpha * next_logp)
+        q = self.critic(batch.obs, batch.actions)
+        loss = (q - target).pow(2).mean(dim=1).sum()
+        return loss, {"losses/qf_loss": loss.detach(), "losses/qf_values": q.detach().mean()}
+
+    def compute_loss_pi(self, batch: Batch) -> tuple[torch.Tensor, dict]:
+        """Actor loss ``mean(alpha log pi - min Q)`` on freshly sampled actions; info carries log pi."""
+        action, logp = self.actor(batch.obs)
+        q = self.critic(batch.obs, action).min(0).values
+        loss = (self.alpha * logp - q).mean()
+        return loss, {"losses/actor_loss": loss.detach(), "logp": logp.detach()}
+
+    def compute_loss_alpha(self, logp: torch.Tensor) -> torch.Tensor:
+        return -(self.log_alpha * (logp + self.target_entropy)).mean()
+
+    def update(self, batch: Batch) -> dict[str, torch.Tensor]:
+        """One gradient step on critics, actor and alpha; returns detached metric tensors."""
+        rewards = batch.rewards if self.reward_fn is None else self.reward_fn(batch)
+
+        loss_q, info = self.compute_loss_q(batch, rewards)
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss_q.backward()
+        self.critic_opt.step()
+
+        loss_pi, info_pi = self.compute_loss_pi(batch)
+        self.actor_opt.zero_grad(set_to_none=True)
+        # Only the actor's gradients are needed: `inputs=` skips the critic's weight gradients.
+        loss_pi.backward(inputs=self._actor_params)
+        self.actor_opt.step()
+        logp = info_pi.pop("logp")
+        info.update(info_pi)
+
+        if self.config.autotune:
+            loss_alpha = self.compute_loss_alpha(logp)
+            self.alpha_opt.zero_grad(set_to_none=True)
+            loss_alpha.backward()
+            self.alpha_opt.step()
+            info["losses/alpha_loss"] = loss_alpha.detach()
+
+        polyak_update(self.critic_target, self.critic, self.config.tau)
+        info["losses/alpha"] = self.alpha
+        info["losses/entropy"] = -logp.mean()
+        info["train/reward_mean"] = rewards.detach().mean()
+        return info
+
+    def state_dict(self) -> dict:
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "alpha_opt": self.alpha_opt.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.critic_target.load_state_dict(state["critic_target"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.alpha_opt.load_state_dict(state["alpha_opt"])
+
+    @property
+    def policy_module(self) -> nn.Module:
+        return self.actor
