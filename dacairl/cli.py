@@ -112,6 +112,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=_positive(), default=10, help="episodes (default 10)")
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     _common(p, seed_default=10_000_000)
+
+    p = sub.add_parser("notebooks", help="execute the lab notebooks in quick mode and store their outputs",
+                       description="Run notebooks/*.ipynb top to bottom with DACAIRL_QUICK=1 and write them "
+                                   "back with outputs (what nbval checks in CI).")
+    p.add_argument("names", nargs="*", help="only notebooks whose file name contains one of these")
+    p.add_argument("--timeout", type=_positive(), default=900, help="seconds per cell (default 900)")
+    _common(p)
     return parser
 
 
@@ -184,7 +191,14 @@ def cmd_evaluate(args) -> dict:
     return result.to_dict()
 
 
-COMMANDS = {"demo": cmd_demo, "expert": cmd_expert, "evaluate": cmd_evaluate}
+def cmd_notebooks(args) -> dict:
+    from .notebooks import execute_all
+
+    done = execute_all(args.names, timeout=args.timeout)
+    return {"executed": [str(p) for p in done]}
+
+
+COMMANDS = {"demo": cmd_demo, "expert": cmd_expert, "evaluate": cmd_evaluate, "notebooks": cmd_notebooks}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,7 +5,9 @@ Supported environments (``SUPPORTED_ENVS``):
 =====================  ===========  =======  ========  ==========================================
 env id                 obs / act    horizon  hardcore  notes
 =====================  ===========  =======  ========  ==========================================
-BipedalWalker-v3       24 / 4       1600     yes       Box2D; -100 on a fall; ~300 = solved
+BipedalWalker-v3       24 / 4       1600     yes       Box2D; -100 on a fall; ~300 = solved;
+                                    (2000)             hardcore: 2000 steps, as gymnasium's
+                                                       BipedalWalkerHardcore-v3
 Hopper-v5              11 / 3       1000     no        MuJoCo sanity check
 InvertedPendulum-v5    4 / 1        1000     no        MuJoCo sanity check; 1000 = perfect
 =====================  ===========  =======  ========  ==========================================
@@ -51,6 +53,9 @@ SUPPORTED_ENVS: dict[str, EnvInfo] = {
     "InvertedPendulum-v5": EnvInfo("InvertedPendulum-v5", 4, 1, 1000, False, "mujoco"),
 }
 
+#: gymnasium's BipedalWalkerHardcore-v3 time limit (normal terrain: 1600).
+HARDCORE_MAX_EPISODE_STEPS = 2000
+
 #: Hardcore terrain seeds of the paper's Table 1.
 HARDCORE_SEEDS: tuple[int, ...] = (42, 1126, 1140, 37)
 
@@ -84,6 +89,8 @@ def make_env(env_id: str, hardcore: bool = False, seed: int | None = None, rende
     if info.engine == "box2d":
         os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
         kwargs["hardcore"] = hardcore
+        if hardcore:
+            kwargs["max_episode_steps"] = HARDCORE_MAX_EPISODE_STEPS
     env = gym.make(env_id, **kwargs)
     if seed is not None:
         env.reset(seed=seed)
@@ -172,8 +179,7 @@ def rollout_frames(
     env = make_env(env_id, hardcore=hardcore, render=True)
     obs, _ = env.reset(seed=seed)
     frames, total, t = [env.render()], 0.0, 0
-    limit = max_steps or env_info(env_id).max_episode_steps
-    while t < limit:
+    while max_steps is None or t < max_steps:  # else the env's own time limit ends the episode
         obs, reward, terminated, truncated, _ = env.step(act(obs))
         total += float(reward)
         t += 1

@@ -40,7 +40,7 @@ class RunConfig:
     eval_every: int = 20_000
     """Evaluate the deterministic policy every this many env steps (0: only at the end)."""
     eval_episodes: int = 10
-    """Episodes per evaluation (seeds disjoint from training episodes)."""
+    """Episodes per evaluation (seeds disjoint from training episodes); 0 disables evaluation."""
     eval_hardcore: bool = False
     """Also evaluate on the hardcore terrain seeds of the paper's Table 1 (BipedalWalker only)."""
     checkpoint_every: int = 25_000
@@ -233,7 +233,8 @@ def train_off_policy(
                 last_info.update(after_step(step))
 
         # ---- log, evaluate, checkpoint ------------------------------------------------------
-        do_eval = (run.eval_every and step % run.eval_every == 0) or step == run.total_steps
+        do_eval = run.eval_episodes > 0 and (
+            (run.eval_every and step % run.eval_every == 0) or step == run.total_steps)
         if step % run.log_every == 0 or do_eval:
             now = time.perf_counter()
             row: dict[str, Any] = {k: float(v) for k, v in last_info.items()}

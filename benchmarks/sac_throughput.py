@@ -1,0 +1,111 @@
+#!/usr/bin/env python
+"""SAC throughput, side by side: this project's SAC versus stable-baselines3's SAC, in one run.
+
+Same settings for both (the peers harness's): BipedalWalker-v3, 256x256 networks, batch 256, one
+gradient step per env step, learning starts at 1000 steps, 2 torch threads. Each measurement times
+``--steps`` env steps after a warm-up of ``learning_starts + 200`` steps (so lazy initialisation and
+``torch.compile`` are outside the window). The runs alternate (ours, SB3, ours, SB3, ...) so a change
+in machine load hits both; the medians and their ratio go to stdout as one final JSON line and to
+``assets/results/sac_throughput.json``.
+
+SB3 runs in its own virtual environment, built by ``../shared/peers/setup.sh DIR`` (only
+``DIR/venv-sb3`` is needed); pass ``--peers DIR``. stable-baselines3 is a benchmark-only dependency.
+
+    python benchmarks/sac_throughput.py --peers /tmp/peers --reps 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PEER_BENCH = ROOT.parent / "shared" / "peers" / "peer_bench.py"
+
+
+def measure_ours(steps: int, threads: int, compile: bool, seed: int) -> dict:
+    """Env-steps/s of this project's SAC training loop over ``steps`` timed steps."""
+    code = f"""
+import json, time, torch
+from dacairl.envs import env_info, make_env
+from dacairl.learners.offpolicy import RunConfig, seed_everything, train_off_policy
+from dacairl.learners.replay import ReplayBuffer
+from dacairl.learners.sac import SAC, SACConfig
+seed_everything({seed})
+info = env_info("BipedalWalker-v3"); env = make_env("BipedalWalker-v3")
+cfg = SACConfig(hidden=(256, 256), batch_size=256, buffer_size=1_000_000, learning_starts=1000, compile={compile})
+agent = SAC(info.obs_dim, info.act_dim, env.action_space.low, env.action_space.high, cfg)
+warmup = cfg.learning_starts + 200
+marks = {{}}
+def cb(step, row):
+    marks[step] = time.perf_counter()
+run = RunConfig(env_id="BipedalWalker-v3", total_steps=warmup + {steps}, seed={seed}, eval_episodes=0,
+                log_every=200, checkpoint_every=0, threads={threads})
+train_off_policy(agent, run, ReplayBuffer(info.obs_dim, info.act_dim, cfg.buffer_size), progress=False, callback=cb)
+wall = marks[warmup + {steps}] - marks[warmup]
+print(json.dumps({{"env_steps_per_s": {steps} / wall, "timed_env_steps": {steps}, "timed_wall_s": wall}}))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def measure_sb3(peers: Path, steps: int, threads: int, seed: int) -> dict:
+    python = peers / "venv-sb3" / "bin" / "python"
+    if not python.exists():
+        raise SystemExit(f"no {python}: build it with `bash ../shared/peers/setup.sh {peers}`")
+    out = subprocess.run([str(python), str(PEER_BENCH), "sb3-sac", "--steps", str(steps), "--threads", str(threads),
+                          "--seed", str(seed)], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--peers", type=Path, default=Path("/tmp/peers"), help="folder holding venv-sb3")
+    parser.add_argument("--steps", type=int, default=3000, help="timed env steps per measurement (default 3000)")
+    parser.add_argument("--reps", type=int, default=3, help="measurements of each (default 3)")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=ROOT / "assets" / "results" / "sac_throughput.json")
+    args = parser.parse_args()
+
+    sys.path.insert(0, str(ROOT))
+    from dacairl.io import atomic_write_json, provenance
+
+    runs: dict[str, list[float]] = {"dacairl_sac_compiled": [], "dacairl_sac_eager": [], "sb3_sac": []}
+    load = []
+    for rep in range(args.reps):
+        for name in runs:
+            t0 = time.time()
+            if name == "sb3_sac":
+                r = measure_sb3(args.peers, args.steps, args.threads, args.seed)
+            else:
+                r = measure_ours(args.steps, args.threads, name.endswith("compiled"), args.seed)
+            runs[name].append(round(r["env_steps_per_s"], 2))
+            load.append(round(os.getloadavg()[0], 2))
+            print(f"rep {rep}: {name:22s} {r['env_steps_per_s']:7.1f} env-steps/s ({time.time() - t0:.0f} s)",
+                  file=sys.stderr, flush=True)
+    med = {k: statistics.median(v) for k, v in runs.items()}
+    record = {
+        "bench": "sac_throughput",
+        "env": "BipedalWalker-v3",
+        "settings": {"hidden": [256, 256], "batch_size": 256, "gradient_steps_per_env_step": 1,
+                     "learning_starts": 1000, "threads": args.threads, "timed_steps": args.steps, "reps": args.reps},
+        "env_steps_per_s": runs,
+        "median_env_steps_per_s": med,
+        "ratio_compiled_vs_sb3": round(med["dacairl_sac_compiled"] / med["sb3_sac"], 3),
+        "ratio_eager_vs_sb3": round(med["dacairl_sac_eager"] / med["sb3_sac"], 3),
+        "loadavg_1min_after_each": load,
+        "provenance": provenance(command=" ".join(sys.argv)),
+    }
+    atomic_write_json(args.out, record)
+    print(json.dumps(record))
+
+
+if __name__ == "__main__":
+    main()

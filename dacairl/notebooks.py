@@ -1,0 +1,56 @@
+"""Execute the lab notebooks in quick mode and store them with their outputs (what nbval checks).
+
+``python -m dacairl notebooks`` runs every ``notebooks/*.ipynb`` top to bottom in a fresh kernel
+with ``DACAIRL_QUICK=1`` and writes it back in place (atomically), keeping execution counts (nbval
+refuses outputs whose count is null) and dropping widget state (nbval compares no widget models,
+and stored widget state renders as "Error displaying widget" once the kernel is gone).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+NOTEBOOKS_DIR = Path(__file__).resolve().parent.parent / "notebooks"
+
+
+def execute_notebook(path: str | Path, timeout: int = 900, quick: bool = True) -> Path:
+    """Execute one notebook in place; returns its path. Raises if a cell fails."""
+    import nbformat
+    from nbclient import NotebookClient
+
+    from .io import atomic_write_bytes
+
+    path = Path(path)
+    nb = nbformat.read(path, as_version=4)
+    env_before = os.environ.get("DACAIRL_QUICK")
+    os.environ["DACAIRL_QUICK"] = "1" if quick else "0"
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    try:
+        client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
+                                resources={"metadata": {"path": str(path.parent)}})
+        client.execute()
+    finally:
+        if env_before is None:
+            os.environ.pop("DACAIRL_QUICK", None)
+        else:
+            os.environ["DACAIRL_QUICK"] = env_before
+    nb.metadata.pop("widgets", None)
+    for cell in nb.cells:
+        cell.metadata.pop("execution", None)
+    atomic_write_bytes(path, nbformat.writes(nb).encode())
+    return path
+
+
+def execute_all(names: list[str] | None = None, timeout: int = 900) -> list[Path]:
+    paths = sorted(NOTEBOOKS_DIR.glob("*.ipynb"))
+    if names:
+        paths = [p for p in paths if any(n in p.name for n in names)]
+        if not paths:
+            raise FileNotFoundError(f"no notebook matches {names} in {NOTEBOOKS_DIR}")
+    done = []
+    for p in paths:
+        print(f"executing {p.name} ...", flush=True)
+        done.append(execute_notebook(p, timeout=timeout))
+    return done

@@ -1,0 +1,114 @@
+"""Figures for the notebooks and the README (matplotlib, fixed sizes, no global style changes)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def learning_curve(
+    runs: Mapping[str, Mapping[str, Sequence[float]]],
+    key: str = "eval/return_mean",
+    ax=None,
+    title: str | None = None,
+    solve_line: float | None = None,
+    xlabel: str = "environment steps",
+):
+    """Plot ``key`` against ``step`` for each named run (columns as from ``dacairl.io.read_metrics``)."""
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 4))
+    for name, cols in runs.items():
+        steps = np.asarray(cols["step"], dtype=float)
+        values = np.asarray(cols.get(key, [np.nan] * len(steps)), dtype=float)
+        ok = np.isfinite(values)
+        ax.plot(steps[ok], values[ok], marker="o", markersize=3, label=name)
+    if solve_line is not None:
+        ax.axhline(solve_line, color="gray", linestyle="--", linewidth=1, label=f"{solve_line:g}")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(key)
+    if title:
+        ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return ax
+
+
+def return_bars(
+    groups: Mapping[str, Sequence[float]],
+    ax=None,
+    title: str | None = None,
+    ylabel: str = "episode return",
+    reference: float | None = None,
+):
+    """One bar per group (mean) with its episodes as dots: spread matters as much as the mean here."""
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 3.5))
+    names = list(groups)
+    for i, name in enumerate(names):
+        values = np.asarray(groups[name], dtype=float)
+        ax.bar(i, values.mean(), color=f"C{i}", alpha=0.6)
+        jitter = np.linspace(-0.15, 0.15, len(values)) if len(values) > 1 else np.zeros(1)
+        ax.scatter(i + jitter, values, color=f"C{i}", s=12, zorder=3)
+    if reference is not None:
+        ax.axhline(reference, color="gray", linestyle="--", linewidth=1)
+    ax.axhline(0, color="black", linewidth=0.5)
+    ax.set_xticks(range(len(names)), names)
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title)
+    ax.grid(axis="y", alpha=0.3)
+    return ax
+
+
+def show_frames(frames: Sequence[np.ndarray], n: int = 5, title: str | None = None, ax=None):
+    """``n`` evenly spaced frames of an episode as one strip."""
+    from .envs import filmstrip
+
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(12, 2.6))
+    ax.imshow(filmstrip(list(frames), n=n))
+    ax.axis("off")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def histogram_grid(data: np.ndarray, names: Sequence[str] | None = None, cols: int = 6, bins: int = 40,
+                   title: str | None = None):
+    """Histograms of each column of ``data`` (dataset statistics)."""
+    plt = _plt()
+    d = data.shape[1]
+    rows = int(np.ceil(d / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(2.2 * cols, 1.6 * rows), squeeze=False)
+    for i, ax in enumerate(axes.flat):
+        if i < d:
+            ax.hist(data[:, i], bins=bins, color="C0", alpha=0.8)
+            ax.set_title(names[i] if names else f"dim {i}", fontsize=7)
+            ax.tick_params(labelsize=6)
+        else:
+            ax.axis("off")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def save_figure(fig, path: str | Path, dpi: int = 100) -> Path:
+    """Save a figure atomically (PNG)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+    tmp.replace(path)
+    return path

@@ -1,0 +1,61 @@
+"""Shared test set-up: one torch thread (the machine has 2 cores shared with training runs),
+headless rendering, and a small saved policy for the policy / CLI tests."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("MUJOCO_GL", "egl")
+# Notebooks run by nbval inherit this: their `parameters` cell picks the quick budgets.
+os.environ["DACAIRL_QUICK"] = "1"
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import torch  # noqa: E402
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    torch.set_num_threads(1)
+    yield
+
+
+def make_small_policy_file(path, kind="gaussian", env_id="InvertedPendulum-v5", absorbing=False, hidden=(8, 8),
+                           seed=0, low=None, high=None, obs_mean=None, obs_std=None):
+    """Save a tiny randomly initialised actor for ``env_id`` as a policy file; returns (path, actor)."""
+    from dacairl.envs import env_info
+    from dacairl.nets import DeterministicActor, SquashedGaussianActor
+    from dacairl.policy import save_policy
+
+    info = env_info(env_id)
+    if low is None:
+        low = [-3.0] * info.act_dim if env_id == "InvertedPendulum-v5" else [-1.0] * info.act_dim
+    if high is None:
+        high = [-x for x in low]
+    torch.manual_seed(seed)
+    in_dim = info.obs_dim + (1 if absorbing else 0)
+    cls = SquashedGaussianActor if kind == "gaussian" else DeterministicActor
+    actor = cls(in_dim, info.act_dim, low, high, hidden)
+    save_policy(path, actor, kind=kind, obs_dim=info.obs_dim, act_dim=info.act_dim, hidden=hidden,
+                low=low, high=high, absorbing=absorbing, obs_mean=obs_mean, obs_std=obs_std,
+                meta={"env_id": env_id, "steps": 0, "seed": seed})
+    return path, actor
+
+
+@pytest.fixture
+def small_policy_file(tmp_path):
+    path, _ = make_small_policy_file(tmp_path / "policy.pt")
+    return path
+
+
+@pytest.fixture
+def policy_factory(tmp_path):
+    """``policy_factory(name="p.pt", **kwargs) -> (path, actor)``: see ``make_small_policy_file``."""
+
+    def factory(name="p.pt", **kwargs):
+        return make_small_policy_file(tmp_path / name, **kwargs)
+
+    return factory
