@@ -119,6 +119,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("names", nargs="*", help="only notebooks whose file name contains one of these")
     p.add_argument("--timeout", type=_positive(), default=900, help="seconds per cell (default 900)")
     _common(p)
+
+    p = sub.add_parser("report", help="regenerate the README's tables from assets/",
+                       description="Rewrite the README sections between <!-- NAME:start/end --> markers from "
+                                   "the expert cards and benchmark records in assets/.")
+    p.add_argument("--check", action="store_true", help="exit 1 if the README is out of date")
+    _common(p)
     return parser
 
 
@@ -198,7 +204,19 @@ def cmd_notebooks(args) -> dict:
     return {"executed": [str(p) for p in done]}
 
 
-COMMANDS = {"demo": cmd_demo, "expert": cmd_expert, "evaluate": cmd_evaluate, "notebooks": cmd_notebooks}
+def cmd_report(args) -> dict:
+    from .report import update_readme
+
+    current = update_readme(check=args.check)
+    if args.check and not current:
+        raise CLIError("README.md is out of date with assets/: run `python -m dacairl report`")
+    if not args.json:
+        print("README.md is up to date" if args.check else "README.md regenerated from assets/")
+    return {"up_to_date": current}
+
+
+COMMANDS = {"demo": cmd_demo, "expert": cmd_expert, "evaluate": cmd_evaluate, "notebooks": cmd_notebooks,
+            "report": cmd_report}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -28,9 +28,10 @@ never meet the evaluation seeds (``10_000_000 + i``), the expert-card seeds (``2
 or the training seeds of runs with seed < 30 (``seed * 1_000_003 + episode``). An episode depends
 only on its reset seed and the (deterministic) policy, and the cut keeps the first ``size``
 transitions in episode order. So the same seed gives the same dataset, and a smaller dataset is a
-prefix of a larger one collected with the same seed (5k inside 30k inside 200k). With a different
-``n_envs`` the episodes and the cut stay the same, but the values can differ by float rounding
-(~1e-7). The policy runs on batches of another size, and matrix products round differently then.
+prefix of a larger one collected with the same seed and ``n_envs`` (5k inside 30k inside 200k),
+bit for bit. The policy always sees a batch of ``n_envs`` observations. With a different
+``n_envs`` the batch has another size, the policy's matrix products round differently, and the
+values differ by float rounding (~1e-7). In practice the episodes and the cut stay the same.
 
 File format (version 1)
 -----------------------
@@ -94,11 +95,12 @@ def reset_seed(seed: int, episode: int) -> int:
     if seed < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
     if not 0 <= episode < EPISODES_PER_SEED:
-        raise ValueError(f"episode index {episode} outside [0, {EPISODES_PER_SEED}): dataset too large for one seed")
+        raise ValueError(f"episode index {episode} outside [0, {EPISODES_PER_SEED}): "
+                         "too many episodes for one seed")
     return DATA_SEED_BASE + seed * EPISODES_PER_SEED + episode
 
 
-@dataclass
+@dataclass(eq=False)  # `==` on arrays is ambiguous; compare the arrays themselves
 class TransitionDataset:
     """``N`` transitions ``(obs, action, reward, next_obs, terminated, truncated)`` with episode ids.
 
@@ -204,7 +206,8 @@ def _check(ds: TransitionDataset) -> None:
     meta = ds.meta
     info = env_info(meta.get("env_id"))  # unknown or missing env ids raise a ValueError here
     if meta["format_version"] != FORMAT_VERSION:
-        raise ValueError(f"unknown format version {meta['format_version']!r} (this dacairl reads {FORMAT_VERSION})")
+        raise ValueError(f"unknown format version {meta['format_version']!r} "
+                         f"(this dacairl reads version {FORMAT_VERSION})")
     if meta["layout"] not in LAYOUTS:
         raise ValueError(f"unknown layout {meta['layout']!r}; expected one of {LAYOUTS}")
     n = len(ds.obs)
@@ -233,7 +236,8 @@ def _check(ds: TransitionDataset) -> None:
         raise ValueError("'episode_ids' must be >= 0 and non-decreasing (transitions ordered by episode)")
     cut = np.asarray(meta["cut_episodes"], dtype=np.int64)
     if not np.all(np.isin(cut, ids)):
-        raise ValueError(f"meta 'cut_episodes' names episodes that are not in the data: {cut[~np.isin(cut, ids)]}")
+        raise ValueError(f"meta 'cut_episodes' names episodes that are not in the data: "
+                         f"{cut[~np.isin(cut, ids)].tolist()}")
     if meta["layout"] == "episodes":
         last = np.append(ids[1:] != ids[:-1], True)  # last transition of each episode
         ends = ds.terminated | ds.truncated
@@ -295,7 +299,9 @@ def load_dataset(path: str | os.PathLike, env_id: str | None = None) -> Transiti
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
         # Random bytes make np.load refuse to unpickle (ValueError); a cut-off archive has no zip
         # directory (BadZipFile) or ends inside a member (EOFError, zlib.error).
-        raise ValueError(f"{path} is not a readable dataset file (.npz): {type(exc).__name__}: {exc}") from None
+        raise ValueError(
+            f"{path} is not a readable dataset file (.npz): {type(exc).__name__}: {exc}"
+        ) from None
 
     if "meta" not in contents:
         raise ValueError(f"{path} is not a dacairl dataset: it has no 'meta' array")
@@ -354,10 +360,11 @@ def collect_dataset(
 ) -> TransitionDataset:
     """Roll out ``act(obs_batch) -> action_batch`` until exactly ``size`` transitions are collected.
 
-    ``n_envs`` environments run in lockstep, and ``act`` is called once per step on the batch of
-    their observations. Episode ``i`` resets with ``reset_seed(seed, i)``. A new episode starts
-    only while the episodes started so far hold fewer than ``size`` transitions. An episode stops
-    early once it and the episodes before it hold ``size``. The result is the first ``size``
+    ``n_envs`` environments run in lockstep, and ``act`` is called once per step on the
+    ``(n_envs, obs_dim)`` batch of their observations. Episode ``i`` resets with
+    ``reset_seed(seed, i)``. A new episode starts only while the episodes started so far hold
+    fewer than ``size`` transitions. An episode stops early once it and the episodes before it
+    hold ``size``, so no step is wasted on data that the cut would drop. The result is the first ``size``
     transitions in episode order. If that ends inside an episode, its last kept transition gets
     ``truncated=True`` and its id goes into ``meta["cut_episodes"]``. ``meta`` adds to the dataset's
     metadata.
@@ -388,8 +395,12 @@ def collect_dataset(
     try:
         while any(s is not None for s in slot):
             running = [e for e in range(n_envs) if slot[e] is not None]
-            actions = np.asarray(act(obs[running]), dtype=np.float32).reshape(len(running), info.act_dim)
-            for e, action in zip(running, actions):
+            # Always the full (n_envs, obs_dim) batch (stopped envs repeat their last observation, and
+            # their actions are ignored): a fixed batch shape makes the rounding of the policy's matrix
+            # products the same at every step, so a smaller dataset is an exact prefix of a larger one.
+            actions = np.asarray(act(obs), dtype=np.float32).reshape(n_envs, info.act_dim)
+            for e in running:
+                action = actions[e]
                 ep = episodes[slot[e]]
                 o, r, terminated, truncated, _ = envs[e].step(action)
                 obs[e] = o
@@ -469,8 +480,9 @@ def collect_expert_dataset(
     n_envs: int = 8,
     progress: bool = True,
 ) -> TransitionDataset:
-    """Exactly ``size`` transitions of an expert's deterministic action on ``env_id`` (see ``collect_dataset``).
+    """Exactly ``size`` transitions of an expert's deterministic action on ``env_id``.
 
+    See ``collect_dataset`` for how episodes are run, seeded and cut.
     The expert is the shipped one (``dacairl.expert.load_expert``; its card summary goes into
     ``meta["expert_card"]``) or the policy file ``policy_path``. Its kind, metadata and (for a file)
     path go into ``meta["policy"]``.
@@ -492,8 +504,8 @@ def collect_expert_dataset(
         raise ValueError(f"policy {source} has obs/act dims {policy.obs_dim}/{policy.act_dim}; "
                          f"{env_id} has {info.obs_dim}/{info.act_dim}")
     meta = {"policy": {"source": source, "kind": policy.kind, "meta": policy.meta}, "expert_card": card}
-    return collect_dataset(lambda o: policy.act(o, deterministic=True), env_id, size, seed=seed, n_envs=n_envs,
-                           progress=progress, meta=meta)
+    return collect_dataset(lambda o: policy.act(o, deterministic=True), env_id, size, seed=seed,
+                           n_envs=n_envs, progress=progress, meta=meta)
 
 
 def _card_summary(card: dict[str, Any]) -> dict[str, Any]:
@@ -517,16 +529,26 @@ def _card_summary(card: dict[str, Any]) -> dict[str, Any]:
 # ----------------------------------------------------------------------------------------------
 
 
-def subsample(ds: TransitionDataset, size: int, seed: int | None = None, whole_episodes: bool = True) -> TransitionDataset:
+def subsample(
+    ds: TransitionDataset, size: int, seed: int | None = None, whole_episodes: bool = True
+) -> TransitionDataset:
     """A dataset of exactly ``size`` transitions taken from ``ds``.
 
     | seed | whole_episodes | what is taken |
     |---|---|---|
-    | ``None`` | (ignored) | the first ``size`` transitions in episode order: the same data as collecting ``size`` with ``ds``'s seed, so smaller sets nest in larger ones |
-    | int | ``True`` | whole episodes drawn at random without replacement and kept in id order; the last one drawn is cut to fit (``truncated=True``, listed in ``cut_episodes``) |
-    | int | ``False`` | ``size`` transitions drawn at random without replacement, in dataset order: GAIL/DAC-style expert subsampling. Layout ``transitions``: no episode is complete any more |
+    | ``None`` | (ignored) | the first ``size`` transitions in episode order |
+    | int | ``True`` | random whole episodes, the last one cut to fit |
+    | int | ``False`` | ``size`` random transitions (GAIL/DAC-style expert subsampling) |
 
-    Episode ids are kept, so every transition can still be traced to its reset seed.
+    - ``seed=None``: for a collected ``ds`` this is exactly what collecting ``size`` transitions
+      with the same seed and ``n_envs`` gives, so smaller sets nest in larger ones.
+    - random whole episodes: drawn without replacement and kept in id order. The last one drawn is
+      cut to fit: ``truncated=True``, listed in ``cut_episodes``.
+    - random transitions: drawn without replacement and kept in dataset order. The layout becomes
+      ``transitions``, and no episode is complete any more.
+
+    Episode ids are kept. For a collected dataset, every transition can still be traced to its
+    reset seed.
     """
     if not 1 <= size <= len(ds):
         raise ValueError(f"subsample size must be in [1, {len(ds)}], got {size}")

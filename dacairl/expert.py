@@ -115,6 +115,7 @@ def make_card(
     policy = load_policy(src)
     result = evaluate(policy, env_id, episodes=episodes, seed=CARD_SEED_BASE)
     config = safe_json(run_dir / "config.json")
+    history = _eval_history(run_dir / "metrics.csv")
     train_result = safe_json(run_dir / "result.json")
     card = {
         "env_id": env_id,
@@ -139,6 +140,7 @@ def make_card(
             "length_mean": result.mean_length,
             "returns": result.returns,
         },
+        "eval_history": history,
         "target_return": EXPERT_PRESETS[env_id].target_return,
         "meets_target": bool(result.mean >= EXPERT_PRESETS[env_id].target_return - 1e-9),
         "card_provenance": provenance(),
@@ -150,6 +152,17 @@ def make_card(
         tmp.replace(expert_path(env_id))
         atomic_write_json(card_path(env_id), card)
     return card
+
+
+def _eval_history(metrics_path: Path) -> dict[str, list[float]]:
+    """Training-time evaluations (step, mean return) from a run's metrics.csv, for the card's curve."""
+    from .io import read_metrics
+
+    if not metrics_path.exists():
+        return {"step": [], "return_mean": []}
+    cols = read_metrics(metrics_path)
+    pairs = [(s, r) for s, r in zip(cols["step"], cols.get("eval/return_mean", [])) if r == r]
+    return {"step": [int(s) for s, _ in pairs], "return_mean": [round(r, 2) for _, r in pairs]}
 
 
 def safe_json(path: Path) -> dict[str, Any]:

@@ -138,3 +138,58 @@ class DeterministicActor(nn.Module):
 def polyak_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     """``target <- (1 - tau) target + tau source`` for every parameter, in one fused call."""
     torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
+
+
+def orthogonal_init(net: nn.Sequential, out_gain: float) -> nn.Sequential:
+    """PPO's initialisation (SB3, CleanRL): orthogonal weights, gain sqrt(2) on hidden layers and
+    ``out_gain`` on the last one (0.01 for the policy mean, 1 for the value), zero biases."""
+    linears = [m for m in net if isinstance(m, nn.Linear)]
+    for i, layer in enumerate(linears):
+        nn.init.orthogonal_(layer.weight, gain=out_gain if i == len(linears) - 1 else math.sqrt(2.0))
+        nn.init.zeros_(layer.bias)
+    return net
+
+
+class DiagGaussianActor(nn.Module):
+    """pi(a|s) = N(mu(s), diag(sigma^2)) with a state-independent ``log_std``: PPO's actor.
+
+    The one thing easy to get wrong: actions are **not squashed**. The sample ``a`` is what the
+    learner stores and scores; the env receives ``clip(a, low, high)``. Scoring the unclipped sample
+    keeps ``log pi`` an exact Gaussian density, which PPO's ratio and AIRL's logit ``f - log pi(a|s)``
+    both need -- also for expert actions near the bounds, where a tanh-squashed density explodes.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, low, high, hidden: Sequence[int] = (64, 64)):
+        super().__init__()
+        self.mean_net = orthogonal_init(mlp(obs_dim, act_dim, hidden, nn.Tanh), out_gain=0.01)
+        self.log_std = nn.Parameter(torch.zeros(act_dim))
+        # Not saved in the state dict: the policy file stores the box separately.
+        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32), persistent=False)
+        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32), persistent=False)
+        self.act_dim = act_dim
+
+    def forward(self, obs: torch.Tensor) -> torch.distributions.Normal:
+        """The action distribution at ``obs`` (per dimension; sum ``log_prob`` over the last axis)."""
+        return torch.distributions.Normal(self.mean_net(obs), self.log_std.exp(), validate_args=False)
+
+    def _log_prob(self, mean: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        z = (actions - mean) * torch.exp(-self.log_std)
+        return (-0.5 * z.pow(2) - self.log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+
+    def log_prob(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """log pi(actions | obs) of unclipped actions, summed over action dimensions: shape ``(B,)``."""
+        return self._log_prob(self.mean_net(obs), actions)
+
+    def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """An unclipped sample ``a ~ pi(.|obs)`` and its ``log pi(a|obs)``."""
+        mean = self.mean_net(obs)
+        actions = mean + self.log_std.exp() * torch.randn(mean.shape, generator=generator)
+        return actions, self._log_prob(mean, actions)
+
+    def entropy(self) -> torch.Tensor:
+        """Entropy of pi(.|s), the same for every state (the std does not depend on it): a scalar."""
+        return (self.log_std + 0.5 * math.log(2 * math.pi * math.e)).sum()
+
+    def clip(self, actions: torch.Tensor) -> torch.Tensor:
+        """What the env receives: ``actions`` clipped to the box ``[low, high]``."""
+        return torch.clamp(actions, self.low, self.high)

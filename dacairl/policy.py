@@ -17,10 +17,17 @@ import torch
 from torch import nn
 
 from .io import atomic_torch_save, safe_torch_load
-from .nets import DeterministicActor, SquashedGaussianActor
+from .nets import DeterministicActor, DiagGaussianActor, SquashedGaussianActor
 
 FORMAT = "dacairl-policy"
-KINDS = ("gaussian", "deterministic")
+KINDS = ("gaussian", "deterministic", "diag_gaussian")
+#: The actor class of each policy kind: SAC's tanh-squashed Gaussian, TD3's deterministic actor, and
+#: PPO's unsquashed Gaussian whose samples are clipped to the action box.
+ACTORS: dict[str, type[nn.Module]] = {
+    "gaussian": SquashedGaussianActor,
+    "deterministic": DeterministicActor,
+    "diag_gaussian": DiagGaussianActor,
+}
 
 
 def save_policy(
@@ -78,8 +85,7 @@ class Policy:
         self.obs_mean = payload.get("obs_mean")
         self.obs_std = payload.get("obs_std")
         in_dim = self.obs_dim + (1 if self.absorbing else 0)
-        cls = SquashedGaussianActor if self.kind == "gaussian" else DeterministicActor
-        self.actor = cls(in_dim, self.act_dim, self.low, self.high, self.hidden)
+        self.actor = ACTORS[self.kind](in_dim, self.act_dim, self.low, self.high, self.hidden)
         self.actor.load_state_dict(payload["state_dict"])
         self.actor.eval()
         self._generator = torch.Generator().manual_seed(0)
@@ -119,6 +125,10 @@ class Policy:
                 mu, log_std = self.actor._dist(t)
                 u = mu + log_std.exp() * torch.randn(mu.shape, generator=self._generator)
                 a = self.actor.scaler.to_env(torch.tanh(u))
+        elif self.kind == "diag_gaussian":
+            a = self.actor.mean_net(t)
+            if not deterministic:
+                a = a + self.actor.log_std.exp() * torch.randn(a.shape, generator=self._generator)
         else:
             if not deterministic:
                 raise ValueError("a deterministic (TD3) policy has no stochastic actions; use deterministic=True")

@@ -104,6 +104,19 @@ def export_policy(agent: OffPolicyAgent, path: Path, env_id: str, absorbing: boo
     )
 
 
+def write_config(run_dir: Path, step: int, record: dict[str, Any]) -> None:
+    """Write run_dir/config.json; a resumed run keeps the original record and appends a segment."""
+    path = run_dir / "config.json"
+    if step > 0 and path.exists():
+        import json
+
+        old = json.loads(path.read_text())
+        old.setdefault("resumed", []).append({"at_step": step, "run": record["run"], "provenance": provenance()})
+        atomic_write_json(path, old)
+    else:
+        atomic_write_json(path, {**record, "provenance": provenance()})
+
+
 def train_off_policy(
     agent: OffPolicyAgent,
     run: RunConfig,
@@ -158,10 +171,7 @@ def train_off_policy(
             extra_state[1](ckpt["extra"])
     metrics = MetricsCSV(run_dir / "metrics.csv", resume_step=step if step else None) if run_dir else None
     if run_dir:
-        atomic_write_json(run_dir / "config.json", {
-            "algo": algo, "run": asdict(run), "learner": asdict(cfg), **(config_record or {}),
-            "provenance": provenance(),
-        })
+        write_config(run_dir, step, {"algo": algo, "run": asdict(run), "learner": asdict(cfg), **(config_record or {})})
 
     def save_checkpoint() -> None:
         nonlocal np_rng
