@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any, Callable
@@ -219,6 +220,17 @@ COMMANDS = {"demo": cmd_demo, "expert": cmd_expert, "evaluate": cmd_evaluate, "n
             "report": cmd_report}
 
 
+def _strict_json(x: Any) -> Any:
+    """NaN/inf (e.g. no complete episode to average) become null: `--json` output stays strict JSON."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _strict_json(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_strict_json(v) for v in x]
+    return x
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -231,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         print("interrupted (a run folder can be continued with --resume)", file=sys.stderr)
         return 130
     if args.json:
-        print(json.dumps(out, default=str))
+        print(json.dumps(_strict_json(out), default=str, allow_nan=False))
     return 0
 
 

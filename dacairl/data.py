@@ -62,7 +62,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .envs import AbsorbingTransitions, env_info, make_env, wrap_absorbing
-from .io import _jsonable, atomic_write_bytes, provenance
+from .io import jsonable, atomic_write_bytes, provenance
 
 FORMAT = "dacairl-dataset"
 FORMAT_VERSION = 1
@@ -191,7 +191,7 @@ class TransitionDataset:
     def save(self, path: str | os.PathLike) -> Path:
         """Write the dataset to ``path`` exactly (no ``.npz`` is appended), atomically; returns the path."""
         buf = io.BytesIO()
-        meta = np.frombuffer(json.dumps(self.meta, default=_jsonable).encode("utf-8"), dtype=np.uint8)
+        meta = np.frombuffer(json.dumps(self.meta, default=jsonable).encode("utf-8"), dtype=np.uint8)
         np.savez_compressed(buf, meta=meta, **self.arrays())
         return atomic_write_bytes(path, buf.getvalue())
 

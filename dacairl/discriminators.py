@@ -24,8 +24,9 @@ feature, the absorbing state is just another input, and ``terminated`` is 0 ever
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 import torch
 from torch import nn

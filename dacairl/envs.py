@@ -201,11 +201,14 @@ def save_gif(frames: list[np.ndarray], path: str | os.PathLike, fps: int = 25, s
     if scale != 1.0:
         w, h = images[0].size
         images = [im.resize((int(w * scale), int(h * scale))) for im in images]
-    path = os.fspath(path)
-    tmp = path + ".tmp"
-    images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
-    os.replace(tmp, path)
-    return path
+    import io
+
+    from .io import atomic_write_bytes
+
+    buf = io.BytesIO()
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+    atomic_write_bytes(path, buf.getvalue())
+    return os.fspath(path)
 
 
 def filmstrip(frames: list[np.ndarray], n: int = 6) -> np.ndarray:

@@ -5,8 +5,12 @@ Episode ``i`` of an evaluation with ``seed=s`` resets its environment with seed 
 All episodes run in lockstep so the policy is called once per step on a batch, which is several
 times faster than one call per environment.
 
-Seeds: training runs reset with seeds from ``[seed * 1000, ...)``; evaluation uses
-``EVAL_SEED_BASE + ...`` by default, so evaluation episodes are never training episodes.
+The policy always sees the full ``(episodes, obs_dim)`` batch (finished episodes repeat their last
+observation and their actions are ignored), so an episode's result never depends, even by float
+rounding, on how many other episodes are still running.
+
+Seeds: training runs reset with ``seed * 1_000_003 + episode``; evaluation uses
+``EVAL_SEED_BASE + i`` by default, so evaluation episodes are never training episodes.
 """
 
 from __future__ import annotations
@@ -87,10 +91,9 @@ def evaluate(
     lengths = np.zeros(len(envs), dtype=int)
     active = np.ones(len(envs), dtype=bool)
     while active.any():
-        idx = np.flatnonzero(active)
-        actions = np.asarray(_call(policy, obs[idx], deterministic))
-        for j, i in enumerate(idx):
-            o, r, terminated, truncated, _ = envs[i].step(actions[j])
+        actions = np.asarray(_call(policy, obs, deterministic))
+        for i in np.flatnonzero(active):
+            o, r, terminated, truncated, _ = envs[i].step(actions[i])
             obs[i] = o
             returns[i] += r
             lengths[i] += 1

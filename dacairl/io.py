@@ -48,7 +48,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
 
 
 def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
-    return atomic_write_bytes(path, (json.dumps(obj, indent=2, default=_jsonable) + "\n").encode())
+    return atomic_write_bytes(path, (json.dumps(obj, indent=2, default=jsonable) + "\n").encode())
 
 
 def atomic_torch_save(path: str | os.PathLike, obj: Any) -> Path:
@@ -66,7 +66,7 @@ def safe_torch_load(path: str | os.PathLike) -> Any:
         raise ValueError(f"{path} is not a readable dacairl checkpoint/policy file ({type(exc).__name__}: {exc})") from None
 
 
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
     if hasattr(x, "item"):
         return x.item()
     if hasattr(x, "tolist"):

@@ -180,7 +180,8 @@ class DiagGaussianActor(nn.Module):
         """log pi(actions | obs) of unclipped actions, summed over action dimensions: shape ``(B,)``."""
         return self._log_prob(self.mean_net(obs), actions)
 
-    def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def sample(self, obs: torch.Tensor,
+               generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """An unclipped sample ``a ~ pi(.|obs)`` and its ``log pi(a|obs)``."""
         mean = self.mean_net(obs)
         actions = mean + self.log_std.exp() * torch.randn(mean.shape, generator=generator)

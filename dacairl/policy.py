@@ -150,5 +150,5 @@ def load_policy(path: str | os.PathLike) -> Policy:
         raise ValueError(f"{path}: unknown policy kind {payload.get('kind')!r}")
     try:
         return Policy(payload)
-    except (KeyError, RuntimeError) as exc:
+    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: policy file is incomplete or inconsistent ({exc})") from None

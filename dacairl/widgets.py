@@ -46,8 +46,8 @@ class Panel(widgets.VBox):
                 self._action(self.values(), self.output)
             self.status.value = "done"
         except Exception as exc:  # shown to the student in the panel, not lost in the kernel log
-            with self.output:
-                print("".join(traceback.format_exception_only(type(exc), exc)).strip())
+            # append_stdout works with or without a kernel (a `with output:` block needs one)
+            self.output.append_stdout("".join(traceback.format_exception_only(type(exc), exc)))
             self.status.value = f"<span style='color:#b00'>error: {type(exc).__name__}</span>"
             self.error = exc
         finally:

@@ -27,8 +27,7 @@ def make_small_policy_file(path, kind="gaussian", env_id="InvertedPendulum-v5", 
                            seed=0, low=None, high=None, obs_mean=None, obs_std=None):
     """Save a tiny randomly initialised actor for ``env_id`` as a policy file; returns (path, actor)."""
     from dacairl.envs import env_info
-    from dacairl.nets import DeterministicActor, SquashedGaussianActor
-    from dacairl.policy import save_policy
+    from dacairl.policy import ACTORS, save_policy
 
     info = env_info(env_id)
     if low is None:
@@ -37,8 +36,7 @@ def make_small_policy_file(path, kind="gaussian", env_id="InvertedPendulum-v5", 
         high = [-x for x in low]
     torch.manual_seed(seed)
     in_dim = info.obs_dim + (1 if absorbing else 0)
-    cls = SquashedGaussianActor if kind == "gaussian" else DeterministicActor
-    actor = cls(in_dim, info.act_dim, low, high, hidden)
+    actor = ACTORS[kind](in_dim, info.act_dim, low, high, hidden)
     save_policy(path, actor, kind=kind, obs_dim=info.obs_dim, act_dim=info.act_dim, hidden=hidden,
                 low=low, high=high, absorbing=absorbing, obs_mean=obs_mean, obs_std=obs_std,
                 meta={"env_id": env_id, "steps": 0, "seed": seed})

@@ -54,11 +54,13 @@ def test_hardcore_bipedal_walker():
     env = make_env("BipedalWalker-v3", hardcore=True, seed=0)
     try:
         assert env.unwrapped.hardcore is True
+        assert env.spec.max_episode_steps == 2000  # as gymnasium's BipedalWalkerHardcore-v3
     finally:
         env.close()
     env = make_env("BipedalWalker-v3", hardcore=False, seed=0)
     try:
         assert env.unwrapped.hardcore is False
+        assert env.spec.max_episode_steps == 1600
     finally:
         env.close()
 
@@ -234,3 +236,11 @@ def test_rollout_frames_bipedal_walker():
     frames2, _ = rollout_frames(lambda obs: np.zeros(4, dtype=np.float32), "BipedalWalker-v3", seed=0,
                                 max_steps=4, every=2)
     assert len(frames2) == 3
+
+
+def test_rollout_frames_runs_to_episode_end():
+    # no max_steps: the episode's own end (here the walker's fall on hardcore terrain) stops the rollout
+    frames, total = rollout_frames(lambda obs: np.zeros(4, dtype=np.float32), "BipedalWalker-v3", hardcore=True,
+                                   seed=42, every=50)
+    assert total < -50  # the -100 of a fall
+    assert 2 <= len(frames) < 2000 // 50

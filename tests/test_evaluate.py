@@ -70,10 +70,9 @@ def test_act_interface_and_batching():
     rec = Recorder()
     r = evaluate(rec, ENV, episodes=3, seed=0)
     assert all(det is True for _, det in rec.calls)
-    # one call per step on the batch of still-running episodes
-    assert rec.calls[0][0] == (3, 4)
+    # one call per step, always on the full batch (finished episodes repeat their last observation)
     assert len(rec.calls) == max(r.lengths)
-    assert [s[0] for s, _ in rec.calls] == sorted([s[0] for s, _ in rec.calls], reverse=True)
+    assert all(shape == (3, 4) for shape, _ in rec.calls)
     rec2 = Recorder()
     evaluate(rec2, ENV, episodes=1, deterministic=False)
     assert all(det is False for _, det in rec2.calls)

@@ -236,3 +236,12 @@ def test_polyak_update_small_tau():
     polyak_update(target, source, 0.005)
     for p, s, t in zip(target.parameters(), s0, t0):
         torch.testing.assert_close(p, 0.995 * t + 0.005 * s)
+
+
+def test_actor_log_prob_finite_at_box_edges(actor):
+    # expert actions may sit exactly on the bounds (AIRL scores them): the log-prob must stay finite
+    obs = torch.zeros(4, 3)
+    edges = torch.tensor([[-3.0, 0.0], [3.0, 2.0], [-3.0, 2.0], [0.0, 1.0]])
+    logp = actor.log_prob(obs, edges)
+    assert logp.shape == (4,) and torch.isfinite(logp).all()
+    assert (logp[:3] < logp[3]).all()  # the edges are far less likely than the centre

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -102,6 +104,39 @@ def test_no_run_dir_and_bad_steps(tmp_path):
         train(None, run=replace(RUN, total_steps=0))
 
 
+def test_eval_episodes_zero_disables_evaluation(tmp_path):
+    _, _, result = train(tmp_path, run=replace(RUN, total_steps=120, eval_episodes=0, log_every=60))
+    assert result.final_eval is None
+    assert all("eval/return_mean" not in h for h in result.history)
+    assert "eval/return_mean" not in read_metrics(tmp_path / "metrics.csv")
+    assert (tmp_path / "policy.pt").exists()
+
+
+def _reject_constant(name):
+    raise ValueError(f"non-standard JSON constant {name}")
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: with evaluation disabled (eval_episodes=0) best_eval_mean stays "
+                                       "-inf; result.json then holds '-Infinity', which is not JSON")
+def test_no_eval_result_json_is_strict(tmp_path):
+    _, _, result = train(tmp_path, run=replace(RUN, total_steps=120, eval_episodes=0, log_every=60))
+    json.loads((tmp_path / "result.json").read_text(), parse_constant=_reject_constant)
+    assert result.best_eval_mean is None or math.isfinite(result.best_eval_mean)
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: with evaluation disabled (eval_episodes=0) TrainResult."
+                                       "best_policy_path names run_dir/policy_best.pt, which is never written")
+def test_no_eval_best_policy_path_exists_or_none(tmp_path):
+    _, _, result = train(tmp_path, run=replace(RUN, total_steps=120, eval_episodes=0, log_every=60))
+    assert result.best_policy_path is None or Path(result.best_policy_path).exists()
+
+
+def test_result_json_is_strict_with_evaluation(tmp_path):
+    train(tmp_path, run=replace(RUN, total_steps=120, eval_every=0, log_every=60))
+    done = json.loads((tmp_path / "result.json").read_text(), parse_constant=_reject_constant)
+    assert math.isfinite(done["best_eval_mean"])
+
+
 def test_resume_from_finished_run(tmp_path):
     train(tmp_path, run=replace(RUN, total_steps=200))
     assert safe_torch_load(tmp_path / "checkpoint.pt")["step"] == 200
@@ -114,6 +149,10 @@ def test_resume_from_finished_run(tmp_path):
     for old, new in zip(before, rows[:4]):  # the rows before the checkpoint are kept as they were
         assert {k: v for k, v in old.items() if v} == {k: v for k, v in new.items() if v}
     assert len(buffer) == 300  # 200 restored + 100 new
+    config = json.loads((tmp_path / "config.json").read_text())
+    assert config["run"]["total_steps"] == 200  # the original record is kept ...
+    assert [seg["at_step"] for seg in config["resumed"]] == [200]  # ... and the resumed segment appended
+    assert config["resumed"][0]["run"]["total_steps"] == 300
     assert safe_torch_load(tmp_path / "checkpoint.pt")["step"] == 300
     assert dacairl.load_policy(tmp_path / "policy.pt").meta["steps"] == 300
 
@@ -154,11 +193,18 @@ def test_resume_history_is_numeric(tmp_path):
 @pytest.mark.xfail(strict=True, reason="BUG/limitation: the env's in-progress episode is not checkpointed; a "
                                        "resumed run restarts it (same reset seed), so it does not continue "
                                        "'exactly' as the uninterrupted run (comment in save_checkpoint)")
-def test_resume_matches_uninterrupted_run(tmp_path):
-    a, _, _ = train(tmp_path / "a")
+def test_resume_mid_episode_matches_uninterrupted_run(tmp_path):
+    # After learning_starts the trajectory does not depend on checkpoint_every (only the unused uniform
+    # exploration stream is re-seeded), so find a checkpoint step in the middle of an episode first.
+    _, probe, _ = train(None, run=replace(RUN, checkpoint_every=0, eval_every=0))
+    ends = probe.all().terminated
+    c = next(s for s in range(160, 240) if ends[s - 1] == 0 and ends[s - 2] == 0)
+    run = replace(RUN, checkpoint_every=c)
+    a, buf_a, _ = train(tmp_path / "a", run=run)
     with pytest.raises(Crash):
-        train(tmp_path / "b", callback=_crash_at(250))
-    b, _, _ = train(tmp_path / "b", resume=True)
+        train(tmp_path / "b", run=run, callback=_crash_at(250))
+    b, buf_b, _ = train(tmp_path / "b", run=run, resume=True)
+    torch.testing.assert_close(buf_b.all().obs, buf_a.all().obs)
     for p, q in zip(a.actor.parameters(), b.actor.parameters()):
         assert torch.equal(p, q)
 

@@ -190,3 +190,19 @@ def test_actions_within_bounds(policy_factory):
         a = policy.act(obs, deterministic=det)
         assert a.shape == (200, 3)
         assert np.all(a >= np.array(low, np.float32)) and np.all(a <= np.array(high, np.float32))
+
+
+def test_round_trip_diag_gaussian_kind(policy_factory):
+    low, high = [-0.5, 0.0, 1.0], [0.5, 2.0, 4.0]
+    path, actor = policy_factory(kind="diag_gaussian", env_id="Hopper-v5", low=low, high=high)
+    policy = load_policy(path)
+    assert policy.kind == "diag_gaussian"
+    obs = np.random.default_rng(0).normal(size=(64, 11)).astype(np.float32)
+    with torch.no_grad():
+        mean = actor.mean_net(torch.from_numpy(obs)).numpy()
+    # deterministic action = the Gaussian mean, clipped to the box
+    np.testing.assert_allclose(policy.act(obs), np.clip(mean, low, high), rtol=1e-6, atol=1e-7)
+    policy.seed(0)
+    a = policy.act(obs, deterministic=False)
+    assert np.all(a >= np.array(low, np.float32)) and np.all(a <= np.array(high, np.float32))
+    assert not np.allclose(a, policy.act(obs))

@@ -15,7 +15,15 @@ from dacairl import load_policy
 from dacairl.evaluate import evaluate
 from dacairl.io import read_metrics, safe_torch_load
 from dacairl.learners.offpolicy import AgentPolicy, RunConfig, seed_everything
-from dacairl.learners.ppo import PPO, PPOConfig, Rollout, RolloutCollector, RunningMeanStd, compute_gae, train_ppo
+from dacairl.learners.ppo import (
+    PPO,
+    PPOConfig,
+    Rollout,
+    RolloutCollector,
+    RunningMeanStd,
+    compute_gae,
+    train_ppo,
+)
 from dacairl.nets import DiagGaussianActor
 
 ENV = "InvertedPendulum-v5"
@@ -96,7 +104,8 @@ def test_running_mean_std_clips_and_round_trips():
     assert rms.normalize(torch.tensor([[1e6, -1e6]])).tolist() == [[10.0, -10.0]]
     other = RunningMeanStd(2)
     other.load_state_dict(rms.state_dict())
-    torch.testing.assert_close(other.normalize(torch.tensor([[0.3, 5.0]])), rms.normalize(torch.tensor([[0.3, 5.0]])))
+    x = torch.tensor([[0.3, 5.0]])
+    torch.testing.assert_close(other.normalize(x), rms.normalize(x))
 
 
 # ---- the actor ------------------------------------------------------------------------------------------
@@ -211,7 +220,8 @@ def test_collector_normalises_with_running_statistics():
     raw = ro.obs[:, 0]
     for t in range(8):
         m, var = raw[: t + 1].mean(0), raw[: t + 1].var(0, correction=0)
-        torch.testing.assert_close(ro.obs_norm[t, 0], (raw[t] - m) / torch.sqrt(var + 1e-8), atol=1e-4, rtol=1e-4)
+        expected = (raw[t] - m) / torch.sqrt(var + 1e-8)
+        torch.testing.assert_close(ro.obs_norm[t, 0], expected, atol=1e-4, rtol=1e-4)
 
 
 # ---- hooks and determinism -------------------------------------------------------------------------------
@@ -313,5 +323,6 @@ def test_ppo_learns_inverted_pendulum():
     seed_everything(0)
     agent = PPO(4, 1, LOW, HIGH, PPOConfig(n_steps=1024))
     before = evaluate(AgentPolicy(agent, absorbing=False), ENV, episodes=5).mean
-    res = train_ppo(agent, RunConfig(env_id=ENV, total_steps=8192, eval_every=0, eval_episodes=5), progress=False)
+    run = RunConfig(env_id=ENV, total_steps=8192, eval_every=0, eval_episodes=5)
+    res = train_ppo(agent, run, progress=False)
     assert res.final_eval["mean"] > max(100.0, 3 * before)

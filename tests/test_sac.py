@@ -298,6 +298,7 @@ def test_sac_learns_inverted_pendulum_short():
 
 @pytest.mark.slow
 def test_sac_solves_inverted_pendulum():
-    # Calibrated: this exact run first evaluates at 1000 at step 11k (~60-100 s on one core).
-    result = _learn_pendulum(15_000, 1000, batch_size=128, eval_episodes=3)
+    # Calibrated: this exact run first evaluates at 1000 at step ~17k (seed 0; another seeding of the same
+    # setting did at 11k); ~90 s on one loaded core.
+    result = _learn_pendulum(20_000, 1000, batch_size=128, eval_episodes=3)
     assert result.best_eval_mean >= 500

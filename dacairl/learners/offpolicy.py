@@ -155,6 +155,8 @@ def train_off_policy(
     run_dir = Path(run_dir) if run_dir is not None else None
     ckpt_path = run_dir / "checkpoint.pt" if run_dir else None
 
+    # Exploration noise uses the global torch RNG: seed it here so a run depends on run.seed alone.
+    torch.manual_seed(run.seed)
     generator = torch.Generator().manual_seed(run.seed)
     np_rng = np.random.default_rng(run.seed)
     step, episodes, wall_before, best_mean = 0, 0, 0.0, -float("inf")

@@ -210,6 +210,7 @@ class PPO:
         self.critic = orthogonal_init(mlp(obs_dim, 1, cfg.hidden, nn.Tanh), out_gain=1.0)
         self.obs_rms = RunningMeanStd(obs_dim)
         self._params = [*self.actor.parameters(), *self.critic.parameters()]
+        # One optimiser over both networks, with SB3's / CleanRL's PPO epsilon (1e-5, not Adam's 1e-8).
         self.optimizer = torch.optim.Adam(self._params, lr=cfg.lr, eps=1e-5, fused=True)
         if cfg.compile:
             self.compute_loss_pi = torch.compile(self.compute_loss_pi)
@@ -250,7 +251,8 @@ class PPO:
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
         log_ratio = self.actor.log_prob(obs_norm, actions) - old_log_probs
         ratio = log_ratio.exp()
-        surrogate = torch.min(ratio * advantages, ratio.clamp(1.0 - cfg.clip_range, 1.0 + cfg.clip_range) * advantages)
+        clipped = ratio.clamp(1.0 - cfg.clip_range, 1.0 + cfg.clip_range)
+        surrogate = torch.min(ratio * advantages, clipped * advantages)
         policy_loss = -surrogate.mean()
         entropy = self.actor.entropy()
         loss = policy_loss - cfg.ent_coef * entropy
@@ -264,7 +266,8 @@ class PPO:
             }
         return loss, info
 
-    def compute_loss_v(self, obs_norm: torch.Tensor, returns: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    def compute_loss_v(self, obs_norm: torch.Tensor,
+                       returns: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """Value regression ``mean (V(s) - R)^2`` onto the GAE returns (SB3: no value clipping)."""
         loss = F.mse_loss(self.value(obs_norm), returns)
         return loss, {"losses/value_loss": loss.detach()}
@@ -327,8 +330,7 @@ class RolloutCollector:
         self.obs = np.stack([self._reset(env) for env in envs]).astype(np.float32)
         self.ep_returns = np.zeros(len(envs))
         self.ep_lengths = np.zeros(len(envs), dtype=int)
-        self.finished: list[tuple[float, int]] = []
-        """(return, length) of the episodes finished since the caller last cleared it."""
+        self.finished: list[tuple[float, int]] = []  # (return, length) since the caller last cleared it
 
     def _reset(self, env: gym.Env) -> np.ndarray:
         obs, _ = env.reset(seed=self.seed * 1_000_003 + self.resets)
@@ -368,9 +370,9 @@ class RolloutCollector:
             self.obs = next_obs.copy()
             if ended.any():
                 idx = np.flatnonzero(ended)
-                done[t, idx] = True
-                # V of the real final observation (bootstrapped where truncated), before the reset.
                 rows = torch.from_numpy(idx)
+                done[t, rows] = True
+                # V of the real final observation (bootstrapped where truncated), before the reset.
                 final_values[t, rows] = agent.value(agent.normalize(buf["next_obs"][t, rows]))
                 for i in idx:
                     self.finished.append((float(self.ep_returns[i]), int(self.ep_lengths[i])))
@@ -380,7 +382,8 @@ class RolloutCollector:
         last_values = agent.value(agent.normalize(torch.from_numpy(self.obs))).unsqueeze(0)
         next_values = torch.where(done, final_values, torch.cat([scalars["values"][1:], last_values]))
         return Rollout(buf["obs"], buf["obs_norm"], actions, scalars["log_probs"], scalars["values"],
-                       scalars["rewards"], scalars["terminated"], scalars["truncated"], buf["next_obs"], next_values)
+                       scalars["rewards"], scalars["terminated"], scalars["truncated"], buf["next_obs"],
+                       next_values)
 
     def close(self) -> None:
         for env in self.envs:
@@ -455,7 +458,8 @@ def train_ppo(
             extra_state[1](ckpt["extra"])
     metrics = MetricsCSV(run_dir / "metrics.csv", resume_step=step if step else None) if run_dir else None
     if run_dir:
-        write_config(run_dir, step, {"algo": algo, "run": asdict(run), "learner": asdict(cfg), **(config_record or {})})
+        write_config(run_dir, step,
+                     {"algo": algo, "run": asdict(run), "learner": asdict(cfg), **(config_record or {})})
 
     t0 = time.perf_counter()
 
@@ -463,7 +467,8 @@ def train_ppo(
         if ckpt_path is None:
             return
         atomic_torch_save(ckpt_path, {
-            "agent": agent.state_dict(), "generator": generator.get_state(), "torch_rng": torch.get_rng_state(),
+            "agent": agent.state_dict(), "generator": generator.get_state(),
+            "torch_rng": torch.get_rng_state(),
             "step": step, "episodes": episodes, "resets": resets,
             "wall_time_s": wall_before + time.perf_counter() - t0, "best_mean": best_mean,
             "extra": extra_state[0]() if extra_state else {},
@@ -508,8 +513,8 @@ def train_ppo(
                 row["eval/hardcore_return_mean"] = hc.mean
                 final_eval["hardcore"] = hc.to_dict()
             if run_dir and ev.mean > best_mean:
-                export_ppo_policy(agent, run_dir / "policy_best.pt", run.env_id,
-                                  {"algo": algo, "steps": step, "seed": run.seed, "eval_return_mean": ev.mean})
+                export_ppo_policy(agent, run_dir / "policy_best.pt", run.env_id, {
+                    "algo": algo, "steps": step, "seed": run.seed, "eval_return_mean": ev.mean})
             best_mean = max(best_mean, ev.mean)
             bar.set_postfix(eval=f"{ev.mean:.1f}")
         row["time/wall_s"] = wall_before + time.perf_counter() - t0

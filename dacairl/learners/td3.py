@@ -26,8 +26,8 @@ the actor's backward pass skips the critic's weight gradients.
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import torch
 from torch import nn
