@@ -39,6 +39,15 @@ not discount it. ``entropy_from_learner=False`` gives PPO the exact ``f - log pi
 ``ent_coef=0`` so entropy is not counted twice). The default with **SAC is f - log pi**, as DESIGN.md
 asks: SAC's auto-tuned alpha then only adds entropy while the policy is below its target entropy.
 
+Where episodes end by termination, the two conventions are not interchangeable. The discriminator
+pushes f below 0 on the policy's states, and nothing is earned after a termination. So with reward f
+alone, falling early is the best the policy can do: this is the termination bias that DAC's absorbing
+states remove. As a *per-step reward*, ``-log pi`` (about +1.4 per action dimension at std 1) pays
+for every step alive. PPO's bonus sits in the loss and pays nothing per step. Measured on
+InvertedPendulum-v5 (2,000 expert transitions, 16k PPO steps, seed 0): reward f learns to fall
+(evaluation return 2 with ent_coef 0.01 or 0), reward f - log pi balances (return 1000 from 10k
+steps). On envs with falls (all of this project's), prefer ``entropy_from_learner=False``.
+
 ``reward_test`` = g, the disentangled reward, is exported at the end of ``train`` as
 ``run_dir/reward_g.pt`` (with the normaliser it expects). ``load_reward`` reads it back for
 reward-transfer experiments (e.g. train a fresh policy on g on hardcore terrain).
@@ -82,7 +91,8 @@ class AIRLConfig(AdversarialConfig):
     """Discriminator: g (state-only by default) and h networks, learning rate, optional gradient penalty."""
     entropy_from_learner: bool | None = None
     """Reward f, the learner's entropy term supplying -log pi (True), or f - log pi = log D - log(1 - D)
-    (False); None: True with PPO, False with SAC."""
+    (False: the one that learns where episodes terminate, see the module docstring); None: True with
+    PPO, False with SAC."""
     disc_updates_per_round: int | None = None
     """D steps per round (PPO: per rollout; SAC: per env step); None: 16 with PPO (two passes over a
     2048-step rollout at batch 256), 1 with SAC."""

@@ -150,8 +150,9 @@ def cmd_expert(args) -> dict:
                "best_eval_mean": result.best_eval_mean, "final_eval_mean": (result.final_eval or {}).get("mean"),
                "run_dir": str(args.out)}
         if not args.json:
+            best = "none" if result.best_eval_mean is None else f"{result.best_eval_mean:.1f}"
             print(f"trained {args.env} for {result.steps} steps in {result.wall_time_s / 60:.1f} min; "
-                  f"best eval {result.best_eval_mean:.1f}; run folder {args.out}")
+                  f"best eval {best}; run folder {args.out}")
         return out
     if args.expert_command == "card":
         if not (args.run / "config.json").exists():

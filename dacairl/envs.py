@@ -183,10 +183,11 @@ def rollout_frames(
         obs, reward, terminated, truncated, _ = env.step(act(obs))
         total += float(reward)
         t += 1
+        if terminated or truncated:
+            frames.append(env.render())  # always keep the last frame (the fall, or the finish)
+            break
         if t % every == 0:
             frames.append(env.render())
-        if terminated or truncated:
-            break
     env.close()
     return frames, total
 

@@ -85,6 +85,8 @@ def evaluate(
             raise ValueError(f"episodes must be >= 1, got {episodes}")
         seeds = [seed + i for i in range(episodes)]
     seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("evaluate: seeds is empty; give at least one episode seed")
     envs = [make_env(env_id, hardcore=hardcore) for _ in seeds]
     obs = np.stack([env.reset(seed=s)[0] for env, s in zip(envs, seeds)]).astype(np.float32)
     returns = np.zeros(len(envs))

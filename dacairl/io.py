@@ -67,9 +67,7 @@ def safe_torch_load(path: str | os.PathLike) -> Any:
 
 
 def jsonable(x: Any) -> Any:
-    if hasattr(x, "item"):
-        return x.item()
-    if hasattr(x, "tolist"):
+    if hasattr(x, "tolist"):  # numpy arrays/scalars and tensors of any size -> plain Python values
         return x.tolist()
     if isinstance(x, Path):
         return str(x)

@@ -18,6 +18,14 @@ README = ROOT / "README.md"
 ASSETS = ROOT / "assets"
 
 
+def _count(n) -> str:
+    return "?" if n is None else f"{n:,}"
+
+
+def _hours(seconds) -> str:
+    return "?" if seconds is None else f"{seconds / 3600:.1f} h"
+
+
 def experts_section() -> str:
     rows = []
     for env_id in SUPPORTED_ENVS:
@@ -30,8 +38,8 @@ def experts_section() -> str:
         status = "met" if card["meets_target"] else "**not met**"
         rows.append(
             f"| {env_id} | {ev['return_mean']:.1f} +- {ev['return_std']:.1f} | {ev['return_min']:.1f} | "
-            f"{ev['episodes']} | {card['target_return']:g} ({status}) | {card['steps_selected']:,} / "
-            f"{card['steps_trained']:,} | {card['wall_time_s'] / 3600:.1f} h |"
+            f"{ev['episodes']} | {card['target_return']:g} ({status}) | {_count(card['steps_selected'])} / "
+            f"{_count(card['steps_trained'])} | {_hours(card['wall_time_s'])} |"
         )
     head = ("Deterministic actions, evaluation seeds that training never used (cards: `assets/experts/*.json`).\n\n"
             "| env | return mean +- std | min | episodes | target | steps (shipped / trained) | wall time |\n"

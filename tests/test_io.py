@@ -46,8 +46,6 @@ def test_atomic_write_json_failure_keeps_old_file(tmp_path):
     assert leftovers(tmp_path) == []
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: io._jsonable tries .item() before .tolist(), so arrays/tensors with "
-                                       "more than one element raise instead of becoming lists")
 @pytest.mark.parametrize("value", [np.array([1.0, 2.0]), torch.tensor([1.0, 2.0])])
 def test_atomic_write_json_arrays(tmp_path, value):
     atomic_write_json(tmp_path / "a.json", {"v": value})

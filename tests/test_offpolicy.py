@@ -116,16 +116,12 @@ def _reject_constant(name):
     raise ValueError(f"non-standard JSON constant {name}")
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: with evaluation disabled (eval_episodes=0) best_eval_mean stays "
-                                       "-inf; result.json then holds '-Infinity', which is not JSON")
 def test_no_eval_result_json_is_strict(tmp_path):
     _, _, result = train(tmp_path, run=replace(RUN, total_steps=120, eval_episodes=0, log_every=60))
     json.loads((tmp_path / "result.json").read_text(), parse_constant=_reject_constant)
     assert result.best_eval_mean is None or math.isfinite(result.best_eval_mean)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: with evaluation disabled (eval_episodes=0) TrainResult."
-                                       "best_policy_path names run_dir/policy_best.pt, which is never written")
 def test_no_eval_best_policy_path_exists_or_none(tmp_path):
     _, _, result = train(tmp_path, run=replace(RUN, total_steps=120, eval_episodes=0, log_every=60))
     assert result.best_policy_path is None or Path(result.best_policy_path).exists()
@@ -180,8 +176,6 @@ def test_resume_after_crash_drops_rows_after_checkpoint(tmp_path):
     assert len(result.history) == 6
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: after resume, history rows read back from metrics.csv hold strings "
-                                       "(history = list(metrics.rows)), new rows hold numbers")
 def test_resume_history_is_numeric(tmp_path):
     train(tmp_path, run=replace(RUN, total_steps=200))
     _, _, result = train(tmp_path, resume=True)
@@ -190,9 +184,6 @@ def test_resume_history_is_numeric(tmp_path):
     assert all(isinstance(v, (int, float)) for h in result.history for v in h.values())
 
 
-@pytest.mark.xfail(strict=True, reason="BUG/limitation: the env's in-progress episode is not checkpointed; a "
-                                       "resumed run restarts it (same reset seed), so it does not continue "
-                                       "'exactly' as the uninterrupted run (comment in save_checkpoint)")
 def test_resume_mid_episode_matches_uninterrupted_run(tmp_path):
     # After learning_starts the trajectory does not depend on checkpoint_every (only the unused uniform
     # exploration stream is re-seeded), so find a checkpoint step in the middle of an episode first.
@@ -254,9 +245,6 @@ def test_absorbing_keeps_rewards_inverted_pendulum():
     torch.testing.assert_close(wrapped.rewards.sum(), plain.rewards.sum())
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: with absorbing=True the terminal transition (s, a, s_a) is stored "
-                                       "with reward 0.0 instead of the env reward (offpolicy.py, "
-                                       "`buffer.add(to_input(obs), action, 0.0, absorbing_obs, False)`)")
 def test_absorbing_keeps_terminal_reward_hopper():
     # Hopper's terminal reward is not 0 (InvertedPendulum's is, which hides the bug there)
     plain, _ = _buffer_rewards("Hopper-v5", False)

@@ -76,6 +76,11 @@ class TrainResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+def _numeric(row: dict[str, Any]) -> dict[str, Any]:
+    """A metrics row read back from CSV, with its values as numbers (``step`` as int)."""
+    return {k: int(float(v)) if k == "step" else float(v) for k, v in row.items()}
+
+
 def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed % 2**32)
@@ -159,7 +164,7 @@ def train_off_policy(
     torch.manual_seed(run.seed)
     generator = torch.Generator().manual_seed(run.seed)
     np_rng = np.random.default_rng(run.seed)
-    step, episodes, wall_before, best_mean = 0, 0, 0.0, -float("inf")
+    step, episodes, wall_before, best_mean = 0, 0, 0.0, None
     if resume and ckpt_path is not None and ckpt_path.exists():
         ckpt = safe_torch_load(ckpt_path)
         agent.load_state_dict(ckpt["agent"])
@@ -197,11 +202,12 @@ def train_off_policy(
     ep_return, ep_len = 0.0, 0
     window_returns: list[float] = []
     window_lengths: list[int] = []
-    history: list[dict[str, Any]] = list(metrics.rows) if metrics else []
+    history: list[dict[str, Any]] = [_numeric(r) for r in metrics.rows] if metrics else []
     last_info: dict[str, torch.Tensor] = {}
     final_eval = None
     t0 = time.perf_counter()
     t_window, step_window = t0, step
+    checkpoint_due = False
     bar = tqdm(total=run.total_steps, initial=step, disable=not progress, desc=f"{algo} {run.env_id}",
                unit="step", dynamic_ncols=True)
     low, high = np.asarray(agent.low), np.asarray(agent.high)
@@ -223,7 +229,7 @@ def train_off_policy(
             # A true termination leads to the absorbing state, which loops to itself with the
             # zero action; truncation is an ordinary transition. Nothing is masked afterwards.
             if terminated:
-                buffer.add(to_input(obs), action, 0.0, absorbing_obs, False)
+                buffer.add(to_input(obs), action, float(reward), absorbing_obs, False)
                 buffer.add(absorbing_obs, np.zeros_like(action), 0.0, absorbing_obs, False)
             else:
                 buffer.add(to_input(obs), action, float(reward), to_input(next_obs), False)
@@ -231,7 +237,8 @@ def train_off_policy(
             buffer.add(obs, action, float(reward), next_obs, bool(terminated))
         obs = next_obs
         step += 1
-        if terminated or truncated:
+        episode_ended = bool(terminated or truncated)
+        if episode_ended:
             window_returns.append(ep_return)
             window_lengths.append(ep_len)
             episodes += 1
@@ -267,11 +274,11 @@ def train_off_policy(
                     hc = evaluate(policy, run.env_id, hardcore=True, seeds=HARDCORE_SEEDS)
                     row["eval/hardcore_return_mean"] = hc.mean
                     final_eval["hardcore"] = hc.to_dict()
-                if run_dir and ev.mean > best_mean:
+                if best_mean is None or ev.mean > best_mean:
                     best_mean = ev.mean
-                    export_policy(agent, run_dir / "policy_best.pt", run.env_id, absorbing,
-                                  {"algo": algo, "steps": step, "seed": run.seed, "eval_return_mean": ev.mean})
-                best_mean = max(best_mean, ev.mean)
+                    if run_dir:
+                        export_policy(agent, run_dir / "policy_best.pt", run.env_id, absorbing,
+                                      {"algo": algo, "steps": step, "seed": run.seed, "eval_return_mean": ev.mean})
                 bar.set_postfix(eval=f"{ev.mean:.1f}")
             row["time/wall_s"] = wall_before + now - t0
             history.append({"step": step, **row})
@@ -279,8 +286,13 @@ def train_off_policy(
                 metrics.log(step, row)
             if callback is not None:
                 callback(step, row)
-        if run_dir and run.checkpoint_every and step % run.checkpoint_every == 0 and step < run.total_steps:
+        if run_dir and run.checkpoint_every and step % run.checkpoint_every == 0:
+            checkpoint_due = True
+        # The env's in-progress episode cannot be saved, so a due checkpoint waits for the episode to end:
+        # a resumed run then starts the next episode exactly as the uninterrupted run does.
+        if checkpoint_due and episode_ended and step < run.total_steps:
             save_checkpoint()
+            checkpoint_due = False
         bar.update(1)
     bar.close()
     env.close()
@@ -289,7 +301,7 @@ def train_off_policy(
     if run_dir:
         policy_path = export_policy(agent, run_dir / "policy.pt", run.env_id, absorbing,
                                     {"algo": algo, "steps": step, "seed": run.seed})
-        best_path = run_dir / "policy_best.pt"
+        best_path = run_dir / "policy_best.pt" if (run_dir / "policy_best.pt").exists() else None
         save_checkpoint()
         atomic_write_json(run_dir / "result.json", {
             "algo": algo, "steps": step, "wall_time_s": wall, "final_eval": final_eval,

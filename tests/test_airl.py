@@ -1,0 +1,296 @@
+"""Tests of dacairl.airl: the logit f - log pi with the current policy's log pi, the shared observation
+normaliser, h(s') dropped at true terminations only, the reward conventions, the D schedule per
+rollout, the exported reward g, the run folder, resume and determinism (PPO and SAC learners)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+import dacairl
+from dacairl.airl import AIRL, AIRLConfig, load_reward
+from dacairl.data import collect_dataset, collect_expert_dataset
+from dacairl.discriminators import AIRLDiscriminatorConfig, DiscBatch
+from dacairl.io import read_metrics, safe_torch_load
+from dacairl.learners import PPOConfig, RunConfig, SACConfig
+from dacairl.learners.ppo import Rollout
+
+ENV = "InvertedPendulum-v5"
+N_STEPS, UPDATES = 128, 4
+RUN = RunConfig(env_id=ENV, total_steps=3 * N_STEPS, eval_every=0, eval_episodes=2, checkpoint_every=256)
+
+
+def tiny(learner="ppo", **kw) -> AIRLConfig:
+    kw = {"disc_batch_size": 64, "disc_updates_per_round": UPDATES if learner == "ppo" else 1, **kw}
+    return AIRLConfig(
+        learner=learner,
+        ppo=PPOConfig(n_steps=N_STEPS, n_epochs=2, minibatch_size=64, hidden=(16, 16), ent_coef=0.01),
+        sac=SACConfig(hidden=(32, 32), learning_starts=200, batch_size=32, buffer_size=5_000),
+        disc=AIRLDiscriminatorConfig(reward_hidden=(16,), potential_hidden=(16,)), **kw)
+
+
+@pytest.fixture(scope="module")
+def expert():
+    """2,000 transitions of the shipped expert (two 1,000-step episodes)."""
+    return collect_expert_dataset(ENV, 2000, progress=False)
+
+
+@pytest.fixture(scope="module")
+def falling():
+    """301 transitions of a policy that always pushes right: 100 falls, then one episode cut short."""
+    return collect_dataset(lambda o: np.full((len(o), 1), 3.0, np.float32), ENV, 301, n_envs=2, progress=False)
+
+
+@pytest.fixture(scope="module")
+def finished(expert, tmp_path_factory):
+    """A tiny AIRL-PPO run written to a run folder: (trainer, result, run_dir)."""
+    run_dir = tmp_path_factory.mktemp("airl")
+    airl = AIRL(expert, tiny())
+    return airl, airl.train(RUN, run_dir=run_dir, progress=False), run_dir
+
+
+def ready(dataset, learner="ppo", **kw) -> AIRL:
+    """A set-up trainer whose PPO normaliser is far from the identity (so normalising shows)."""
+    airl = AIRL(dataset, tiny(learner, **kw))
+    airl.setup(RUN)
+    if learner == "ppo":
+        airl.learner.obs_rms.update(torch.randn(500, 4) * torch.tensor([0.5, 2.0, 3.0, 0.1]) + 1.0)
+    return airl
+
+
+def hand_f(disc, obs, next_obs, terminated):
+    """f = g(s) + gamma (1 - terminated) h(s') - h(s), network by network."""
+    with torch.no_grad():
+        g, h, h_next = disc.g(obs).squeeze(-1), disc.h(obs).squeeze(-1), disc.h(next_obs).squeeze(-1)
+    return g + disc.gamma * (1.0 - terminated) * h_next - h
+
+
+# ---- the logit, the normaliser ---------------------------------------------------------------------
+
+def test_logit_is_f_minus_log_pi_of_the_current_policy_on_normalised_obs(expert):
+    airl = ready(expert)
+    agent, disc = airl.learner, airl.disc
+    e = airl.sample_expert(16)
+    prep = airl.prepare(e)
+    norm = agent.obs_rms.normalize(e.obs)  # the expert batch goes through PPO's running statistics
+    torch.testing.assert_close(prep.obs, norm)
+    torch.testing.assert_close(prep.next_obs, agent.obs_rms.normalize(e.next_obs))
+    log_pi = agent.actor.log_prob(norm, e.actions).detach()
+    torch.testing.assert_close(prep.log_prob, log_pi)
+    logit = disc.logits(prep).detach()
+    torch.testing.assert_close(logit, hand_f(disc, norm, prep.next_obs, e.terminated) - log_pi)
+
+    # The policy moves: log pi (and the logit) follow it, with no stale value kept anywhere.
+    with torch.no_grad():
+        agent.actor.log_std += 0.7
+        agent.actor.mean_net[0].weight.mul_(3.0)
+    new_log_pi = agent.actor.log_prob(norm, e.actions).detach()
+    assert not torch.allclose(new_log_pi, log_pi)
+    torch.testing.assert_close(airl.prepare(e).log_prob, new_log_pi)
+
+    # A discriminator step scores exactly these logits (its metrics are taken before the step).
+    p = airl.sample_expert(16)._replace(actions=torch.randn(16, 1))
+    pp = airl.prepare(p)
+    expected_e, expected_p = disc.logits(airl.prepare(e)).mean().item(), disc.logits(pp).mean().item()
+    info = airl.disc_update(e, p)
+    assert info["disc/expert_logit"].item() == pytest.approx(expected_e, rel=1e-5)
+    assert info["disc/policy_logit"].item() == pytest.approx(expected_p, rel=1e-5)
+
+
+def test_rollout_is_read_through_the_same_normaliser(expert):
+    airl = ready(expert, entropy_from_learner=False)
+    rollout = fake_rollout(terminated=[0, 0, 0, 0], truncated=[0, 0, 0, 0])
+    reward = airl.learner.reward_fn(rollout)
+    assert reward.shape == (4, 1)
+    norm = airl.learner.normalize
+    obs, next_obs, actions = rollout.obs[:, 0], rollout.next_obs[:, 0], rollout.actions[:, 0]
+    log_pi = airl.learner.actor.log_prob(norm(obs), actions).detach()
+    expected = hand_f(airl.disc, norm(obs), norm(next_obs), torch.zeros(4)) - log_pi
+    torch.testing.assert_close(reward[:, 0], expected)
+
+
+# ---- terminations and truncations ------------------------------------------------------------------
+
+def fake_rollout(terminated, truncated, seed=0) -> Rollout:
+    g = torch.Generator().manual_seed(seed)
+    t = len(terminated)
+    obs, next_obs = torch.randn(t, 1, 4, generator=g), torch.randn(t, 1, 4, generator=g)
+    zeros = torch.zeros(t, 1)
+    return Rollout(obs, obs, torch.randn(t, 1, 1, generator=g), zeros, zeros, zeros,
+                   torch.tensor(terminated, dtype=torch.float32)[:, None],
+                   torch.tensor(truncated, dtype=torch.float32)[:, None], next_obs, zeros)
+
+
+def test_h_of_next_state_dropped_at_termination_not_at_truncation(expert):
+    airl = ready(expert)  # PPO: the reward is f
+    rollout = fake_rollout(terminated=[0, 1, 0, 0], truncated=[0, 0, 0, 1])
+    reward = airl.learner.reward_fn(rollout)[:, 0]
+    norm = airl.learner.normalize
+    obs, next_obs = norm(rollout.obs[:, 0]), norm(rollout.next_obs[:, 0])
+    with torch.no_grad():
+        g, h, h_next = (airl.disc.g(obs).squeeze(-1), airl.disc.h(obs).squeeze(-1),
+                        airl.disc.h(next_obs).squeeze(-1))
+    gamma = airl.disc.gamma
+    assert gamma == airl.learner.config.gamma == 0.99
+    torch.testing.assert_close(reward[1], g[1] - h[1])  # terminated: nothing follows s'
+    torch.testing.assert_close(reward[3], g[3] + gamma * h_next[3] - h[3])  # truncated: s' goes on
+    torch.testing.assert_close(reward[[0, 2]], (g + gamma * h_next - h)[[0, 2]])
+
+
+def test_expert_terminated_flags_are_true_terminations_only(falling):
+    airl = ready(falling)
+    e = airl.expert_data
+    assert e.obs.shape == (301, 4)  # no absorbing states in AIRL
+    np.testing.assert_array_equal(e.terminated.numpy(), falling.terminated.astype(np.float32))
+    assert falling.truncated[-1] and e.terminated[-1] == 0  # the cut episode keeps h(s')
+
+
+# ---- reward conventions and defaults ---------------------------------------------------------------
+
+def test_reward_conventions_and_per_learner_defaults(expert):
+    ppo = AIRLConfig()
+    assert ppo.learner == "ppo" and ppo.entropy_from_learner and ppo.disc_updates_per_round == 16
+    assert ppo.ppo.ent_coef == 0.01  # PPO's entropy bonus stands in for -log pi
+    sac = AIRLConfig(learner="sac")
+    assert not sac.entropy_from_learner and sac.disc_updates_per_round == 1
+    assert AIRLConfig(entropy_from_learner=False).entropy_from_learner is False
+
+    batch = DiscBatch(torch.as_tensor(expert.obs[:8]), torch.as_tensor(expert.actions[:8]),
+                      torch.as_tensor(expert.next_obs[:8]), torch.zeros(8))
+    f_only, exact = ready(expert), ready(expert, entropy_from_learner=False)
+    prep = f_only.prepare(batch)
+    torch.testing.assert_close(f_only.reward(batch), f_only.disc.f(prep).detach())
+    torch.testing.assert_close(exact.reward(batch), exact.disc.f(prep).detach() - prep.log_prob)
+    d = torch.sigmoid(exact.disc.logits(prep)).detach()
+    torch.testing.assert_close(exact.reward(batch), torch.log(d) - torch.log(1 - d))
+
+
+def test_sac_scores_expert_actions_with_the_squashed_density(expert):
+    airl = ready(expert, learner="sac")
+    assert airl.disc.gamma == airl.learner.config.gamma
+    obs = torch.as_tensor(expert.obs[:4])
+    at_bounds = torch.tensor([[3.0], [-3.0], [0.0], [2.999]])  # expert actions may sit on the box edge
+    batch = DiscBatch(obs, at_bounds, torch.as_tensor(expert.next_obs[:4]), torch.zeros(4))
+    prep = airl.prepare(batch)
+    torch.testing.assert_close(prep.obs, obs)  # SAC does not normalise observations
+    torch.testing.assert_close(prep.log_prob, airl.learner.actor.log_prob(obs, at_bounds).detach())
+    assert torch.isfinite(prep.log_prob).all()
+    torch.testing.assert_close(airl.reward(batch), airl.disc.f(prep).detach() - prep.log_prob)
+
+
+# ---- the schedule, the run folder, the exported reward ---------------------------------------------
+
+def test_each_rollout_trains_the_discriminator_disc_updates_per_round_times(finished):
+    airl, result, run_dir = finished
+    assert result.steps == 3 * N_STEPS
+    assert airl.disc_updates == 3 * UPDATES == result.extra["disc_updates"]
+    assert {int(s["step"]) for s in airl.disc.optimizer.state.values()} == {3 * UPDATES}
+    assert read_metrics(run_dir / "metrics.csv")["disc/updates"] == [4.0, 8.0, 12.0]
+
+
+def test_after_rollout_pairs_equal_minibatches_over_the_rollout(expert, monkeypatch):
+    airl = ready(expert, disc_batch_size=3, disc_updates_per_round=3)
+    rollout = fake_rollout(terminated=[0, 1, 0, 0], truncated=[0, 0, 0, 1])
+    seen = []
+    train_step = airl.disc.train_step
+    monkeypatch.setattr(airl.disc, "train_step",
+                        lambda e, p, g: seen.append((len(e.obs), p.obs)) or train_step(e, p, g))
+    airl.after_rollout(rollout)
+    assert [n for n, _ in seen] == [3, 3, 3]
+    rows = torch.cat([p for _, p in seen])  # 9 rows = passes over the 4 transitions, in shuffled order
+    norm = airl.learner.normalize(rollout.obs[:, 0])
+    hits = [(rows == x).all(-1).sum().item() for x in norm]
+    assert sorted(hits) == [2, 2, 2, 3]  # the first two passes are complete; the third takes one more
+
+
+def test_run_folder_policy_and_exported_reward(finished, expert):
+    airl, result, run_dir = finished
+    config = json.loads((run_dir / "config.json").read_text())
+    assert config["algo"] == "airl" and config["algorithm"]["learner"] == "ppo"
+    assert config["algorithm"]["entropy_from_learner"] is True and config["learner"]["ent_coef"] == 0.01
+    cols = read_metrics(run_dir / "metrics.csv")
+    assert {"disc/loss", "disc/expert_acc", "disc/policy_acc"} <= cols.keys()
+    extra = safe_torch_load(run_dir / "checkpoint.pt")["extra"]
+    assert extra["disc_updates"] == 3 * UPDATES and "g.0.weight" in extra["disc"]["model"]
+
+    policy = dacairl.load_policy(result.policy_path)
+    assert policy.kind == "diag_gaussian" and not policy.absorbing and policy.obs_mean is not None
+    obs = expert.obs[:5]
+    np.testing.assert_allclose(policy.act(obs), airl.learner.act(torch.as_tensor(obs), deterministic=True).numpy(),
+                               rtol=1e-5, atol=1e-6)
+
+    reward = load_reward(result.extra["reward_path"])
+    assert result.extra["reward_path"] == str(run_dir / "reward_g.pt")
+    assert reward.state_only and reward.env_id == ENV
+    expected = airl.disc.reward_test(airl.learner.normalize(torch.as_tensor(obs))).detach().numpy()
+    np.testing.assert_allclose(reward(obs), expected, rtol=1e-5, atol=1e-6)
+    assert reward(obs[0]).shape == ()
+    with pytest.raises(ValueError, match="features"):
+        reward(np.zeros(3))
+    with pytest.raises(ValueError, match="not an AIRL reward"):
+        load_reward(result.policy_path)
+
+
+def test_resume_continues_the_discriminator(expert, tmp_path):
+    AIRL(expert, tiny()).train(replace(RUN, total_steps=2 * N_STEPS), run_dir=tmp_path, progress=False)
+    airl = AIRL(expert, tiny())
+    result = airl.train(replace(RUN, total_steps=4 * N_STEPS), run_dir=tmp_path, resume=True, progress=False)
+    assert result.steps == 4 * N_STEPS and airl.disc_updates == 4 * UPDATES
+    assert {int(s["step"]) for s in airl.disc.optimizer.state.values()} == {4 * UPDATES}
+    assert read_metrics(tmp_path / "metrics.csv")["step"] == [128, 256, 384, 512]
+    assert "resumed" in json.loads((tmp_path / "config.json").read_text())
+
+
+def test_same_seed_same_actions(expert):
+    obs = torch.as_tensor(expert.obs[:3])
+
+    def run(seed):
+        airl = AIRL(expert, tiny())
+        airl.train(replace(RUN, total_steps=2 * N_STEPS, seed=seed, eval_episodes=0), progress=False)
+        return airl.learner.act(obs, deterministic=True), [p.detach().clone() for p in airl.disc.parameters()]
+
+    (a1, d1), (a2, d2), (a3, _) = run(0), run(0), run(1)
+    assert torch.equal(a1, a2) and all(torch.equal(x, y) for x, y in zip(d1, d2))
+    assert not torch.equal(a1, a3)
+
+
+def test_sac_learner_run(expert, tmp_path):
+    airl = AIRL(expert, tiny("sac"))
+    result = airl.train(replace(RUN, total_steps=250, eval_episodes=0), run_dir=tmp_path, progress=False)
+    assert airl.disc_updates == 250 - 200 + 1  # one D step per env step after learning_starts
+    assert dacairl.load_policy(result.policy_path).kind == "gaussian"
+    reward = load_reward(result.extra["reward_path"])
+    assert reward.obs_mean is None  # SAC does not normalise: g reads raw observations
+    obs = torch.as_tensor(expert.obs[:4])
+    np.testing.assert_allclose(reward(expert.obs[:4]), airl.disc.reward_test(obs).detach().numpy(), rtol=1e-6)
+
+
+def test_clear_errors(expert):
+    with pytest.raises(ValueError, match=r"InvertedPendulum-v5.*BipedalWalker-v3"):
+        AIRL(expert, tiny()).train(replace(RUN, env_id="BipedalWalker-v3"), progress=False)
+    with pytest.raises(ValueError, match="learner must be one of"):
+        AIRL(expert, AIRLConfig(learner="td3"))
+    with pytest.raises(ValueError, match=r"expert_size=2001"):
+        AIRL(expert, tiny(expert_size=2001))
+
+
+# ---- learning (slow) -------------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_airl_learns_inverted_pendulum(expert):
+    """~10 s: AIRL-PPO with reward f - log pi balances from 2,000 expert transitions.
+
+    Reward f alone (the PPO default, entropy from ent_coef) learns to fall here: see the termination
+    bias in the dacairl.airl docstring.
+    """
+    config = AIRLConfig(ppo=PPOConfig(n_steps=1024, ent_coef=0.0), entropy_from_learner=False,
+                        disc=AIRLDiscriminatorConfig(reward_hidden=(32,), potential_hidden=(32, 32)),
+                        disc_batch_size=128, disc_updates_per_round=8)
+    run = RunConfig(env_id=ENV, total_steps=12_288, eval_every=0, eval_episodes=5)
+    result = AIRL(expert, config).train(run, progress=False)
+    first = result.history[0]["charts/episodic_return"]
+    assert result.final_eval["mean"] > max(100.0, 3 * first)
