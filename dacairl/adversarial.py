@@ -4,13 +4,13 @@ The shape is ``imitation``'s ``AdversarialTrainer``: this base class owns the co
 each algorithm is a thin subclass that says which discriminator, which learners, how a batch is
 built for the discriminator and how the reward is computed:
 
-| hook                    | DAC (``dacairl.dac``)                   | AIRL (``dacairl.airl``) |
+| hook                    | DAC (``dacairl.dac``)              | AIRL (``dacairl.airl``) |
 |---|---|---|
-| ``build_discriminator`` | ``DACDiscriminator``, D(s, a)           | ``AIRLDiscriminator``, D(s, a, s') |
-| ``learners``            | TD3 (default), SAC                      | PPO (default), SAC |
-| ``expert_transitions``  | the expert data with absorbing states   | the expert data as is (``terminated`` flags) |
-| ``prepare``             | nothing to add                          | normalise observations, add log pi of the current policy |
-| ``reward``              | the logit ``log D - log(1 - D)``        | ``f`` or ``f - log pi`` |
+| ``build_discriminator`` | ``DACDiscriminator``, D(s, a)      | ``AIRLDiscriminator``, D(s, a, s') |
+| ``learners``            | TD3 (default), SAC                 | PPO (default), SAC |
+| ``expert_transitions``  | expert data with absorbing states  | expert data as is (``terminated`` flags) |
+| ``prepare``             | nothing to add                     | normalise s, s'; add current log pi(a|s) |
+| ``reward``              | the logit ``log D - log(1 - D)``   | ``f`` or ``f - log pi`` |
 
 The schedule. A *round* is one env step for an off-policy learner and one rollout for PPO::
 
@@ -66,7 +66,7 @@ class AdversarialConfig:
     """Settings every adversarial imitation algorithm has: the learner, the expert data, the D schedule."""
 
     learner: str = "sac"
-    """Policy optimiser ('td3', 'sac' or 'ppo', as the algorithm allows); its settings are the field of that name."""
+    """Policy optimiser ('td3', 'sac' or 'ppo', as the algorithm allows), set by the field of that name."""
     expert_size: int | None = None
     """Train on this many expert transitions (None: the whole dataset)."""
     expert_subsample_seed: int | None = None
@@ -126,8 +126,6 @@ class AdversarialTrainer:
                              f"{config.disc_batch_size} and {config.disc_updates_per_round}")
         if not isinstance(expert, TransitionDataset):
             expert = load_dataset(expert)
-        if len(expert) == 0:  # TransitionDataset refuses to be empty; this guards anything that slips past
-            raise ValueError("the expert dataset is empty")
         if config.expert_size is not None:
             if not 1 <= config.expert_size <= len(expert):
                 raise ValueError(f"expert_size={config.expert_size}, but the expert dataset has "
@@ -217,7 +215,10 @@ class AdversarialTrainer:
         return info
 
     def after_step(self, step: int) -> dict[str, torch.Tensor]:
-        """Off-policy round: ``disc_updates_per_round`` D steps, expert vs replay minibatches of equal size."""
+        """Off-policy round: ``disc_updates_per_round`` D steps, expert vs replay minibatches of one size.
+
+        Returns the last step's ``disc/*`` metrics (``step``, the loop's env step, is not needed).
+        """
         n = self.config.disc_batch_size
         for _ in range(self.config.disc_updates_per_round):
             info = self.disc_update(self.sample_expert(n),
@@ -244,11 +245,12 @@ class AdversarialTrainer:
     # ---- checkpoints -----------------------------------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:
-        """The discriminator (weights, optimiser), its random stream and update count: the loop's ``extra_state``."""
+        """Discriminator (weights, optimiser), its random stream, update count: the loop's ``extra_state``."""
         return {"disc": self.disc.training_state(), "generator": self.generator.get_state(),
                 "disc_updates": self.disc_updates, "expert_fingerprint": self.expert_fingerprint}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore ``state_dict()``; refuses a checkpoint made with other expert data."""
         if state["expert_fingerprint"] != self.expert_fingerprint:
             raise ValueError("this checkpoint was trained on other expert data than this trainer holds "
                              "(different dataset, expert_size or expert_subsample_seed)")
@@ -268,7 +270,8 @@ class AdversarialTrainer:
                            "source": (meta.get("policy") or {}).get("source")}}
 
     def train(self, run: RunConfig, *, run_dir: str | Path | None = None, resume: bool = False,
-              progress: bool = True, callback: Callable[[int, dict[str, Any]], None] | None = None) -> TrainResult:
+              progress: bool = True,
+              callback: Callable[[int, dict[str, Any]], None] | None = None) -> TrainResult:
         """Train from scratch (or resume from ``run_dir/checkpoint.pt``) for ``run.total_steps`` env steps.
 
         A run folder gets what the learner's loop writes (config.json with an ``algorithm`` section,

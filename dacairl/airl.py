@@ -18,7 +18,8 @@ What is easy to get wrong:
   make D classify against a policy that no longer exists. PPO scores its *unclipped* Gaussian
   samples (an exact density); expert actions lie inside the box. SAC scores actions through its
   tanh squashing, and ``SquashedGaussianActor.log_prob`` clips expert actions just inside the box
-  (``1e-6`` in [-1, 1] units) before the ``atanh``.
+  (``1e-6`` in [-1, 1] units) before the ``atanh``. (A state-action g(s, a), when not state-only,
+  sees the same actions: PPO's unclipped samples against the expert's in-box actions.)
 - **One observation normaliser.** PPO standardises observations with running statistics. The
   discriminator reads ``agent.normalize(obs)`` (and ``agent.normalize(next_obs)``) for expert and
   policy data alike. Raw expert observations against normalised policy ones would be classified by
@@ -28,25 +29,20 @@ What is easy to get wrong:
 - ``gamma`` in f is the learner's discount. Then f differs from g by potential-based shaping, which
   leaves the learner's optimal policy unchanged.
 
-Reward convention (``AIRLConfig.entropy_from_learner``). ``log D - log(1 - D) = f - log pi``. AIRL's
-policy objective is therefore ``E[sum_t gamma^t (f - log pi)]``: reward f plus an entropy bonus of
-weight 1. The default with **PPO is reward f**, as ``imitation`` does. The ``-log pi`` part comes from
-PPO's own entropy bonus ``ent_coef * H(pi)`` instead, with ``ent_coef = 0.01`` in this preset, not
-SB3's 0.0. AIRL needs a stochastic policy that keeps some entropy: log pi of a collapsed Gaussian
-blows the logit up. The two are equal only approximately. In expectation ``-log pi(a|s)`` is
-``H(pi(.|s))``, but PPO weights its bonus by ``ent_coef`` against standardised advantages and does
-not discount it. ``entropy_from_learner=False`` gives PPO the exact ``f - log pi`` (then set
-``ent_coef=0`` so entropy is not counted twice). The default with **SAC is f - log pi**, as DESIGN.md
-asks: SAC's auto-tuned alpha then only adds entropy while the policy is below its target entropy.
-
-Where episodes end by termination, the two conventions are not interchangeable. The discriminator
-pushes f below 0 on the policy's states, and nothing is earned after a termination. So with reward f
-alone, falling early is the best the policy can do: this is the termination bias that DAC's absorbing
-states remove. As a *per-step reward*, ``-log pi`` (about +1.4 per action dimension at std 1) pays
-for every step alive. PPO's bonus sits in the loss and pays nothing per step. Measured on
-InvertedPendulum-v5 (2,000 expert transitions, 16k PPO steps, seed 0): reward f learns to fall
-(evaluation return 2 with ent_coef 0.01 or 0), reward f - log pi balances (return 1000 from 10k
-steps). On envs with falls (all of this project's), prefer ``entropy_from_learner=False``.
+Reward convention (``AIRLConfig.entropy_from_learner``). ``log D - log(1 - D) = f - log pi``, so
+AIRL's policy objective is ``E[sum_t gamma^t (f - log pi)]``: reward f plus an entropy bonus of
+weight 1. **The default, with PPO and with SAC, is the exact reward f - log pi** (DESIGN.md), with
+PPO's own entropy bonus off (``ent_coef = 0``) so entropy is not counted twice. The alternative that
+``imitation`` uses, reward f with PPO's ``ent_coef * H(pi)`` standing in for ``-log pi``
+(``entropy_from_learner=True``), is kept as an option, but it is not equivalent where episodes end by
+termination. The discriminator pushes f below 0 on the policy's states and nothing is earned after a
+termination, so with reward f alone falling early is the best the policy can do: the termination
+bias that DAC's absorbing states remove. As a *per-step reward*, ``-log pi`` (about +1.4 per action
+dimension at std 1) pays for every step alive; PPO's bonus sits in the loss and pays nothing per
+step. Measured on InvertedPendulum-v5 (2,000 expert transitions, 16k PPO steps, seed 0): reward f
+learns to fall (evaluation return 2 with ent_coef 0.01 or 0), reward f - log pi balances (return
+1000 from 10k steps). With SAC, the auto-tuned alpha then only adds entropy while the policy is below
+its target entropy.
 
 ``reward_test`` = g, the disentangled reward, is exported at the end of ``train`` as
 ``run_dir/reward_g.pt`` (with the normaliser it expects). ``load_reward`` reads it back for
@@ -64,6 +60,7 @@ import numpy as np
 import torch
 
 from .adversarial import AdversarialConfig, AdversarialTrainer
+from .data import TransitionDataset
 from .discriminators import ACTIVATIONS, AIRLDiscriminator, AIRLDiscriminatorConfig, DiscBatch
 from .io import atomic_torch_save, safe_torch_load
 from .learners.ppo import PPO, PPOConfig
@@ -77,29 +74,26 @@ REWARD_FORMAT = "dacairl-airl-reward"
 class AIRLConfig(AdversarialConfig):
     """Settings of AIRL: learner, discriminator, reward convention, expert data, D schedule.
 
-    ``entropy_from_learner`` and ``disc_updates_per_round`` left at None are set from ``learner``
-    when the config is made, so config.json records the values used.
+    ``disc_updates_per_round`` left at None is set from ``learner`` when the config is made, so
+    config.json records the value used.
     """
 
     learner: str = "ppo"
     """Policy optimiser: 'ppo' (as in the AIRL paper and ``imitation``) or 'sac'."""
-    ppo: PPOConfig = field(default_factory=lambda: PPOConfig(ent_coef=0.01))
-    """PPO settings (learner='ppo'): SB3's defaults with an entropy bonus of 0.01 (it stands in for -log pi)."""
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    """PPO settings (learner='ppo'): SB3's defaults (no entropy bonus: the reward carries -log pi)."""
     sac: SACConfig = field(default_factory=SACConfig)
     """SAC settings (learner='sac')."""
     disc: AIRLDiscriminatorConfig = field(default_factory=AIRLDiscriminatorConfig)
     """Discriminator: g (state-only by default) and h networks, learning rate, optional gradient penalty."""
-    entropy_from_learner: bool | None = None
-    """Reward f, the learner's entropy term supplying -log pi (True), or f - log pi = log D - log(1 - D)
-    (False: the one that learns where episodes terminate, see the module docstring); None: True with
-    PPO, False with SAC."""
+    entropy_from_learner: bool = False
+    """False: reward f - log pi = log D - log(1 - D) (the default, see the module docstring); True:
+    reward f, with the learner's entropy bonus (set ppo.ent_coef > 0) supplying -log pi."""
     disc_updates_per_round: int | None = None
     """D steps per round (PPO: per rollout; SAC: per env step); None: 16 with PPO (two passes over a
     2048-step rollout at batch 256), 1 with SAC."""
 
     def __post_init__(self) -> None:
-        if self.entropy_from_learner is None:
-            self.entropy_from_learner = self.learner == "ppo"
         if self.disc_updates_per_round is None:
             self.disc_updates_per_round = 16 if self.learner == "ppo" else 1
 
@@ -121,14 +115,14 @@ class AIRL(AdversarialTrainer):
     config: AIRLConfig
     disc: AIRLDiscriminator
 
-    def __init__(self, expert, config: AIRLConfig | None = None):
+    def __init__(self, expert: TransitionDataset | str | os.PathLike, config: AIRLConfig | None = None):
         super().__init__(expert, config or AIRLConfig())
 
     def build_discriminator(self, obs_dim: int, act_dim: int) -> AIRLDiscriminator:
         return AIRLDiscriminator(obs_dim, act_dim, self.learner_config().gamma, self.config.disc)
 
     def expert_transitions(self) -> DiscBatch:
-        """Raw expert transitions; ``terminated`` is the dataset's true-termination flag (not ``truncated``)."""
+        """Raw expert transitions; ``terminated`` is the dataset's true termination, not ``truncated``."""
         ds = self.expert
         return DiscBatch(*(torch.as_tensor(a, dtype=torch.float32)
                            for a in (ds.obs, ds.actions, ds.next_obs, ds.terminated)))
@@ -187,7 +181,8 @@ class AIRLReward:
         self.act_dim: int = payload["act_dim"]
         self.state_only: bool = payload["state_only"]
         self.meta: dict[str, Any] = payload["meta"]
-        self.obs_mean, self.obs_std, self.obs_clip = payload["obs_mean"], payload["obs_std"], payload["obs_clip"]
+        self.obs_mean, self.obs_std = payload["obs_mean"], payload["obs_std"]
+        self.obs_clip = payload["obs_clip"]
         in_dim = self.obs_dim + (0 if self.state_only else self.act_dim)
         self.g = mlp(in_dim, 1, payload["hidden"], ACTIVATIONS[payload["activation"]])
         self.g.load_state_dict(payload["state_dict"])

@@ -35,12 +35,13 @@ Example::
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import torch
 
 from .adversarial import AdversarialConfig, AdversarialTrainer
-from .data import to_absorbing
+from .data import TransitionDataset, to_absorbing
 from .discriminators import DACDiscriminator, DACDiscriminatorConfig, DiscBatch
 from .learners.sac import SACConfig
 from .learners.td3 import TD3Config
@@ -76,7 +77,7 @@ class DAC(AdversarialTrainer):
     absorbing = True
     config: DACConfig
 
-    def __init__(self, expert, config: DACConfig | None = None):
+    def __init__(self, expert: TransitionDataset | str | os.PathLike, config: DACConfig | None = None):
         super().__init__(expert, config or DACConfig())
 
     def build_discriminator(self, obs_dim: int, act_dim: int) -> DACDiscriminator:

@@ -16,7 +16,7 @@ from typing import Any
 
 from .envs import env_info, make_env
 from .evaluate import evaluate
-from .io import atomic_write_json, provenance
+from .io import atomic_write_json, provenance, safe_torch_load
 from .learners.offpolicy import RunConfig, TrainResult, seed_everything, train_off_policy
 from .learners.replay import ReplayBuffer
 from .learners.sac import SAC, SACConfig
@@ -117,6 +117,11 @@ def make_card(
     config = safe_json(run_dir / "config.json")
     history = _eval_history(run_dir / "metrics.csv")
     train_result = safe_json(run_dir / "result.json")
+    training_complete = bool(train_result)
+    if not training_complete and (run_dir / "checkpoint.pt").exists():
+        # A run stopped before its step budget (or still running): report what its checkpoint reached.
+        ckpt = safe_torch_load(run_dir / "checkpoint.pt")
+        train_result = {"steps": int(ckpt["step"]), "wall_time_s": float(ckpt["wall_time_s"])}
     card = {
         "env_id": env_id,
         "algo": "SAC",
@@ -124,6 +129,7 @@ def make_card(
         "selected": which,
         "steps_selected": policy.meta.get("steps"),
         "steps_trained": train_result.get("steps"),
+        "training_complete": training_complete,
         "seed": config.get("run", {}).get("seed"),
         "train_commit": config.get("provenance", {}).get("commit"),
         "wall_time_s": train_result.get("wall_time_s"),

@@ -5,10 +5,6 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-os.environ.setdefault("MUJOCO_GL", "egl")
-# Notebooks run by nbval inherit this: their `parameters` cell picks the quick budgets.
-os.environ["DACAIRL_QUICK"] = "1"
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

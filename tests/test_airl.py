@@ -42,7 +42,8 @@ def expert():
 @pytest.fixture(scope="module")
 def falling():
     """301 transitions of a policy that always pushes right: 100 falls, then one episode cut short."""
-    return collect_dataset(lambda o: np.full((len(o), 1), 3.0, np.float32), ENV, 301, n_envs=2, progress=False)
+    push_right = lambda o: np.full((len(o), 1), 3.0, np.float32)  # noqa: E731
+    return collect_dataset(push_right, ENV, 301, n_envs=2, progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -126,7 +127,7 @@ def fake_rollout(terminated, truncated, seed=0) -> Rollout:
 
 
 def test_h_of_next_state_dropped_at_termination_not_at_truncation(expert):
-    airl = ready(expert)  # PPO: the reward is f
+    airl = ready(expert, entropy_from_learner=True)  # reward f alone, to compare with g and h
     rollout = fake_rollout(terminated=[0, 1, 0, 0], truncated=[0, 0, 0, 1])
     reward = airl.learner.reward_fn(rollout)[:, 0]
     norm = airl.learner.normalize
@@ -153,15 +154,15 @@ def test_expert_terminated_flags_are_true_terminations_only(falling):
 
 def test_reward_conventions_and_per_learner_defaults(expert):
     ppo = AIRLConfig()
-    assert ppo.learner == "ppo" and ppo.entropy_from_learner and ppo.disc_updates_per_round == 16
-    assert ppo.ppo.ent_coef == 0.01  # PPO's entropy bonus stands in for -log pi
+    assert ppo.learner == "ppo" and not ppo.entropy_from_learner and ppo.disc_updates_per_round == 16
+    assert ppo.ppo.ent_coef == 0.0  # the reward carries -log pi: no second entropy bonus
     sac = AIRLConfig(learner="sac")
     assert not sac.entropy_from_learner and sac.disc_updates_per_round == 1
-    assert AIRLConfig(entropy_from_learner=False).entropy_from_learner is False
+    assert AIRLConfig(entropy_from_learner=True).entropy_from_learner is True
 
     batch = DiscBatch(torch.as_tensor(expert.obs[:8]), torch.as_tensor(expert.actions[:8]),
                       torch.as_tensor(expert.next_obs[:8]), torch.zeros(8))
-    f_only, exact = ready(expert), ready(expert, entropy_from_learner=False)
+    f_only, exact = ready(expert, entropy_from_learner=True), ready(expert)
     prep = f_only.prepare(batch)
     torch.testing.assert_close(f_only.reward(batch), f_only.disc.f(prep).detach())
     torch.testing.assert_close(exact.reward(batch), exact.disc.f(prep).detach() - prep.log_prob)
@@ -211,7 +212,7 @@ def test_run_folder_policy_and_exported_reward(finished, expert):
     airl, result, run_dir = finished
     config = json.loads((run_dir / "config.json").read_text())
     assert config["algo"] == "airl" and config["algorithm"]["learner"] == "ppo"
-    assert config["algorithm"]["entropy_from_learner"] is True and config["learner"]["ent_coef"] == 0.01
+    assert config["algorithm"]["entropy_from_learner"] is False and config["learner"]["ent_coef"] == 0.0
     cols = read_metrics(run_dir / "metrics.csv")
     assert {"disc/loss", "disc/expert_acc", "disc/policy_acc"} <= cols.keys()
     extra = safe_torch_load(run_dir / "checkpoint.pt")["extra"]
@@ -220,8 +221,8 @@ def test_run_folder_policy_and_exported_reward(finished, expert):
     policy = dacairl.load_policy(result.policy_path)
     assert policy.kind == "diag_gaussian" and not policy.absorbing and policy.obs_mean is not None
     obs = expert.obs[:5]
-    np.testing.assert_allclose(policy.act(obs), airl.learner.act(torch.as_tensor(obs), deterministic=True).numpy(),
-                               rtol=1e-5, atol=1e-6)
+    expected = airl.learner.act(torch.as_tensor(obs), deterministic=True).numpy()
+    np.testing.assert_allclose(policy.act(obs), expected, rtol=1e-5, atol=1e-6)
 
     reward = load_reward(result.extra["reward_path"])
     assert result.extra["reward_path"] == str(run_dir / "reward_g.pt")

@@ -42,7 +42,8 @@ def expert():
 @pytest.fixture(scope="module")
 def falling():
     """301 transitions of a policy that always pushes right: 100 falls, then one episode cut short."""
-    return collect_dataset(lambda o: np.full((len(o), 1), 3.0, np.float32), ENV, 301, n_envs=2, progress=False)
+    push_right = lambda o: np.full((len(o), 1), 3.0, np.float32)  # noqa: E731
+    return collect_dataset(push_right, ENV, 301, n_envs=2, progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +67,8 @@ def test_reward_at_sample_time_is_the_current_discriminator_logit(expert):
         d = torch.sigmoid(dac.disc.logits(as_disc))
     reward = dac.learner.reward_fn(batch)
     torch.testing.assert_close(reward, torch.log(d) - torch.log(1 - d))  # the stored 123 is ignored
-    torch.testing.assert_close(reward, dac.disc.net(torch.cat([batch.obs, batch.actions], -1)).squeeze(-1).detach())
+    by_hand = dac.disc.net(torch.cat([batch.obs, batch.actions], -1)).squeeze(-1).detach()
+    torch.testing.assert_close(reward, by_hand)
 
     # A discriminator step changes the reward of the very same batch: nothing is cached.
     dac.disc_update(dac.sample_expert(32), DiscBatch.from_batch(dac.buffer.sample(32, dac.generator)))
@@ -169,6 +171,29 @@ def test_resume_continues_the_discriminator(expert, tmp_path):
         DAC(expert, tiny(expert_size=1000)).train(RUN, run_dir=tmp_path, resume=True, progress=False)
 
 
+class Crash(Exception):
+    pass
+
+
+def test_resume_after_a_crash_matches_the_uninterrupted_run(expert, tmp_path):
+    """The checkpoint's ``extra`` (D weights, optimiser, random stream) makes the resumed run exact."""
+    whole = DAC(expert, tiny())
+    whole.train(RUN, run_dir=tmp_path / "whole", progress=False)
+
+    def crash_at_300(step, row):
+        if step == 300:
+            raise Crash
+
+    with pytest.raises(Crash):  # checkpointed at the first episode end after step 200, then dies
+        DAC(expert, tiny()).train(RUN, run_dir=tmp_path / "cut", progress=False, callback=crash_at_300)
+    resumed = DAC(expert, tiny())
+    resumed.train(RUN, run_dir=tmp_path / "cut", resume=True, progress=False)
+    for a, b in [*zip(whole.disc.parameters(), resumed.disc.parameters()),
+                 *zip(whole.learner.actor.parameters(), resumed.learner.actor.parameters())]:
+        assert torch.equal(a, b)
+    assert resumed.disc_updates == whole.disc_updates
+
+
 def test_same_seed_same_actions(expert):
     obs = torch.tensor([[0.05, -0.1, 0.2, -0.3, 0.0]])
 
@@ -212,7 +237,7 @@ def test_clear_errors(expert, falling, tmp_path):
         DAC(expert, tiny(learner="ppo"))
     with pytest.raises(ValueError, match="disc_batch_size"):
         DAC(expert, tiny(disc_batch_size=0))
-    with pytest.raises(ValueError, match="empty"):  # an empty dataset cannot even be built
+    with pytest.raises(ValueError, match="dataset is empty"):  # refused before it reaches the trainer
         DAC(falling.take(np.arange(0), falling.meta), tiny())
     path = falling.save(tmp_path / "falling.npz")
     assert len(DAC(path, tiny()).expert) == len(falling)  # a dataset file works as well
@@ -222,14 +247,14 @@ def test_clear_errors(expert, falling, tmp_path):
 
 @pytest.mark.slow
 def test_dac_learns_inverted_pendulum(expert):
-    """~30 s: DAC-SAC from 2,000 expert transitions balances several times longer than random actions.
+    """~25 s: DAC-SAC from 2,000 expert transitions balances several times longer than random actions.
 
-    (DAC-TD3 learns too, more slowly: ~20 after 5k steps against ~60 for SAC, seed 0.)
+    (DAC-TD3 learns too, more slowly: return ~20 after 5k steps against ~60 for SAC, seed 0.)
     """
     small = {"hidden": (64, 64), "learning_starts": 500, "batch_size": 64, "buffer_size": 20_000}
     config = DACConfig(learner="sac", sac=SACConfig(**small), disc=DACDiscriminatorConfig(hidden=(64,)),
                        disc_batch_size=64)
-    run = RunConfig(env_id=ENV, total_steps=5000, eval_every=0, eval_episodes=5, log_every=500)
+    run = RunConfig(env_id=ENV, total_steps=4000, eval_every=0, eval_episodes=5, log_every=500)
     result = DAC(expert, config).train(run, progress=False)
     random_return = result.history[0]["charts/episodic_return"]  # the uniform-random warm-up episodes
     assert result.final_eval["mean"] > max(30.0, 3 * random_return)
