@@ -28,7 +28,7 @@ def tiny(learner="ppo", **kw) -> AIRLConfig:
     kw = {"disc_batch_size": 64, "disc_updates_per_round": UPDATES if learner == "ppo" else 1, **kw}
     return AIRLConfig(
         learner=learner,
-        ppo=PPOConfig(n_steps=N_STEPS, n_epochs=2, minibatch_size=64, hidden=(16, 16), ent_coef=0.01),
+        ppo=PPOConfig(n_steps=N_STEPS, n_epochs=2, minibatch_size=64, hidden=(16, 16), ent_coef=0.0),
         sac=SACConfig(hidden=(32, 32), learning_starts=200, batch_size=32, buffer_size=5_000),
         disc=AIRLDiscriminatorConfig(reward_hidden=(16,), potential_hidden=(16,)), **kw)
 
@@ -285,7 +285,7 @@ def test_clear_errors(expert):
 def test_airl_learns_inverted_pendulum(expert):
     """~10 s: AIRL-PPO with reward f - log pi balances from 2,000 expert transitions.
 
-    Reward f alone (the PPO default, entropy from ent_coef) learns to fall here: see the termination
+    Reward f alone (entropy_from_learner=True, entropy from ent_coef) learns to fall here: see the termination
     bias in the dacairl.airl docstring.
     """
     config = AIRLConfig(ppo=PPOConfig(n_steps=1024, ent_coef=0.0), entropy_from_learner=False,
