@@ -22,6 +22,8 @@ EPILOG = """examples:
   python -m dacairl expert card --env InvertedPendulum-v5 --run runs/expert-ip
   python -m dacairl expert collect --env BipedalWalker-v3 --size 30000 --seed 0 --out data/bw-30k.npz
   python -m dacairl evaluate assets/experts/BipedalWalker-v3.pt --env BipedalWalker-v3 --hardcore --episodes 20
+  python -m dacairl train dac --env BipedalWalker-v3 --expert data/bw-30k.npz --steps 600000 --out runs/dac-bw
+  python -m dacairl train airl --env BipedalWalker-v3 --expert data/bw-30k.npz --steps 600000 --hardcore-eval --out runs/airl-bw
 """
 
 
@@ -52,6 +54,89 @@ def _common(p: argparse.ArgumentParser, seed_default: int = 0) -> None:
     p.add_argument("--seed", type=int, default=seed_default, help=f"random seed (default {seed_default})")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
     p.add_argument("--no-progress", action="store_true", help="hide progress bars")
+
+
+def _nonnegative(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an int, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def _hidden(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated layer sizes such as 64,64, got {text!r}") from None
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"layer sizes must be >= 1, got {text!r}")
+    return sizes
+
+
+#: ``train ALGO``: (one-line summary, description) of each algorithm.
+TRAIN_ALGOS: dict[str, tuple[str, str]] = {
+    "sac": ("Soft Actor-Critic on the environment's own reward (the RL baseline; how experts are made)",
+            "SAC (Haarnoja et al. 2018): off-policy maximum-entropy RL on the environment's reward. "
+            "No expert data: it is the reinforcement-learning baseline and the way experts are trained."),
+    "dac": ("Discriminator-Actor-Critic: imitate expert data with D(s, a), absorbing states, TD3 or SAC",
+            "DAC (Kostrikov et al. 2019, the paper's Algorithm 1): a discriminator D(s, a) with gradient "
+            "penalty tells expert from policy transitions; the off-policy learner (TD3 by default, or SAC) "
+            "maximises the reward log D - log(1 - D), recomputed from the current D at every minibatch; "
+            "true terminations lead to an absorbing state."),
+    "airl": ("Adversarial Inverse RL: imitate expert data and recover a transferable reward g(s); PPO or SAC",
+             "AIRL (Fu et al. 2018): discriminator logit f(s, a, s') - log pi(a|s) with "
+             "f = g(s) + gamma h(s') - h(s); the learner (PPO by default, or SAC) maximises f - log pi. "
+             "The disentangled reward g is exported as RUN/reward_g.pt. PPO trains in whole rollouts of "
+             "2048 steps, so it may run a little past --steps."),
+}
+
+TRAIN_EPILOG = """run folder: config.json, metrics.csv, checkpoint.pt (resumable), policy.pt (final), policy_best.pt
+(best evaluation), result.json. --resume continues OUT/checkpoint.pt up to the new --steps and refuses
+a folder made by another algorithm, env, learner, network size or seed; without --resume an existing run
+folder is refused rather than overwritten.
+"""
+
+#: --learning-starts default of the off-policy learners here (their configs' 10,000 suits long runs only).
+TRAIN_LEARNING_STARTS = 1_000
+
+
+def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
+    q.add_argument("--env", type=_env_id, required=True, help="environment id")
+    if algo == "sac":
+        # Not offered: given anyway, they are refused with a clear message (cmd_train).
+        q.add_argument("--expert", type=Path, default=None, help=argparse.SUPPRESS)
+        q.add_argument("--expert-size", type=_positive(), default=None, help=argparse.SUPPRESS)
+    else:
+        q.add_argument("--expert", type=Path, required=True, metavar="FILE",
+                       help="expert dataset (.npz from `expert collect`) for --env")
+        q.add_argument("--expert-size", type=_positive(), default=None, metavar="N",
+                       help="use only the first N transitions of FILE (default: all)")
+        learners = {"dac": ("td3", "sac"), "airl": ("ppo", "sac")}[algo]
+        q.add_argument("--learner", choices=learners, default=learners[0],
+                       help=f"policy optimiser (default {learners[0]})")
+    q.add_argument("--steps", type=_positive(), required=True, help="environment steps to train for (total, "
+                   "counting those already done when resuming)")
+    q.add_argument("--out", type=Path, required=True, help="run folder")
+    q.add_argument("--resume", action="store_true", help="continue the run in OUT from OUT/checkpoint.pt")
+    q.add_argument("--threads", type=_positive(), default=1, help="torch threads (default 1)")
+    q.add_argument("--eval-every", type=_nonnegative, default=10_000, metavar="N",
+                   help="evaluate the deterministic policy every N env steps (0: only at the end; default 10000)")
+    q.add_argument("--eval-episodes", type=_nonnegative, default=5, metavar="N",
+                   help="episodes per evaluation (0: no evaluation; default 5)")
+    q.add_argument("--hardcore-eval", action="store_true",
+                   help="BipedalWalker-v3 only: also evaluate on the hardcore terrain seeds of the paper's Table 1")
+    off_policy = "" if algo != "airl" else " (not with --learner ppo, which has no warm-up)"
+    q.add_argument("--learning-starts", type=_nonnegative, default=None, metavar="N",
+                   help=f"random actions and no updates for the first N steps{off_policy} "
+                        f"(default {TRAIN_LEARNING_STARTS})")
+    defaults = {"sac": "256,256", "dac": "256,256 (td3, sac)", "airl": "64,64 (ppo), 256,256 (sac)"}[algo]
+    q.add_argument("--hidden", type=_hidden, default=None, metavar="SIZES",
+                   help=f"hidden layer sizes of the learner's actor and critic, e.g. 32,32 for quick tests "
+                        f"(default {defaults}; discriminators keep theirs)")
+    _common(q)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -126,6 +211,16 @@ def build_parser() -> argparse.ArgumentParser:
                                    "the expert cards and benchmark records in assets/.")
     p.add_argument("--check", action="store_true", help="exit 1 if the README is out of date")
     _common(p)
+    p = sub.add_parser("train", help="train SAC, DAC or AIRL into a resumable run folder",
+                       description="Train one algorithm into a run folder (config.json, metrics.csv, "
+                                   "checkpoint.pt, policy.pt, policy_best.pt, result.json; AIRL also "
+                                   "reward_g.pt). DAC and AIRL imitate an expert dataset made by "
+                                   "`expert collect`; SAC learns from the environment's reward.",
+                       epilog=TRAIN_EPILOG)
+    tsub = p.add_subparsers(dest="algo", metavar="ALGO", required=True)
+    for algo, (summary, description) in TRAIN_ALGOS.items():
+        q = tsub.add_parser(algo, help=summary, description=description, epilog=TRAIN_EPILOG)
+        _train_flags(q, algo)
     return parser
 
 
@@ -217,8 +312,117 @@ def cmd_report(args) -> dict:
     return {"up_to_date": current}
 
 
+def _check_run_folder(args, learner: str, hidden: tuple[int, ...]) -> None:
+    """Refuse to overwrite a run without --resume, or to resume a run of another algo/env/learner/network."""
+    path = args.out / "config.json"
+    if args.out.exists() and not args.out.is_dir():
+        raise CLIError(f"--out {args.out} is a file, not a run folder")
+    if not path.exists():
+        return
+    if not args.resume:
+        raise CLIError(f"{args.out} already holds a run (config.json); pass --resume to continue it "
+                       f"or choose another --out")
+    try:
+        config = json.loads(path.read_text())
+        old = {"algo": config["algo"], "env": config["run"]["env_id"],
+               "learner": (config.get("algorithm") or {}).get("learner", "sac"),
+               "hidden": tuple(config["learner"]["hidden"]), "seed": config["run"]["seed"]}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise CLIError(f"cannot resume: {path} is unreadable or not a run config "
+                       f"({type(exc).__name__}: {exc})") from None
+    new = {"algo": args.algo, "env": args.env, "learner": learner, "hidden": hidden, "seed": args.seed}
+    flags = {"algo": "train ALGO", "env": "--env", "learner": "--learner", "hidden": "--hidden",
+             "seed": "--seed"}
+    for key, value in new.items():
+        if old[key] != value:
+            shown = ",".join(map(str, old[key])) if key == "hidden" else old[key]
+            raise CLIError(f"cannot resume: {args.out} is a run with {key} {shown}, not "
+                           f"{','.join(map(str, value)) if key == 'hidden' else value} "
+                           f"(match {flags[key]} or choose another --out)")
+
+
+def cmd_train(args) -> dict:
+    from dataclasses import replace
+
+    import torch
+
+    from .envs import env_info
+    from .learners import PPOConfig, RunConfig, SACConfig, TD3Config
+
+    torch.set_num_threads(args.threads)
+    algo = args.algo
+    info = env_info(args.env)
+    if algo == "sac" and (args.expert is not None or args.expert_size is not None):
+        raise CLIError("sac trains on the env reward; --expert/--expert-size are for dac/airl")
+    learner = getattr(args, "learner", "sac")
+    if args.hardcore_eval and not info.has_hardcore:
+        raise CLIError(f"--hardcore-eval: {args.env} has no hardcore terrain (only BipedalWalker-v3 does)")
+    if learner == "ppo" and args.learning_starts is not None:
+        raise CLIError("--learning-starts is for off-policy learners (sac, td3); PPO has no warm-up")
+    learner_cfg = {"sac": SACConfig, "td3": TD3Config, "ppo": PPOConfig}[learner]()
+    overrides: dict[str, Any] = {}
+    if args.hidden is not None:
+        overrides["hidden"] = args.hidden
+    if learner != "ppo":
+        overrides["learning_starts"] = (TRAIN_LEARNING_STARTS if args.learning_starts is None
+                                        else args.learning_starts)
+    learner_cfg = replace(learner_cfg, **overrides)
+    _check_run_folder(args, learner, tuple(learner_cfg.hidden))
+
+    expert = None
+    if algo != "sac":
+        from .data import load_dataset
+
+        try:
+            expert = load_dataset(args.expert, env_id=args.env)
+        except (ValueError, FileNotFoundError) as exc:
+            raise CLIError(" ".join(str(exc).split())) from None
+        if args.expert_size is not None and args.expert_size > len(expert):
+            raise CLIError(f"--expert-size {args.expert_size} is larger than {args.expert} "
+                           f"({len(expert)} transitions)")
+
+    run = RunConfig(env_id=args.env, total_steps=args.steps, seed=args.seed, eval_every=args.eval_every,
+                    eval_episodes=args.eval_episodes, eval_hardcore=args.hardcore_eval, threads=args.threads)
+    common = dict(run_dir=args.out, resume=args.resume, progress=not args.no_progress)
+    args.out.mkdir(parents=True, exist_ok=True)
+    if algo == "sac":
+        from .envs import make_env
+        from .learners import SAC, train_off_policy
+        from .learners.offpolicy import seed_everything
+        from .learners.replay import ReplayBuffer
+
+        seed_everything(args.seed)
+        env = make_env(args.env)
+        low, high = env.action_space.low, env.action_space.high
+        env.close()
+        agent = SAC(info.obs_dim, info.act_dim, low, high, learner_cfg)
+        buffer = ReplayBuffer(info.obs_dim, info.act_dim, learner_cfg.buffer_size)
+        result = train_off_policy(agent, run, buffer, algo="sac", **common)
+    elif algo == "dac":
+        from .dac import DAC, DACConfig
+
+        config = DACConfig(learner=learner, expert_size=args.expert_size, **{learner: learner_cfg})
+        result = DAC(expert, config).train(run, **common)
+    else:
+        from .airl import AIRL, AIRLConfig
+
+        config = AIRLConfig(learner=learner, expert_size=args.expert_size, **{learner: learner_cfg})
+        result = AIRL(expert, config).train(run, **common)
+
+    out = {"algo": algo, "env_id": args.env, "steps": result.steps, "wall_time_s": result.wall_time_s,
+           "best_eval_mean": result.best_eval_mean, "final_eval_mean": (result.final_eval or {}).get("mean"),
+           "policy": result.policy_path, "run_dir": str(args.out)}
+    if not args.json:
+        best = "none" if result.best_eval_mean is None else f"{result.best_eval_mean:.1f}"
+        final = "none" if out["final_eval_mean"] is None else f"{out['final_eval_mean']:.1f}"
+        name = algo if algo == "sac" else f"{algo} ({learner})"
+        print(f"trained {name} on {args.env} for {result.steps} steps in {result.wall_time_s / 60:.1f} min; "
+              f"final eval {final}, best eval {best}; policy {result.policy_path}")
+    return out
+
+
 COMMANDS = {"demo": cmd_demo, "expert": cmd_expert, "evaluate": cmd_evaluate, "notebooks": cmd_notebooks,
-            "report": cmd_report}
+            "report": cmd_report, "train": cmd_train}
 
 
 def _strict_json(x: Any) -> Any:

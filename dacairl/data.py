@@ -25,7 +25,7 @@ Seeds
 Episode ``i`` of a collection with ``seed=s`` resets its environment with
 ``DATA_SEED_BASE + s * EPISODES_PER_SEED + i`` = ``30_000_000 + s * 1_000_000 + i``. These seeds
 never meet the evaluation seeds (``10_000_000 + i``), the expert-card seeds (``20_000_000 + i``)
-or the training seeds of runs with seed < 30 (``seed * 1_000_003 + episode``). An episode depends
+or the training seeds (below ``10_000_000``, ``dacairl.evaluate.train_reset_seed``). An episode depends
 only on its reset seed and the (deterministic) policy, and the cut keeps the first ``size``
 transitions in episode order. So the same seed gives the same dataset, and a smaller dataset is a
 prefix of a larger one collected with the same seed and ``n_envs`` (5k inside 30k inside 200k),

@@ -9,8 +9,16 @@ The policy always sees the full ``(episodes, obs_dim)`` batch (finished episodes
 observation and their actions are ignored), so an episode's result never depends, even by float
 rounding, on how many other episodes are still running.
 
-Seeds: training runs reset with ``seed * 1_000_003 + episode``; evaluation uses
-``EVAL_SEED_BASE + i`` by default, so evaluation episodes are never training episodes.
+Seed ranges, so that no evaluation episode is ever a training episode:
+
+=======================  ==============================================  =======================
+what                     reset seed of episode ``i``                      range
+=======================  ==============================================  =======================
+training                 ``train_reset_seed(seed, i)``                   ``[0, 10_000_000)``
+evaluation (default)     ``EVAL_SEED_BASE + i``                          ``[10M, 20M)``
+expert cards             ``dacairl.expert.CARD_SEED_BASE + i``           ``[20M, 30M)``
+expert datasets          ``dacairl.data.reset_seed(seed, i)``            ``[30M, ...)``
+=======================  ==============================================  =======================
 """
 
 from __future__ import annotations
@@ -24,6 +32,11 @@ from .envs import HARDCORE_SEEDS, make_env
 
 #: Default first evaluation seed: far from every training seed range.
 EVAL_SEED_BASE = 10_000_000
+
+
+def train_reset_seed(seed: int, episode: int) -> int:
+    """Reset seed of training episode ``episode`` of a run with ``seed``: always below EVAL_SEED_BASE."""
+    return (seed * 1_000_003 + episode) % EVAL_SEED_BASE
 
 
 @dataclass

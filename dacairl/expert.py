@@ -24,7 +24,7 @@ from .policy import load_policy
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 EXPERTS_DIR = ASSETS / "experts"
-#: Expert cards evaluate on seeds 20_000_000 + i: disjoint from training (seed * 1_000_003 + episode)
+#: Expert cards evaluate on seeds 20_000_000 + i: disjoint from training (below 10_000_000)
 #: and from the evaluations used to pick the best checkpoint (10_000_000 + i).
 CARD_SEED_BASE = 20_000_000
 

@@ -19,7 +19,7 @@ import torch
 from tqdm.auto import tqdm
 
 from ..envs import absorbing_state, env_info, make_env
-from ..evaluate import EVAL_SEED_BASE, evaluate
+from ..evaluate import EVAL_SEED_BASE, evaluate, train_reset_seed
 from ..io import MetricsCSV, atomic_write_json, atomic_torch_save, provenance, safe_torch_load
 from ..policy import save_policy
 from .replay import ReplayBuffer
@@ -194,9 +194,9 @@ def train_off_policy(
             "best_mean": best_mean, "extra": extra_state[0]() if extra_state else {},
         })
 
-    # Training episodes reset with seeds run.seed * 1_000_003 + episode: never an evaluation seed.
+    # Training episodes reset with train_reset_seed(run.seed, episode): never an evaluation seed.
     env = make_env(run.env_id, hardcore=run.hardcore)
-    obs, _ = env.reset(seed=run.seed * 1_000_003 + episodes)
+    obs, _ = env.reset(seed=train_reset_seed(run.seed, episodes))
     absorbing_obs = absorbing_state(info.obs_dim)
     policy = AgentPolicy(agent, absorbing)
     ep_return, ep_len = 0.0, 0
@@ -242,7 +242,7 @@ def train_off_policy(
             window_returns.append(ep_return)
             window_lengths.append(ep_len)
             episodes += 1
-            obs, _ = env.reset(seed=run.seed * 1_000_003 + episodes)
+            obs, _ = env.reset(seed=train_reset_seed(run.seed, episodes))
             ep_return, ep_len = 0.0, 0
 
         # ---- learn -----------------------------------------------------------------------------

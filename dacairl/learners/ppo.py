@@ -38,7 +38,7 @@ from torch.nn import functional as F
 from tqdm.auto import tqdm
 
 from ..envs import HARDCORE_SEEDS, env_info, make_env
-from ..evaluate import EVAL_SEED_BASE, evaluate
+from ..evaluate import EVAL_SEED_BASE, evaluate, train_reset_seed
 from ..io import MetricsCSV, atomic_torch_save, atomic_write_json, provenance, safe_torch_load
 from ..nets import DiagGaussianActor, mlp, orthogonal_init
 from ..policy import save_policy
@@ -320,7 +320,7 @@ class PPO:
 class RolloutCollector:
     """Steps ``envs`` in lockstep with the agent's stochastic policy and returns ``Rollout``s.
 
-    Episode ``k`` (counted over all envs, in reset order) resets with seed ``seed * 1_000_003 + k``,
+    Episode ``k`` (counted over all envs, in reset order) resets with seed ``train_reset_seed(seed, k)``,
     the training-seed scheme of the off-policy loop. The normaliser is updated with each step's
     observations just before they are normalised, so ``obs_norm`` is what the policy saw.
     """
@@ -333,7 +333,7 @@ class RolloutCollector:
         self.finished: list[tuple[float, int]] = []  # (return, length) since the caller last cleared it
 
     def _reset(self, env: gym.Env) -> np.ndarray:
-        obs, _ = env.reset(seed=self.seed * 1_000_003 + self.resets)
+        obs, _ = env.reset(seed=train_reset_seed(self.seed, self.resets))
         self.resets += 1
         return obs
 
