@@ -1,14 +1,10 @@
-"""Shared test set-up: one torch thread (the machine has 2 cores shared with training runs),
-headless rendering, and a small saved policy for the policy / CLI tests."""
+"""Shared test set-up: one torch thread (tests stay light beside training runs) and small saved
+policies for the policy / CLI tests. Quick mode and headless rendering are set in the root conftest."""
 
 from __future__ import annotations
 
-import os
-
-
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import torch  # noqa: E402
+import pytest
+import torch
 
 torch.set_num_threads(1)
 

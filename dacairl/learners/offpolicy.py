@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from ..envs import absorbing_state, env_info, make_env
+from ..envs import HARDCORE_SEEDS, absorbing_state, env_info, make_env
 from ..evaluate import EVAL_SEED_BASE, evaluate, train_reset_seed
 from ..io import MetricsCSV, atomic_write_json, atomic_torch_save, provenance, safe_torch_load
 from ..policy import save_policy
@@ -107,6 +107,22 @@ def export_policy(agent: OffPolicyAgent, path: Path, env_id: str, absorbing: boo
         hidden=agent.config.hidden, low=agent.low, high=agent.high, absorbing=absorbing,
         meta={"env_id": env_id, **meta},
     )
+
+
+def evaluation_row(policy, run: RunConfig) -> tuple[dict[str, float], dict[str, Any]]:
+    """Evaluate ``policy`` as the training loops do: ``eval/*`` metrics and the full result record.
+
+    Normal terrain on ``run.eval_episodes`` evaluation seeds; with ``run.eval_hardcore`` (BipedalWalker)
+    also the paper's four hardcore terrain seeds.
+    """
+    ev = evaluate(policy, run.env_id, episodes=run.eval_episodes, seed=EVAL_SEED_BASE)
+    row = {"eval/return_mean": ev.mean, "eval/return_std": ev.std, "eval/length_mean": ev.mean_length}
+    record = ev.to_dict()
+    if run.eval_hardcore and env_info(run.env_id).has_hardcore:
+        hc = evaluate(policy, run.env_id, hardcore=True, seeds=HARDCORE_SEEDS)
+        row["eval/hardcore_return_mean"] = hc.mean
+        record["hardcore"] = hc.to_dict()
+    return row, record
 
 
 def write_config(run_dir: Path, step: int, record: dict[str, Any]) -> None:
@@ -265,21 +281,15 @@ def train_off_policy(
             t_window, step_window = now, step
             window_returns, window_lengths = [], []
             if do_eval:
-                ev = evaluate(policy, run.env_id, episodes=run.eval_episodes, seed=EVAL_SEED_BASE)
-                row["eval/return_mean"], row["eval/return_std"] = ev.mean, ev.std
-                row["eval/length_mean"] = ev.mean_length
-                final_eval = ev.to_dict()
-                if run.eval_hardcore and info.has_hardcore:
-                    from ..envs import HARDCORE_SEEDS
-                    hc = evaluate(policy, run.env_id, hardcore=True, seeds=HARDCORE_SEEDS)
-                    row["eval/hardcore_return_mean"] = hc.mean
-                    final_eval["hardcore"] = hc.to_dict()
-                if best_mean is None or ev.mean > best_mean:
-                    best_mean = ev.mean
+                eval_row, final_eval = evaluation_row(policy, run)
+                row.update(eval_row)
+                mean = eval_row["eval/return_mean"]
+                if best_mean is None or mean > best_mean:
+                    best_mean = mean
                     if run_dir:
                         export_policy(agent, run_dir / "policy_best.pt", run.env_id, absorbing,
-                                      {"algo": algo, "steps": step, "seed": run.seed, "eval_return_mean": ev.mean})
-                bar.set_postfix(eval=f"{ev.mean:.1f}")
+                                      {"algo": algo, "steps": step, "seed": run.seed, "eval_return_mean": mean})
+                bar.set_postfix(eval=f"{mean:.1f}")
             row["time/wall_s"] = wall_before + now - t0
             history.append({"step": step, **row})
             if metrics:

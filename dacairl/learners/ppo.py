@@ -37,12 +37,12 @@ from torch import nn
 from torch.nn import functional as F
 from tqdm.auto import tqdm
 
-from ..envs import HARDCORE_SEEDS, env_info, make_env
-from ..evaluate import EVAL_SEED_BASE, evaluate, train_reset_seed
+from ..envs import env_info, make_env
+from ..evaluate import train_reset_seed
 from ..io import MetricsCSV, atomic_torch_save, atomic_write_json, provenance, safe_torch_load
 from ..nets import DiagGaussianActor, mlp, orthogonal_init
 from ..policy import save_policy
-from .offpolicy import AgentPolicy, RunConfig, TrainResult, write_config
+from .offpolicy import AgentPolicy, RunConfig, TrainResult, evaluation_row, write_config
 
 
 class RunningMeanStd:
@@ -440,7 +440,7 @@ def train_ppo(
     if run.total_steps < 1:
         raise ValueError(f"total_steps must be >= 1, got {run.total_steps}")
     torch.set_num_threads(run.threads)
-    info = env_info(run.env_id)
+    env_info(run.env_id)  # an unknown env id fails here, before any file is written
     cfg = agent.config
     run_dir = Path(run_dir) if run_dir is not None else None
     ckpt_path = run_dir / "checkpoint.pt" if run_dir else None
@@ -504,19 +504,14 @@ def train_ppo(
             row["charts/episodic_return"] = float(np.mean([r for r, _ in finished]))
             row["charts/episodic_length"] = float(np.mean([n for _, n in finished]))
         if run.eval_episodes > 0 and (_crossed(prev, step, run.eval_every) or step >= run.total_steps):
-            ev = evaluate(policy, run.env_id, episodes=run.eval_episodes, seed=EVAL_SEED_BASE)
-            row["eval/return_mean"], row["eval/return_std"] = ev.mean, ev.std
-            row["eval/length_mean"] = ev.mean_length
-            final_eval = ev.to_dict()
-            if run.eval_hardcore and info.has_hardcore:
-                hc = evaluate(policy, run.env_id, hardcore=True, seeds=HARDCORE_SEEDS)
-                row["eval/hardcore_return_mean"] = hc.mean
-                final_eval["hardcore"] = hc.to_dict()
-            if run_dir and ev.mean > best_mean:
+            eval_row, final_eval = evaluation_row(policy, run)
+            row.update(eval_row)
+            mean = eval_row["eval/return_mean"]
+            if run_dir and mean > best_mean:
                 export_ppo_policy(agent, run_dir / "policy_best.pt", run.env_id, {
-                    "algo": algo, "steps": step, "seed": run.seed, "eval_return_mean": ev.mean})
-            best_mean = max(best_mean, ev.mean)
-            bar.set_postfix(eval=f"{ev.mean:.1f}")
+                    "algo": algo, "steps": step, "seed": run.seed, "eval_return_mean": mean})
+            best_mean = max(best_mean, mean)
+            bar.set_postfix(eval=f"{mean:.1f}")
         row["time/wall_s"] = wall_before + time.perf_counter() - t0
         history.append({"step": step, **row})
         if metrics:
