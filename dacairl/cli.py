@@ -24,6 +24,8 @@ EPILOG = """examples:
   python -m dacairl evaluate assets/experts/BipedalWalker-v3.pt --env BipedalWalker-v3 --hardcore --episodes 20
   python -m dacairl train dac --env BipedalWalker-v3 --expert data/bw-30k.npz --steps 600000 --out runs/dac-bw
   python -m dacairl train airl --env BipedalWalker-v3 --expert data/bw-30k.npz --steps 600000 --hardcore-eval --out runs/airl-bw
+  python -m dacairl experiments
+  python -m dacairl sweep domain-shift --size lab --workers 2 --out runs/sweeps
 """
 
 
@@ -221,6 +223,32 @@ def build_parser() -> argparse.ArgumentParser:
     for algo, (summary, description) in TRAIN_ALGOS.items():
         q = tsub.add_parser(algo, help=summary, description=description, epilog=TRAIN_EPILOG)
         _train_flags(q, algo)
+
+    p = sub.add_parser("experiments", help="list the paper's experiments, their paper reference and run counts",
+                       description="List the experiment presets of dacairl.experiments: where each is in the "
+                                   "paper, what it runs, and how many runs each size (quick, lab, paper) has.")
+    p.add_argument("--json", action="store_true", help="print one final JSON line of results")
+
+    p = sub.add_parser("sweep", help="run an experiment's grid of runs on a local process pool (resumable)",
+                       description="Run every run of an experiment at one size into OUT: expert datasets in "
+                                   "OUT/data/ (collected once from the shipped experts), run folders in "
+                                   "OUT/runs/<run_id>/, one JSON line per finished run appended to "
+                                   "OUT/records.jsonl. Rerunning the same command skips recorded runs and "
+                                   "resumes interrupted ones from their checkpoints.",
+                       epilog="experiments: see `python -m dacairl experiments`.")
+    p.add_argument("experiment", metavar="EXPERIMENT", help="experiment name (see `python -m dacairl experiments`)")
+    p.add_argument("--size", default="quick", metavar="SIZE",
+                   help="quick (seconds per run), lab (minutes per run) or paper (the paper's budgets); "
+                        "default quick")
+    p.add_argument("--workers", type=_positive(), default=1, help="parallel runs, one process and one torch "
+                   "thread each (default 1)")
+    p.add_argument("--out", type=Path, required=True, help="sweep folder (data/, runs/, records.jsonl)")
+    p.add_argument("--env", type=_env_id, action="append", default=None, metavar="ENV",
+                   help="only the runs on this environment (repeatable)")
+    p.add_argument("--algo", choices=["dac", "airl"], action="append", default=None,
+                   help="only the runs of this algorithm (repeatable)")
+    p.add_argument("--json", action="store_true", help="print one final JSON line of results")
+    p.add_argument("--no-progress", action="store_true", help="no line per finished run")
     return parser
 
 
@@ -341,13 +369,44 @@ def _check_run_folder(args, learner: str, hidden: tuple[int, ...]) -> None:
                            f"(match {flags[key]} or choose another --out)")
 
 
-def cmd_train(args) -> dict:
+def train_learner_config(learner: str, hidden: tuple[int, ...] | None = None,
+                         learning_starts: int | None = None) -> Any:
+    """The learner settings ``train`` uses: the config's defaults, then ``--hidden`` if given and, for the
+    off-policy learners (sac, td3), ``--learning-starts`` (default ``TRAIN_LEARNING_STARTS``).
+
+    Shared with ``dacairl.experiments``, so a sweep run is built exactly as ``train`` builds one.
+    """
     from dataclasses import replace
 
+    from .learners import PPOConfig, SACConfig, TD3Config
+
+    learner_cfg = {"sac": SACConfig, "td3": TD3Config, "ppo": PPOConfig}[learner]()
+    overrides: dict[str, Any] = {}
+    if hidden is not None:
+        overrides["hidden"] = hidden
+    if learner != "ppo":
+        overrides["learning_starts"] = TRAIN_LEARNING_STARTS if learning_starts is None else learning_starts
+    return replace(learner_cfg, **overrides)
+
+
+def train_algorithm_config(algo: str, learner: str, learner_cfg: Any, expert_size: int | None = None) -> Any:
+    """``DACConfig`` or ``AIRLConfig`` for ``train dac|airl``: the learner's settings under its name."""
+    if algo == "dac":
+        from .dac import DACConfig
+
+        return DACConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg})
+    if algo == "airl":
+        from .airl import AIRLConfig
+
+        return AIRLConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg})
+    raise ValueError(f"unknown imitation algorithm {algo!r}; expected dac or airl")
+
+
+def cmd_train(args) -> dict:
     import torch
 
     from .envs import env_info
-    from .learners import PPOConfig, RunConfig, SACConfig, TD3Config
+    from .learners import RunConfig
 
     torch.set_num_threads(args.threads)
     algo = args.algo
@@ -359,14 +418,7 @@ def cmd_train(args) -> dict:
         raise CLIError(f"--hardcore-eval: {args.env} has no hardcore terrain (only BipedalWalker-v3 does)")
     if learner == "ppo" and args.learning_starts is not None:
         raise CLIError("--learning-starts is for off-policy learners (sac, td3); PPO has no warm-up")
-    learner_cfg = {"sac": SACConfig, "td3": TD3Config, "ppo": PPOConfig}[learner]()
-    overrides: dict[str, Any] = {}
-    if args.hidden is not None:
-        overrides["hidden"] = args.hidden
-    if learner != "ppo":
-        overrides["learning_starts"] = (TRAIN_LEARNING_STARTS if args.learning_starts is None
-                                        else args.learning_starts)
-    learner_cfg = replace(learner_cfg, **overrides)
+    learner_cfg = train_learner_config(learner, hidden=args.hidden, learning_starts=args.learning_starts)
     _check_run_folder(args, learner, tuple(learner_cfg.hidden))
 
     expert = None
@@ -399,14 +451,14 @@ def cmd_train(args) -> dict:
         buffer = ReplayBuffer(info.obs_dim, info.act_dim, learner_cfg.buffer_size)
         result = train_off_policy(agent, run, buffer, algo="sac", **common)
     elif algo == "dac":
-        from .dac import DAC, DACConfig
+        from .dac import DAC
 
-        config = DACConfig(learner=learner, expert_size=args.expert_size, **{learner: learner_cfg})
+        config = train_algorithm_config(algo, learner, learner_cfg, expert_size=args.expert_size)
         result = DAC(expert, config).train(run, **common)
     else:
-        from .airl import AIRL, AIRLConfig
+        from .airl import AIRL
 
-        config = AIRLConfig(learner=learner, expert_size=args.expert_size, **{learner: learner_cfg})
+        config = train_algorithm_config(algo, learner, learner_cfg, expert_size=args.expert_size)
         result = AIRL(expert, config).train(run, **common)
 
     out = {"algo": algo, "env_id": args.env, "steps": result.steps, "wall_time_s": result.wall_time_s,
@@ -421,8 +473,41 @@ def cmd_train(args) -> dict:
     return out
 
 
+def cmd_experiments(args) -> dict:
+    from .experiments import EXPERIMENTS, SIZES
+
+    out = {"experiments": [e.summary() for e in EXPERIMENTS.values()]}
+    if not args.json:
+        for e in EXPERIMENTS.values():
+            counts = e.run_counts()
+            print(f"{e.name} ({e.paper}): {e.description}")
+            print("    runs: " + ", ".join(f"{size} {counts[size]}" for size in SIZES))
+            if e.paper_reference and "average" in e.paper_reference:
+                ref = ", ".join(f"{k.upper()} {v}" for k, v in e.paper_reference["average"].items())
+                print(f"    paper ({e.paper_reference['source']}): {ref}")
+    return out
+
+
+def cmd_sweep(args) -> dict:
+    from .experiments import SweepError, get_experiment, run_sweep
+
+    get_experiment(args.experiment)  # an unknown name fails before anything else
+    select = None if args.algo is None else (lambda spec: spec.algo in args.algo)
+    try:
+        report = run_sweep(args.experiment, args.size, args.out, workers=args.workers,
+                           progress=not args.no_progress, only_env=args.env, select=select,
+                           file=sys.stderr if args.json else sys.stdout)
+    except SweepError as exc:
+        raise CLIError(str(exc)) from None
+    if not args.json:
+        print(f"done: {len(report.ran)} runs recorded, {len(report.skipped)} skipped (already recorded); "
+              f"records {report.records_path}")
+    return {"experiment": args.experiment, "size": args.size, "runs": len(report.records) + len(report.failed),
+            "done": len(report.ran), "skipped": len(report.skipped), "records": report.records_path}
+
+
 COMMANDS = {"demo": cmd_demo, "expert": cmd_expert, "evaluate": cmd_evaluate, "notebooks": cmd_notebooks,
-            "report": cmd_report, "train": cmd_train}
+            "report": cmd_report, "train": cmd_train, "experiments": cmd_experiments, "sweep": cmd_sweep}
 
 
 def _strict_json(x: Any) -> Any:

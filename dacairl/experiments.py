@@ -1,0 +1,815 @@
+"""The paper's experiments as named, sized presets, and the sweep runner that runs them.
+
+An **experiment** (``EXPERIMENTS``) is one figure or table of the paper: which environments, which
+algorithms, how much expert data, and what to measure. Each comes in three **sizes**:
+
+| size    | for                          | budget |
+|---|---|---|
+| quick   | CI, nbval, a first look      | seconds per run: 1 seed, ~2k env steps, 1-2k expert transitions, 32x32 networks |
+| lab     | a course lab on 2 cores      | minutes per run: 1 seed, 20k-50k env steps, the paper's expert set size |
+| paper   | reproducing the paper        | the paper's budgets: 600k env steps (BipedalWalker), 4 seeds; hours per run |
+
+``Experiment.grid(size)`` expands an experiment into its runs, one frozen ``RunSpec`` each, with a
+stable ``run_id`` (readable fields + a hash of every setting, so a changed preset never reuses an old
+run's results).
+
+| name              | paper            | runs (quick / lab / paper) |
+|---|---|---|
+| sanity            | Fig. 2           | InvertedPendulum-v5, Hopper-v5 x DAC, AIRL x seeds |
+| sample-efficiency | Fig. 6           | BipedalWalker-v3 x DAC, AIRL x seeds, learning curves on normal terrain |
+| domain-shift      | Table 1, Fig. 7  | as sample-efficiency, every evaluation also on the 4 hardcore seeds |
+
+The sweep (``sweep(name, size, out_dir)``)::
+
+    out_dir/
+      data/<env>-<size>-seed<s>.npz   expert datasets, collected once from assets/experts/ and reused
+      runs/<run_id>/                  one run folder each (config.json, metrics.csv, checkpoint.pt, ...)
+      records.jsonl                   one JSON line per finished run, append-only, keyed by run_id
+
+1. Check the grid (a shipped expert for every environment in it) before anything runs.
+2. Collect each expert dataset the grid needs, once (in this process).
+3. Run every ``RunSpec`` whose ``run_id`` is not in ``records.jsonl`` on a local process pool
+   (``concurrent.futures.ProcessPoolExecutor``, ``spawn`` context, one torch thread per worker).
+   A run always trains with ``resume=True``, so an interrupted run continues from its checkpoint.
+4. As each run finishes, the parent process (only it) appends its record to ``records.jsonl``,
+   flushed and fsynced. A crash can at worst leave a truncated last line, which ``read_records``
+   ignores; rerunning the same sweep skips what is recorded and resumes what is not.
+
+Beyond one machine: ``run_one(spec, out_dir)`` is the whole unit of work (it collects the expert
+dataset itself when it is missing, trains, and returns the record), so a Ray task (the optional
+``ray`` extra) is ``ray.remote(run_one).remote(spec, out_dir)`` on a shared ``out_dir``, with the
+driver appending the returned records. Ray is not needed for, nor used by, this module.
+
+Example::
+
+    from dacairl.experiments import EXPERIMENTS, read_records, sweep
+
+    print(EXPERIMENTS["domain-shift"].paper_reference["average"])   # {'dac': -77.2, 'airl': -56.6}
+    records = sweep("sanity", "quick", "runs/sweeps", only_env="InvertedPendulum-v5")
+    for r in records:
+        print(r["algo"], r["final_eval"]["mean"], r["curve"]["eval/return_mean"])
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+import traceback
+import warnings
+from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
+from pathlib import Path
+from typing import Any, Callable, Iterable, TextIO
+
+from .envs import HARDCORE_SEEDS, env_info
+
+#: The three sizes of every experiment, smallest first.
+SIZES: tuple[str, ...] = ("quick", "lab", "paper")
+#: Learners each imitation algorithm accepts (the first is the default, as in ``python -m dacairl train``).
+ALGO_LEARNERS: dict[str, tuple[str, ...]] = {"dac": ("td3", "sac"), "airl": ("ppo", "sac")}
+#: Version of the record format written to ``records.jsonl``.
+RECORD_VERSION = 1
+RECORDS_FILE = "records.jsonl"
+#: Columns of a run's metrics.csv that make up a record's learning curve (rows with an evaluation).
+CURVE_COLUMNS: tuple[str, ...] = ("eval/return_mean", "eval/return_std", "eval/hardcore_return_mean",
+                                  "time/wall_s")
+
+Override = tuple[str, Any]
+
+
+# ------------------------------------------------------------------------------------------------
+# Run specifications
+# ------------------------------------------------------------------------------------------------
+
+
+def _freeze(value: Any) -> Any:
+    """Lists (e.g. from JSON) as tuples, so a spec stays hashable and compares equal after a round trip."""
+    if isinstance(value, (list, tuple)):
+        return tuple(_freeze(v) for v in value)
+    return value
+
+
+def _k(n: int) -> str:
+    """30000 -> '30k', 600000 -> '600k', 1500 -> '1500': the paper's way of writing sizes."""
+    return f"{n // 1000}k" if n % 1000 == 0 else str(n)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One training run of an experiment grid: algorithm, environment, budgets, seed, settings.
+
+    Everything that changes what a run computes is a field, so ``run_id`` (readable fields and a
+    hash of all of them) names the run: the same id is the same run, a changed preset a new id.
+    """
+
+    experiment: str
+    """Name of the experiment in ``EXPERIMENTS`` this run belongs to."""
+    size: str
+    """Size of the grid it came from: 'quick', 'lab' or 'paper'."""
+    algo: str
+    """Imitation algorithm: 'dac' or 'airl'."""
+    learner: str
+    """Policy optimiser: 'td3' or 'sac' for DAC, 'ppo' or 'sac' for AIRL."""
+    env_id: str
+    """Environment (trained on normal terrain)."""
+    expert_size: int
+    """Expert transitions (the paper's "number of steps" of expert data), rolled out by the shipped expert."""
+    steps: int
+    """Environment steps to train for (PPO trains in whole rollouts and may run a little past it)."""
+    seed: int
+    """Seed of the run (networks, exploration, training episodes)."""
+    eval_every: int
+    """Evaluate the deterministic policy every this many env steps (0: only at the end)."""
+    eval_episodes: int
+    """Normal-terrain episodes per evaluation (evaluation seeds 10_000_000 + i)."""
+    eval_hardcore: bool = False
+    """Also evaluate every time on the paper's hardcore seeds 42, 1126, 1140, 37 (BipedalWalker only)."""
+    hidden: tuple[int, ...] | None = None
+    """Hidden layers of the learner's actor and critic (None: the learner's default, as ``train``)."""
+    learning_starts: int | None = None
+    """Off-policy warm-up steps (None: ``train``'s default of 1,000); must be None for PPO."""
+    overrides: tuple[Override, ...] = ()
+    """Further settings of the algorithm config as (dotted key, value) pairs, e.g.
+    ``("disc.hidden", (32, 32))`` or ``("ppo.n_steps", 512)``; kept sorted by key."""
+    data_seed: int = 0
+    """Seed of the expert data collection (``data.collect_expert_dataset(..., seed=data_seed)``)."""
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__  # normalise the frozen fields (JSON lists -> tuples, sorted overrides)
+        set_(self, "hidden", None if self.hidden is None else tuple(int(h) for h in self.hidden))
+        set_(self, "overrides", tuple(sorted((str(k), _freeze(v)) for k, v in self.overrides)))
+        if self.size not in SIZES:
+            raise ValueError(f"unknown size {self.size!r}; valid: {', '.join(SIZES)}")
+        if self.algo not in ALGO_LEARNERS:
+            raise ValueError(f"unknown algorithm {self.algo!r}; valid: {', '.join(ALGO_LEARNERS)}")
+        if self.learner not in ALGO_LEARNERS[self.algo]:
+            raise ValueError(f"{self.algo} learner must be one of {ALGO_LEARNERS[self.algo]}, got {self.learner!r}")
+        info = env_info(self.env_id)
+        for name in ("expert_size", "steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("seed", "eval_every", "eval_episodes", "data_seed"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.eval_hardcore and not info.has_hardcore:
+            raise ValueError(f"eval_hardcore: {self.env_id} has no hardcore terrain (only BipedalWalker-v3 does)")
+        if self.learning_starts is not None and self.learner == "ppo":
+            raise ValueError("learning_starts is for off-policy learners (sac, td3); PPO has no warm-up")
+        for key, _ in self.overrides:
+            head = key.split(".")[0]
+            if head in ("td3", "sac", "ppo") and head != self.learner:
+                raise ValueError(f"override {key!r} is for the {head} learner, but this run uses {self.learner}")
+        self.algorithm_config()  # every override must name a real setting
+
+    # ---- identity ---------------------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as plain JSON values (tuples as lists); ``RunSpec.from_dict`` reads it back."""
+        return json.loads(json.dumps(asdict(self)))
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RunSpec:
+        """A spec from ``to_dict()`` (e.g. a record's ``spec``); unknown keys are refused."""
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"not RunSpec fields: {', '.join(sorted(unknown))}")
+        return cls(**{k: _freeze(v) if k == "overrides" else v for k, v in d.items()})
+
+    @property
+    def digest(self) -> str:
+        """SHA-1 of every field (sorted JSON): the part of ``run_id`` that changes with any setting."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha1(text.encode()).hexdigest()
+
+    @property
+    def run_id(self) -> str:
+        """A stable, file-name-safe id, e.g. ``sanity_quick_dac-td3_InvertedPendulum-v5_x1k_t2k_s0_1a2b3c4d``."""
+        return (f"{self.experiment}_{self.size}_{self.algo}-{self.learner}_{self.env_id}_x{_k(self.expert_size)}"
+                f"_t{_k(self.steps)}_s{self.seed}_{self.digest[:8]}")
+
+    # ---- what it builds -----------------------------------------------------------------------------
+
+    def run_config(self):
+        """The ``RunConfig`` of this run (normal terrain, one torch thread)."""
+        from .learners import RunConfig
+
+        return RunConfig(env_id=self.env_id, total_steps=self.steps, seed=self.seed, eval_every=self.eval_every,
+                         eval_episodes=self.eval_episodes, eval_hardcore=self.eval_hardcore, threads=1)
+
+    def algorithm_config(self):
+        """``DACConfig`` / ``AIRLConfig``, built as ``python -m dacairl train`` builds it, plus ``overrides``."""
+        from .cli import train_algorithm_config, train_learner_config
+
+        learner_cfg = train_learner_config(self.learner, hidden=self.hidden, learning_starts=self.learning_starts)
+        config = train_algorithm_config(self.algo, self.learner, learner_cfg)
+        for key, value in self.overrides:
+            config = _set_path(config, key.split("."), value, key)
+        return config
+
+    def trainer(self, expert):
+        """A ``DAC`` or ``AIRL`` trainer on ``expert`` (a ``TransitionDataset`` or its file)."""
+        if self.algo == "dac":
+            from .dac import DAC
+
+            return DAC(expert, self.algorithm_config())
+        from .airl import AIRL
+
+        return AIRL(expert, self.algorithm_config())
+
+
+def _set_path(config: Any, path: list[str], value: Any, key: str) -> Any:
+    """``config`` with the nested dataclass field ``path`` set to ``value`` (a new object)."""
+    if not is_dataclass(config) or path[0] not in {f.name for f in fields(config)}:
+        raise ValueError(f"override {key!r}: {type(config).__name__} has no setting {path[0]!r}")
+    if len(path) == 1:
+        return replace(config, **{path[0]: value})
+    return replace(config, **{path[0]: _set_path(getattr(config, path[0]), path[1:], value, key)})
+
+
+# ------------------------------------------------------------------------------------------------
+# Experiments
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How big one size of an experiment is on one environment."""
+
+    steps: int
+    """Environment steps per run."""
+    seeds: tuple[int, ...]
+    """Run seeds (one run per seed and algorithm)."""
+    expert_size: int
+    """Expert transitions."""
+    eval_every: int
+    """Evaluate every this many env steps (0: only at the end)."""
+    eval_episodes: int
+    """Normal-terrain episodes per evaluation."""
+    hidden: tuple[int, ...] | None = None
+    """Learner networks (None: the learner's default: 256x256 for TD3/SAC, 64x64 for PPO)."""
+    learning_starts: int | None = None
+    """Off-policy warm-up (None: 1,000, ``train``'s default); ignored for PPO."""
+    overrides: dict[str, tuple[Override, ...]] = field(default_factory=dict)
+    """Extra settings per algorithm ('dac' / 'airl'): ``RunSpec.overrides`` of its runs."""
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One experiment of the paper: environments x algorithms x seeds, in three sizes.
+
+    ``grid(size)`` lists its runs. ``paper_reference`` holds the numbers the paper prints for it
+    (None where it gives none, e.g. curves only), so notebooks and the README can show them beside
+    this project's results; ``paper_claim`` is what the paper says the experiment shows.
+    """
+
+    name: str
+    """Id used by ``sweep`` and ``python -m dacairl sweep``."""
+    paper: str
+    """Where it is in the paper (figure / table)."""
+    description: str
+    """What is trained and measured."""
+    envs: tuple[str, ...]
+    """Environments (training on normal terrain)."""
+    algos: tuple[tuple[str, str], ...]
+    """(algorithm, learner) pairs compared."""
+    budgets: dict[str, dict[str, Budget]]
+    """size -> environment -> ``Budget``."""
+    metric: str
+    """The figure of merit and how to read it off the records."""
+    paper_claim: str
+    """What the paper reports, in words."""
+    eval_hardcore: bool = False
+    """Every evaluation also on the hardcore seeds of Table 1."""
+    paper_reference: dict[str, Any] | None = None
+    """The paper's numbers for this experiment (None: the paper shows curves only)."""
+
+    def grid(self, size: str) -> list[RunSpec]:
+        """The runs of ``size`` ('quick', 'lab', 'paper'), seed-major: every arm's seed 0 first."""
+        if size not in SIZES:
+            raise ValueError(f"unknown size {size!r} for experiment {self.name!r}; valid: {', '.join(SIZES)}")
+        budgets = self.budgets[size]
+        seeds = sorted({s for env in self.envs for s in budgets[env].seeds})
+        specs = []
+        for seed in seeds:
+            for env_id in self.envs:
+                b = budgets[env_id]
+                if seed not in b.seeds:
+                    continue
+                for algo, learner in self.algos:
+                    specs.append(RunSpec(
+                        experiment=self.name, size=size, algo=algo, learner=learner, env_id=env_id,
+                        expert_size=b.expert_size, steps=b.steps, seed=seed, eval_every=b.eval_every,
+                        eval_episodes=b.eval_episodes, eval_hardcore=self.eval_hardcore, hidden=b.hidden,
+                        learning_starts=None if learner == "ppo" else b.learning_starts,
+                        overrides=b.overrides.get(algo, ())))
+        return specs
+
+    def run_counts(self) -> dict[str, int]:
+        """Number of runs per size."""
+        return {size: len(self.grid(size)) for size in SIZES}
+
+    def summary(self) -> dict[str, Any]:
+        """A JSON-ready description (what ``python -m dacairl experiments --json`` prints)."""
+        return {
+            "name": self.name, "paper": self.paper, "description": self.description, "envs": list(self.envs),
+            "algos": [f"{a} ({learner})" for a, learner in self.algos], "eval_hardcore": self.eval_hardcore,
+            "metric": self.metric, "paper_claim": self.paper_claim, "paper_reference": self.paper_reference,
+            "runs": self.run_counts(),
+            "budgets": {size: {env: {"steps": b.steps, "seeds": list(b.seeds), "expert_size": b.expert_size}
+                               for env, b in self.budgets[size].items()} for size in SIZES},
+        }
+
+
+# Quick: tiny networks and short PPO rollouts, so a run takes seconds on one core.
+_QUICK_OVERRIDES = {
+    "dac": (("disc.hidden", (32, 32)), ("disc_batch_size", 64), ("td3.batch_size", 64)),
+    "airl": (("disc.reward_hidden", (32, 32)), ("disc.potential_hidden", (32, 32)), ("disc_batch_size", 64),
+             ("ppo.n_steps", 512)),
+}
+_PAPER_SEEDS = (0, 1, 2, 3)
+_DAC_VS_AIRL = (("dac", "td3"), ("airl", "ppo"))
+
+
+def _quick(expert_size: int) -> Budget:
+    return Budget(steps=2_000, seeds=(0,), expert_size=expert_size, eval_every=1_000, eval_episodes=1,
+                  hidden=(32, 32), learning_starts=500, overrides=_QUICK_OVERRIDES)
+
+
+def _bipedal_budgets() -> dict[str, dict[str, Budget]]:
+    env = "BipedalWalker-v3"
+    return {
+        "quick": {env: _quick(2_000)},
+        "lab": {env: Budget(steps=50_000, seeds=(0,), expert_size=30_000, eval_every=5_000, eval_episodes=5)},
+        "paper": {env: Budget(steps=600_000, seeds=_PAPER_SEEDS, expert_size=30_000, eval_every=10_000,
+                              eval_episodes=10, learning_starts=10_000)},
+    }
+
+
+#: Table 1 of the paper: return after 600k steps on each hardcore terrain seed, and the printed average.
+TABLE1 = {
+    "source": "Table 1",
+    "metric": "hardcore return after 600k steps, per hardcore terrain seed, and their average",
+    "seeds": list(HARDCORE_SEEDS),
+    "per_seed": {"dac": {"42": -75.76, "1126": -75.31, "1140": -80.60, "37": -63.78},
+                 "airl": {"42": -50.87, "1126": -56.68, "1140": -57.26, "37": -58.47}},
+    "average": {"dac": -77.2, "airl": -56.6},
+    "note": "as printed; the means of the printed per-seed rows are -73.86 (DAC) and -55.82 (AIRL)",
+}
+
+EXPERIMENTS: dict[str, Experiment] = {
+    "sanity": Experiment(
+        name="sanity", paper="Fig. 2",
+        description="DAC and AIRL on the MuJoCo sanity tasks InvertedPendulum-v5 and Hopper-v5 "
+                    "(the paper: -v2 / -v3), 50k expert transitions",
+        envs=("InvertedPendulum-v5", "Hopper-v5"), algos=_DAC_VS_AIRL,
+        budgets={
+            "quick": {"InvertedPendulum-v5": _quick(1_000), "Hopper-v5": _quick(1_000)},
+            "lab": {"InvertedPendulum-v5": Budget(steps=20_000, seeds=(0,), expert_size=50_000, eval_every=2_000,
+                                                  eval_episodes=5),
+                    "Hopper-v5": Budget(steps=30_000, seeds=(0,), expert_size=50_000, eval_every=5_000,
+                                        eval_episodes=5)},
+            "paper": {"InvertedPendulum-v5": Budget(steps=100_000, seeds=_PAPER_SEEDS, expert_size=50_000,
+                                                    eval_every=5_000, eval_episodes=10, learning_starts=10_000),
+                      "Hopper-v5": Budget(steps=600_000, seeds=_PAPER_SEEDS, expert_size=50_000,
+                                          eval_every=10_000, eval_episodes=10, learning_starts=10_000)},
+        },
+        metric="final normal-terrain return (record 'final_eval'.mean) per env and algorithm, vs the expert's",
+        paper_claim="both algorithms reach near-perfect (expert) performance on both tasks: too easy to tell "
+                    "them apart",
+    ),
+    "sample-efficiency": Experiment(
+        name="sample-efficiency", paper="Fig. 6",
+        description="BipedalWalker-v3 normal terrain: DAC vs AIRL on the same 30k-transition expert set, "
+                    "learning curves from periodic evaluation",
+        envs=("BipedalWalker-v3",), algos=_DAC_VS_AIRL, budgets=_bipedal_budgets(),
+        metric="learning curve (record 'curve': step vs eval/return_mean): env steps to reach a return",
+        paper_claim="DAC learns faster than AIRL and reaches the highest return (about 300) in fewer steps",
+    ),
+    "domain-shift": Experiment(
+        name="domain-shift", paper="Table 1, Fig. 7",
+        description="trained as sample-efficiency (BipedalWalker-v3 normal terrain, 30k expert transitions); "
+                    "every evaluation also on the hardcore terrain seeds 42, 1126, 1140, 37",
+        envs=("BipedalWalker-v3",), algos=_DAC_VS_AIRL, budgets=_bipedal_budgets(), eval_hardcore=True,
+        metric="average hardcore return after 600k steps (record 'final_hardcore_eval'.mean, "
+               "averaged over run seeds)",
+        paper_claim="AIRL transfers better: after 600k steps its average hardcore return is higher than DAC's",
+        paper_reference=TABLE1,
+    ),
+}
+
+
+def get_experiment(name: str) -> Experiment:
+    """``EXPERIMENTS[name]``; an unknown name raises ``ValueError`` listing the valid ones."""
+    try:
+        return EXPERIMENTS[name]
+    except KeyError:
+        raise ValueError(f"unknown experiment {name!r}; valid: {', '.join(EXPERIMENTS)}") from None
+
+
+def grid(name: str, size: str) -> list[RunSpec]:
+    """``get_experiment(name).grid(size)``."""
+    return get_experiment(name).grid(size)
+
+
+# ------------------------------------------------------------------------------------------------
+# Records
+# ------------------------------------------------------------------------------------------------
+
+
+def _finite(x: Any) -> Any:
+    """NaN/inf as None, recursively: records are strict JSON."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    return x
+
+
+def read_records(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """The records of a ``records.jsonl`` file, in file order ([] if it does not exist).
+
+    A line that is not a JSON object with a ``run_id`` (a truncated last line left by a crash, or
+    corruption) is skipped; one that is not the last line also gives a warning.
+    """
+    path = Path(path)
+    if not path.exists():
+        return []
+    lines = path.read_bytes().split(b"\n")
+    out = []
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+            if not isinstance(record, dict) or "run_id" not in record:
+                raise ValueError("not a record")
+        except ValueError:
+            if any(rest.strip() for rest in lines[i + 1:]):
+                warnings.warn(f"{path}: line {i + 1} is not a record; skipped", stacklevel=2)
+            continue
+        out.append(record)
+    return out
+
+
+def append_record(path: str | os.PathLike, record: dict[str, Any]) -> None:
+    """Append one record as a JSON line, flushed and fsynced; a partial last line is first terminated."""
+    path = Path(path)
+    line = json.dumps(_finite(record), allow_nan=False, separators=(",", ":"), default=str) + "\n"
+    new = not path.exists()
+    with open(path, "ab") as f:
+        if f.tell() > 0:
+            with open(path, "rb") as r:
+                r.seek(-1, os.SEEK_END)
+                if r.read(1) != b"\n":
+                    line = "\n" + line  # close a truncated line so this record stays on a line of its own
+        f.write(line.encode())
+        f.flush()
+        os.fsync(f.fileno())
+    if new:  # make the new directory entry durable too
+        fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _curve(metrics_path: Path) -> dict[str, list]:
+    """Rows of metrics.csv with an evaluation: step and ``CURVE_COLUMNS`` (absent columns are left out)."""
+    from .io import read_metrics
+
+    if not metrics_path.exists():
+        return {"step": []}
+    cols = read_metrics(metrics_path)
+    evals = [i for i, v in enumerate(cols.get("eval/return_mean", [])) if v == v]
+    curve: dict[str, list] = {"step": [int(cols["step"][i]) for i in evals]}
+    for name in CURVE_COLUMNS:
+        if name in cols:
+            curve[name] = [cols[name][i] for i in evals]
+    return curve
+
+
+def make_record(spec: RunSpec, run_dir: str | os.PathLike, out_dir: str | os.PathLike | None = None,
+                dataset_path: str | os.PathLike | None = None) -> dict[str, Any]:
+    """The record of a finished run folder: its spec, config, provenance, final evaluations and curve."""
+    from .io import provenance
+
+    run_dir = Path(run_dir)
+    result = json.loads((run_dir / "result.json").read_text())
+    config = json.loads((run_dir / "config.json").read_text())
+    final = dict(result.get("final_eval") or {})
+    # The training loops' final_eval is the normal-terrain EvalResult, whose own "hardcore" flag (False)
+    # is replaced by the hardcore EvalResult when the run evaluates on hardcore too: split the two here.
+    hardcore = final.get("hardcore")
+    if isinstance(hardcore, dict):
+        final["hardcore"] = False
+    else:
+        hardcore = None
+    prov = provenance()
+    rel = (lambda p: os.path.relpath(p, out_dir)) if out_dir is not None else str
+    return _finite({
+        "record_version": RECORD_VERSION,
+        "run_id": spec.run_id,
+        "experiment": spec.experiment, "size": spec.size, "algo": spec.algo, "learner": spec.learner,
+        "env_id": spec.env_id, "seed": spec.seed, "expert_size": spec.expert_size,
+        "spec": spec.to_dict(),
+        "algorithm": config.get("algorithm"), "learner_config": config.get("learner"), "run": config.get("run"),
+        "expert": {**(config.get("expert") or {}), "dataset": rel(dataset_path) if dataset_path else None},
+        "commit": prov["commit"], "versions": prov["versions"], "machine": prov["machine"],
+        "train_commit": (result.get("provenance") or {}).get("commit"), "time_utc": prov["time_utc"],
+        "steps": result["steps"], "wall_time_s": result["wall_time_s"],
+        "final_eval": final or None, "final_hardcore_eval": hardcore,
+        "best_eval_mean": result.get("best_eval_mean"),
+        "curve": _curve(run_dir / "metrics.csv"),
+        "run_dir": rel(run_dir),
+        "policy": rel(run_dir / "policy.pt"),
+        "reward_g": rel(run_dir / "reward_g.pt") if (run_dir / "reward_g.pt").exists() else None,
+    })
+
+
+# ------------------------------------------------------------------------------------------------
+# Expert data and one run
+# ------------------------------------------------------------------------------------------------
+
+
+def dataset_path(out_dir: str | os.PathLike, env_id: str, size: int, seed: int = 0) -> Path:
+    """Where a sweep keeps the expert dataset of ``(env_id, size, seed)``: ``out_dir/data/``."""
+    return Path(out_dir) / "data" / f"{env_id}-{_k(size)}-seed{seed}.npz"
+
+
+def missing_experts(env_ids: Iterable[str]) -> list[str]:
+    """The environments among ``env_ids`` without a shipped expert in ``assets/experts/``."""
+    from .expert import expert_path
+
+    return [env for env in dict.fromkeys(env_ids) if not expert_path(env).exists()]
+
+
+def ensure_dataset(out_dir: str | os.PathLike, env_id: str, size: int, seed: int = 0,
+                   progress: bool = False) -> Path:
+    """The cached expert dataset file, collected from the shipped expert first if it is not there yet."""
+    from .data import collect_expert_dataset, load_dataset
+
+    path = dataset_path(out_dir, env_id, size, seed)
+    if path.exists():
+        ds = load_dataset(path, env_id=env_id)
+        if len(ds) != size:
+            raise ValueError(f"{path} holds {len(ds)} transitions, not {size}; delete it to collect it again")
+        return path
+    missing = missing_experts([env_id])
+    if missing:
+        raise FileNotFoundError(_missing_message(missing))
+    collect_expert_dataset(env_id, size, seed=seed, progress=progress).save(path)
+    return path
+
+
+def _finished(spec: RunSpec, run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds this run, trained to the end (result.json with all the steps)."""
+    try:
+        result = json.loads((run_dir / "result.json").read_text())
+        config = json.loads((run_dir / "config.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return config.get("run", {}).get("total_steps") == spec.steps and result.get("steps", 0) >= spec.steps
+
+
+def run_one(spec: RunSpec, out_dir: str | os.PathLike, progress: bool = False) -> dict[str, Any]:
+    """Train ``spec`` in ``out_dir/runs/<run_id>/`` (resuming its checkpoint) and return its record.
+
+    The unit of work of a sweep: a process-pool worker calls it, and so would a Ray task. It
+    collects the expert dataset into ``out_dir/data/`` if it is not there, and it does not write
+    ``records.jsonl`` (the caller appends the returned record). A run folder that is already
+    finished is not trained again. On an error, the traceback is also written to
+    ``run_dir/error.txt``.
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    out_dir = Path(out_dir)
+    run_dir = out_dir / "runs" / spec.run_id
+    try:
+        data = ensure_dataset(out_dir, spec.env_id, spec.expert_size, spec.data_seed)
+        if not _finished(spec, run_dir):
+            run_dir.mkdir(parents=True, exist_ok=True)
+            from .data import load_dataset
+
+            trainer = spec.trainer(load_dataset(data, env_id=spec.env_id))
+            trainer.train(spec.run_config(), run_dir=run_dir, resume=True, progress=progress)
+        (run_dir / "error.txt").unlink(missing_ok=True)
+        return make_record(spec, run_dir, out_dir, data)
+    except Exception:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "error.txt").write_text(traceback.format_exc())
+        raise
+
+
+def _init_worker() -> None:
+    """Process-pool initializer: one torch (and BLAS) thread per worker."""
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[var] = "1"
+    import torch
+
+    torch.set_num_threads(1)
+
+
+# ------------------------------------------------------------------------------------------------
+# The sweep
+# ------------------------------------------------------------------------------------------------
+
+
+class SweepError(RuntimeError):
+    """Some runs of a sweep failed (the others were recorded), or another sweep holds the folder."""
+
+
+@dataclass
+class SweepReport:
+    """What ``run_sweep`` did: the grid's records (grid order), and which runs ran, were skipped or failed."""
+
+    records: list[dict[str, Any]]
+    """Records of the selected runs found in records.jsonl after the sweep, in grid order."""
+    ran: list[str]
+    """run_ids trained (or finished) and recorded by this call."""
+    skipped: list[str]
+    """run_ids already in records.jsonl before this call."""
+    failed: dict[str, str]
+    """run_id -> error of runs that raised (see their ``error.txt``)."""
+    records_path: str
+    """The records file."""
+
+
+def _missing_message(envs: list[str]) -> str:
+    cmds = "; ".join(f"`python -m dacairl expert train --env {e} --out runs/expert-{e}` then "
+                     f"`python -m dacairl expert card --env {e} --run runs/expert-{e}`" for e in envs)
+    return (f"no shipped expert in assets/experts/ for {', '.join(envs)}; train and install one with {cmds}, "
+            f"or leave {'it' if len(envs) == 1 else 'them'} out of the sweep (only_env= / --env)")
+
+
+def select_runs(name: str, size: str, only_env: str | Iterable[str] | None = None,
+                select: Callable[[RunSpec], bool] | None = None) -> list[RunSpec]:
+    """The runs of ``grid(name, size)`` on the environments ``only_env`` (all if None) that ``select`` keeps."""
+    experiment = get_experiment(name)
+    specs = experiment.grid(size)
+    if only_env is not None:
+        wanted = [only_env] if isinstance(only_env, str) else list(only_env)
+        unknown = [e for e in wanted if e not in experiment.envs]
+        if unknown:
+            raise ValueError(f"experiment {name!r} has no environment {', '.join(unknown)}; "
+                             f"its environments: {', '.join(experiment.envs)}")
+        specs = [s for s in specs if s.env_id in wanted]
+    if select is not None:
+        specs = [s for s in specs if select(s)]
+    if not specs:
+        raise ValueError(f"the selection leaves no run of {name!r} ({size})")
+    return specs
+
+
+def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
+              only_env: str | Iterable[str] | None = None, select: Callable[[RunSpec], bool] | None = None,
+              file: TextIO | None = None) -> SweepReport:
+    """``sweep``, returning a ``SweepReport`` (records, and which runs ran, were skipped or failed).
+
+    Raises ``SweepError`` after recording the others if some runs failed.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    specs = select_runs(name, size, only_env, select)
+    missing = missing_experts(s.env_id for s in specs)
+    if missing:
+        raise FileNotFoundError(_missing_message(missing))
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ValueError(f"out_dir {out_dir} is a file, not a folder")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stream = file if file is not None else sys.stdout
+
+    def say(text: str) -> None:
+        if progress:
+            print(text, file=stream, flush=True)
+
+    records_path = out_dir / RECORDS_FILE
+    with _SweepLock(out_dir):
+        done = {r["run_id"] for r in read_records(records_path)}
+        todo = [s for s in specs if s.run_id not in done]
+        skipped = [s.run_id for s in specs if s.run_id in done]
+        n_workers = min(workers, len(todo)) if todo else 0
+        say(f"sweep {name} ({size}): {len(specs)} runs, {len(skipped)} already recorded in {records_path}, "
+            f"{len(todo)} to run on {n_workers} worker(s)")
+        failed: dict[str, str] = {}
+        ran: list[str] = []
+        if todo:
+            import torch
+
+            threads = torch.get_num_threads()
+            torch.set_num_threads(1)  # collection runs here, beside the workers: one thread, restored after
+            try:
+                for key in dict.fromkeys((s.env_id, s.expert_size, s.data_seed) for s in todo):
+                    path = dataset_path(out_dir, *key)
+                    if not path.exists():
+                        say(f"collecting {key[1]} expert transitions on {key[0]} -> {path}")
+                    ensure_dataset(out_dir, *key, progress=progress)
+            finally:
+                torch.set_num_threads(threads)
+            ran, failed = _run_pool(todo, out_dir, n_workers, records_path, say)
+    by_id = {r["run_id"]: r for r in read_records(records_path)}
+    report = SweepReport([by_id[s.run_id] for s in specs if s.run_id in by_id], ran, skipped, failed,
+                         str(records_path))
+    if failed:
+        first = next(iter(failed.items()))
+        raise SweepError(f"{len(failed)} of {len(todo)} runs failed (the others are recorded in {records_path}); "
+                         f"first: {first[0]}: {first[1]} (traceback in {out_dir / 'runs' / first[0] / 'error.txt'})")
+    return report
+
+
+def _run_pool(todo: list[RunSpec], out_dir: Path, n_workers: int, records_path: Path,
+              say: Callable[[str], None]) -> tuple[list[str], dict[str, str]]:
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ran: list[str] = []
+    failed: dict[str, str] = {}
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=n_workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_init_worker) as pool:
+        futures = {pool.submit(run_one, spec, str(out_dir)): spec for spec in todo}
+        for k, future in enumerate(as_completed(futures), 1):
+            spec = futures[future]
+            try:
+                record = future.result()
+            except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others' records
+                failed[spec.run_id] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+                say(f"[{k}/{len(todo)}] FAILED {spec.run_id}: {failed[spec.run_id]}")
+                continue
+            append_record(records_path, record)
+            ran.append(spec.run_id)
+            say(f"[{k}/{len(todo)}] {spec.run_id}: {_describe(record)} "
+                f"({time.perf_counter() - t0:.0f} s into the sweep)")
+    return ran, failed
+
+
+def _describe(record: dict[str, Any]) -> str:
+    def fmt(ev):
+        return "n/a" if not ev or ev.get("mean") is None else f"{ev['mean']:.1f}"
+
+    text = f"{record['steps']} steps in {record['wall_time_s']:.0f} s, final return {fmt(record['final_eval'])}"
+    if record.get("final_hardcore_eval"):
+        text += f", hardcore {fmt(record['final_hardcore_eval'])}"
+    return text
+
+
+def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
+          only_env: str | Iterable[str] | None = None, select: Callable[[RunSpec], bool] | None = None,
+          file: TextIO | None = None) -> list[dict[str, Any]]:
+    """Run the grid of experiment ``name`` at ``size`` into ``out_dir``; returns the grid's records.
+
+    | argument | meaning |
+    |---|---|
+    | name     | an experiment of ``EXPERIMENTS`` (unknown: ``ValueError`` listing them) |
+    | size     | 'quick', 'lab' or 'paper' |
+    | out_dir  | sweep folder: ``data/``, ``runs/<run_id>/``, ``records.jsonl`` (see the module docstring) |
+    | workers  | processes in the local pool (``spawn``, one torch thread each) |
+    | progress | print one line per finished run (to ``file``, default stdout) |
+    | only_env | only the runs on this environment (or these) |
+    | select   | only the runs for which ``select(spec)`` is true |
+
+    Runs already in ``records.jsonl`` are skipped; the others train with ``resume=True``. The grid's
+    environments must each have a shipped expert, or nothing runs (``FileNotFoundError`` naming the
+    ``expert train`` command). If some runs fail, the rest are recorded and ``SweepError`` is raised.
+    Returns the records of the selected runs (from this call and earlier ones), in grid order.
+    """
+    return run_sweep(name, size, out_dir, workers, progress, only_env=only_env, select=select, file=file).records
+
+
+class _SweepLock:
+    """An exclusive lock on ``out_dir/.sweep.lock``: two sweeps must not train the same run folders at once."""
+
+    def __init__(self, out_dir: Path):
+        self.path = out_dir / ".sweep.lock"
+        self.fd: int | None = None
+
+    def __enter__(self) -> _SweepLock:
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no lock
+            return self
+        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(self.fd)
+            self.fd = None
+            raise SweepError(f"another sweep is running in {self.path.parent} (it holds {self.path})") from None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.fd is not None:
+            os.close(self.fd)  # closing releases the lock
+            self.fd = None
+
+
+__all__ = ["SIZES", "EXPERIMENTS", "TABLE1", "Budget", "Experiment", "RunSpec", "SweepError", "SweepReport",
+           "get_experiment", "grid", "select_runs", "sweep", "run_sweep", "run_one", "read_records",
+           "append_record", "make_record", "dataset_path", "ensure_dataset", "missing_experts"]
