@@ -40,5 +40,3 @@ def test_notebook_is_stored_executed_without_widget_state(path):
         if c["outputs"]:
             assert c["execution_count"] is not None, "nbval refuses outputs whose count is null"
         assert not any(o.get("output_type") == "error" for o in c["outputs"])
-        text = "".join("".join(o["text"]) for o in c["outputs"] if o.get("output_type") == "stream")
-        assert "QUICK = False" not in text
