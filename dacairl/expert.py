@@ -120,8 +120,15 @@ def make_card(
     training_complete = bool(train_result)
     if not training_complete and (run_dir / "checkpoint.pt").exists():
         # A run stopped before its step budget (or still running): report what its checkpoint reached.
+        # The metrics file runs ahead of the last checkpoint; take whichever got further.
         ckpt = safe_torch_load(run_dir / "checkpoint.pt")
         train_result = {"steps": int(ckpt["step"]), "wall_time_s": float(ckpt["wall_time_s"])}
+        if (run_dir / "metrics.csv").exists():
+            from .io import read_metrics
+
+            cols = read_metrics(run_dir / "metrics.csv")
+            if cols.get("step") and cols["step"][-1] > train_result["steps"]:
+                train_result = {"steps": int(cols["step"][-1]), "wall_time_s": float(cols["time/wall_s"][-1])}
     card = {
         "env_id": env_id,
         "algo": "SAC",
@@ -132,6 +139,8 @@ def make_card(
         "training_complete": training_complete,
         "seed": config.get("run", {}).get("seed"),
         "train_commit": config.get("provenance", {}).get("commit"),
+        "resumed": [{"at_step": r["at_step"], "commit": r["provenance"]["commit"], "threads": r["run"]["threads"]}
+                    for r in config.get("resumed", [])],
         "wall_time_s": train_result.get("wall_time_s"),
         "train_machine": config.get("provenance", {}).get("machine"),
         "config": {"run": config.get("run"), "sac": config.get("learner")},
