@@ -58,10 +58,15 @@ def test_missing_expert_names_the_command_to_train_it(tmp_path, monkeypatch):
         expert_mod.load_expert("Hopper-v5")
 
 
-@pytest.mark.parametrize("env_id", ["InvertedPendulum-v5", "BipedalWalker-v3"])
+@pytest.mark.parametrize("env_id", ["InvertedPendulum-v5", "Hopper-v5", "BipedalWalker-v3"])
 def test_shipped_expert_card_matches_its_policy(env_id):
-    """The card's first evaluation episodes replay exactly with the shipped policy file."""
+    """The card's evaluation replays exactly with the shipped policy file.
+
+    Same episodes, same batch: BipedalWalker is chaotic, and a different batch size rounds the policy's
+    matrix products differently, which can change an episode (see notebook 01).
+    """
     card = expert_mod.load_card(env_id)
     policy = expert_mod.load_expert(env_id)
-    ev = evaluate(policy, env_id, episodes=2, seed=expert_mod.CARD_SEED_BASE)
-    np.testing.assert_allclose(ev.returns, card["evaluation"]["returns"][:2], rtol=1e-6)
+    ev = evaluate(policy, env_id, episodes=card["evaluation"]["episodes"], seed=expert_mod.CARD_SEED_BASE)
+    np.testing.assert_allclose(ev.returns, card["evaluation"]["returns"], rtol=1e-6)
+    assert ev.mean >= card["target_return"] if card["meets_target"] else ev.mean < card["target_return"]
