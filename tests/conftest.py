@@ -49,3 +49,22 @@ def policy_factory(tmp_path):
         return make_small_policy_file(tmp_path / name, **kwargs)
 
     return factory
+
+
+@pytest.fixture(scope="session")
+def expert():
+    """2,000 InvertedPendulum-v5 transitions of the shipped expert (two 1,000-step episodes: it never falls)."""
+    from dacairl.data import collect_expert_dataset
+
+    return collect_expert_dataset("InvertedPendulum-v5", 2000, progress=False)
+
+
+@pytest.fixture(scope="session")
+def falling():
+    """301 InvertedPendulum-v5 transitions of a policy that always pushes right: 100 falls, then a cut episode."""
+    import numpy as np
+
+    from dacairl.data import collect_dataset
+
+    push_right = lambda o: np.full((len(o), 1), 3.0, np.float32)  # noqa: E731
+    return collect_dataset(push_right, "InvertedPendulum-v5", 301, n_envs=2, progress=False)

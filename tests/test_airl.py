@@ -13,7 +13,6 @@ import torch
 
 import dacairl
 from dacairl.airl import AIRL, AIRLConfig, load_reward
-from dacairl.data import collect_dataset, collect_expert_dataset
 from dacairl.discriminators import AIRLDiscriminatorConfig, DiscBatch
 from dacairl.io import read_metrics, safe_torch_load
 from dacairl.learners import PPOConfig, RunConfig, SACConfig
@@ -31,19 +30,6 @@ def tiny(learner="ppo", **kw) -> AIRLConfig:
         ppo=PPOConfig(n_steps=N_STEPS, n_epochs=2, minibatch_size=64, hidden=(16, 16), ent_coef=0.0),
         sac=SACConfig(hidden=(32, 32), learning_starts=200, batch_size=32, buffer_size=5_000),
         disc=AIRLDiscriminatorConfig(reward_hidden=(16,), potential_hidden=(16,)), **kw)
-
-
-@pytest.fixture(scope="module")
-def expert():
-    """2,000 transitions of the shipped expert (two 1,000-step episodes)."""
-    return collect_expert_dataset(ENV, 2000, progress=False)
-
-
-@pytest.fixture(scope="module")
-def falling():
-    """301 transitions of a policy that always pushes right: 100 falls, then one episode cut short."""
-    push_right = lambda o: np.full((len(o), 1), 3.0, np.float32)  # noqa: E731
-    return collect_dataset(push_right, ENV, 301, n_envs=2, progress=False)
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ import torch
 
 import dacairl
 from dacairl.dac import DAC, DACConfig
-from dacairl.data import collect_dataset, collect_expert_dataset, subsample
+from dacairl.data import subsample
 from dacairl.discriminators import DACDiscriminatorConfig, DiscBatch
 from dacairl.evaluate import evaluate
 from dacairl.io import read_metrics, safe_torch_load
@@ -31,19 +31,6 @@ def tiny(learner="td3", **kw) -> DACConfig:
     kw = {"disc_batch_size": 32, **kw}
     return DACConfig(learner=learner, td3=TD3Config(**small), sac=SACConfig(**small),
                      disc=DACDiscriminatorConfig(hidden=(32,)), **kw)
-
-
-@pytest.fixture(scope="module")
-def expert():
-    """2,000 transitions of the shipped expert (two 1,000-step episodes: it never falls)."""
-    return collect_expert_dataset(ENV, 2000, progress=False)
-
-
-@pytest.fixture(scope="module")
-def falling():
-    """301 transitions of a policy that always pushes right: 100 falls, then one episode cut short."""
-    push_right = lambda o: np.full((len(o), 1), 3.0, np.float32)  # noqa: E731
-    return collect_dataset(push_right, ENV, 301, n_envs=2, progress=False)
 
 
 @pytest.fixture(scope="module")
