@@ -38,7 +38,8 @@ def run_demo(episodes: int = 5, out: str | Path = "demo-output", video: bool = T
         {"terrain": "hardcore (paper seeds)", "seeds": ",".join(map(str, HARDCORE_SEEDS)), **_stats(paper)},
         {"terrain": "hardcore", "seeds": f"{base}..{base + episodes - 1}", **_stats(hard)},
     ]
-    print(f"Shipped SAC expert on {ENV_ID} (deterministic actions; ~300 = solved, -100 = a fall)\n")
+    print(f"Shipped SAC expert on {ENV_ID} (deterministic actions; ~300 = solved, -100 = a fall;\n"
+          f"'falls' counts episodes with a negative return)\n")
     print(format_table(rows, [("terrain", "terrain", ""), ("seeds", "seeds", ""), ("mean", "mean", ".1f"),
                               ("std", "std", ".1f"), ("min", "min", ".1f"), ("max", "max", ".1f"),
                               ("falls", "falls", "d"), ("length", "mean length", ".0f")]))
