@@ -13,6 +13,10 @@ from .evaluate import evaluate
 from .expert import CARD_SEED_BASE, load_expert
 
 ENV_ID = "BipedalWalker-v3"
+#: A return above this means the walker reached the far end (a fall costs 100; a full walk earns ~300).
+WALKED_THE_COURSE = 250.0
+#: BipedalWalker's reward on the step the hull touches the ground.
+FALL_REWARD = -100.0
 
 
 def format_table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
@@ -38,8 +42,7 @@ def run_demo(episodes: int = 5, out: str | Path = "demo-output", video: bool = T
         {"terrain": "hardcore (paper seeds)", "seeds": ",".join(map(str, HARDCORE_SEEDS)), **_stats(paper)},
         {"terrain": "hardcore", "seeds": f"{base}..{base + episodes - 1}", **_stats(hard)},
     ]
-    print(f"Shipped SAC expert on {ENV_ID} (deterministic actions; ~300 = solved, -100 = a fall;\n"
-          f"'falls' counts episodes with a negative return)\n")
+    print(f"Shipped SAC expert on {ENV_ID} (deterministic actions; ~300 = solved, -100 = a fall)\n")
     print(format_table(rows, [("terrain", "terrain", ""), ("seeds", "seeds", ""), ("mean", "mean", ".1f"),
                               ("std", "std", ".1f"), ("min", "min", ".1f"), ("max", "max", ".1f"),
                               ("falls", "falls", "d"), ("length", "mean length", ".0f")]))
@@ -47,30 +50,38 @@ def run_demo(episodes: int = 5, out: str | Path = "demo-output", video: bool = T
     if video:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        frames_n, ret_n = rollout_frames(policy.act, ENV_ID, seed=base, every=4)
+        # The film shows a typical walk: the first normal-terrain seed on which this single-episode rollout
+        # walks the course (a fall costs 100, a full walk earns ~300). One-observation inference rounds
+        # differently from the batched table and the walker is chaotic, so a seed that walks in the table
+        # can fall here; the table has every episode.
+        for seed_n in range(base, base + max(episodes, 5)):
+            frames_n, ret_n = rollout_frames(policy.act, ENV_ID, seed=seed_n, every=4)
+            if ret_n > WALKED_THE_COURSE:
+                break
         frames_h, ret_h = rollout_frames(policy.act, ENV_ID, hardcore=True, seed=HARDCORE_SEEDS[0], every=4)
         gif = save_gif(frames_n, out / "expert_walk.gif", fps=12)
-        png = _save_strips(frames_n, ret_n, frames_h, ret_h, out / "expert_walk.png")
+        png = _save_strips(frames_n, ret_n, seed_n, frames_h, ret_h, HARDCORE_SEEDS[0], out / "expert_walk.png")
         print(f"\nwrote {gif} and {png}")
         result["files"] = [str(gif), str(png)]
     return result
 
 
 def _stats(ev) -> dict:
-    falls = sum(1 for r in ev.returns if r < 0)
+    falls = sum(1 for r in ev.final_rewards if r == FALL_REWARD)
     return {"mean": ev.mean, "std": ev.std, "min": ev.min, "max": ev.max, "falls": falls, "length": ev.mean_length}
 
 
-def _save_strips(frames_n, ret_n, frames_h, ret_h, path: Path) -> str:
+def _save_strips(frames_n, ret_n, seed_n, frames_h, ret_h, seed_h, path: Path) -> str:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 1, figsize=(12, 4.5))
-    for ax, frames, ret, name in ((axes[0], frames_n, ret_n, "normal"), (axes[1], frames_h, ret_h, "hardcore")):
+    for ax, frames, ret, seed, name in ((axes[0], frames_n, ret_n, seed_n, "normal"),
+                                         (axes[1], frames_h, ret_h, seed_h, "hardcore")):
         ax.imshow(filmstrip(frames, n=5))
-        ax.set_title(f"{name} terrain: return {ret:.1f}")
+        ax.set_title(f"{name} terrain, seed {seed}: return {ret:.1f}")
         ax.axis("off")
     fig.tight_layout()
     tmp = path.with_suffix(".tmp.png")

@@ -48,6 +48,8 @@ class EvalResult:
     seeds: list[int]
     returns: list[float]
     lengths: list[int]
+    #: Reward of each episode's last step (BipedalWalker: exactly -100 when the episode ended in a fall).
+    final_rewards: list[float] = field(default_factory=list)
     mean: float = field(init=False)
     std: float = field(init=False)
     min: float = field(init=False)
@@ -103,6 +105,7 @@ def evaluate(
     envs = [make_env(env_id, hardcore=hardcore) for _ in seeds]
     obs = np.stack([env.reset(seed=s)[0] for env, s in zip(envs, seeds)]).astype(np.float32)
     returns = np.zeros(len(envs))
+    final_rewards = np.zeros(len(envs))
     lengths = np.zeros(len(envs), dtype=int)
     active = np.ones(len(envs), dtype=bool)
     while active.any():
@@ -111,12 +114,13 @@ def evaluate(
             o, r, terminated, truncated, _ = envs[i].step(actions[i])
             obs[i] = o
             returns[i] += r
+            final_rewards[i] = r
             lengths[i] += 1
             if terminated or truncated:
                 active[i] = False
     for env in envs:
         env.close()
-    return EvalResult(env_id, hardcore, seeds, returns.tolist(), lengths.tolist())
+    return EvalResult(env_id, hardcore, seeds, returns.tolist(), lengths.tolist(), final_rewards.tolist())
 
 
 def _call(policy, obs: np.ndarray, deterministic: bool) -> np.ndarray:
