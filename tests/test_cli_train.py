@@ -3,32 +3,18 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 
 import pytest
 import torch
 
+from cli_helpers import cli
 from dacairl import load_policy
-from dacairl.cli import main
 
 ENV = "InvertedPendulum-v5"
 #: A run of a few hundred steps: small networks, a short warm-up, two 1-episode evaluations.
 QUICK = ["--steps", "300", "--eval-every", "150", "--eval-episodes", "1", "--hidden", "32,32", "--no-progress"]
 JSON_KEYS = {"algo", "env_id", "steps", "wall_time_s", "best_eval_mean", "final_eval_mean", "policy", "run_dir"}
-
-
-def cli(argv):
-    """Run ``main(argv)`` in-process; returns (exit code, stdout, stderr), also for argparse's SystemExit."""
-    torch.set_num_threads(1)
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main([str(a) for a in argv])
-        except SystemExit as exc:
-            code = exc.code
-    return code, out.getvalue(), err.getvalue()
 
 
 def last_json(stdout: str) -> dict:

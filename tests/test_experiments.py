@@ -4,7 +4,6 @@ run ids, the records file, and one real quick sweep of the sanity experiment on 
 
 from __future__ import annotations
 
-import contextlib
 import io
 import json
 import re
@@ -15,8 +14,8 @@ from dataclasses import replace
 import pytest
 import torch
 
+from cli_helpers import cli
 from dacairl import experiments as ex
-from dacairl.cli import main
 from dacairl.experiments import (EXPERIMENTS, SIZES, RunSpec, SweepError, append_record, get_experiment, grid,
                                  make_record, read_records, run_one, run_sweep, sweep)
 
@@ -28,18 +27,6 @@ RUN_COUNTS = {"sanity": {"quick": 4, "lab": 4, "paper": 16},
 RECORD_KEYS = {"run_id", "experiment", "size", "algo", "learner", "env_id", "seed", "expert_size", "spec",
                "algorithm", "commit", "versions", "machine", "steps", "wall_time_s", "final_eval",
                "final_hardcore_eval", "curve", "run_dir", "policy"}
-
-
-def cli(argv):
-    """``main(argv)`` in-process: (exit code, stdout, stderr), also for argparse's SystemExit."""
-    torch.set_num_threads(1)
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main([str(a) for a in argv])
-        except SystemExit as exc:
-            code = exc.code
-    return code, out.getvalue(), err.getvalue()
 
 
 def one_line_error(code, err, *needles):

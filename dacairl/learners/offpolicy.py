@@ -125,6 +125,20 @@ def evaluation_row(policy, run: RunConfig) -> tuple[dict[str, float], dict[str, 
     return row, record
 
 
+def finish_run(run_dir: Path | None, algo: str, step: int, wall: float, history: list[dict[str, Any]],
+               final_eval: dict[str, Any] | None, best_mean: float | None, policy_path: Path | None) -> TrainResult:
+    """Write ``run_dir/result.json`` (if there is a run folder) and return the run's ``TrainResult``."""
+    best_path = None
+    if run_dir:
+        best_path = run_dir / "policy_best.pt" if (run_dir / "policy_best.pt").exists() else None
+        atomic_write_json(run_dir / "result.json", {
+            "algo": algo, "steps": step, "wall_time_s": wall, "final_eval": final_eval,
+            "best_eval_mean": best_mean, "provenance": provenance(),
+        })
+    return TrainResult(step, wall, history, final_eval, best_mean,
+                       str(policy_path) if policy_path else None, str(best_path) if best_path else None)
+
+
 def write_config(run_dir: Path, step: int, record: dict[str, Any]) -> None:
     """Write run_dir/config.json; a resumed run keeps the original record and appends a segment."""
     path = run_dir / "config.json"
@@ -307,15 +321,9 @@ def train_off_policy(
     bar.close()
     env.close()
     wall = wall_before + time.perf_counter() - t0
-    policy_path = best_path = None
+    policy_path = None
     if run_dir:
         policy_path = export_policy(agent, run_dir / "policy.pt", run.env_id, absorbing,
                                     {"algo": algo, "steps": step, "seed": run.seed})
-        best_path = run_dir / "policy_best.pt" if (run_dir / "policy_best.pt").exists() else None
         save_checkpoint()
-        atomic_write_json(run_dir / "result.json", {
-            "algo": algo, "steps": step, "wall_time_s": wall, "final_eval": final_eval,
-            "best_eval_mean": best_mean, "provenance": provenance(),
-        })
-    return TrainResult(step, wall, history, final_eval, best_mean,
-                       str(policy_path) if policy_path else None, str(best_path) if best_path else None)
+    return finish_run(run_dir, algo, step, wall, history, final_eval, best_mean, policy_path)

@@ -39,10 +39,10 @@ from tqdm.auto import tqdm
 
 from ..envs import env_info, make_env
 from ..evaluate import train_reset_seed
-from ..io import MetricsCSV, atomic_torch_save, atomic_write_json, provenance, safe_torch_load
+from ..io import MetricsCSV, atomic_torch_save, safe_torch_load
 from ..nets import DiagGaussianActor, mlp, orthogonal_init
 from ..policy import save_policy
-from .offpolicy import AgentPolicy, RunConfig, TrainResult, evaluation_row, write_config
+from .offpolicy import AgentPolicy, RunConfig, TrainResult, evaluation_row, finish_run, write_config
 
 
 class RunningMeanStd:
@@ -446,7 +446,8 @@ def train_ppo(
     ckpt_path = run_dir / "checkpoint.pt" if run_dir else None
 
     generator = torch.Generator().manual_seed(run.seed)
-    step, episodes, resets, wall_before, best_mean = 0, 0, 0, 0.0, -float("inf")
+    step, episodes, resets, wall_before = 0, 0, 0, 0.0
+    best_mean: float | None = None
     if resume and ckpt_path is not None and ckpt_path.exists():
         ckpt = safe_torch_load(ckpt_path)
         agent.load_state_dict(ckpt["agent"])
@@ -507,10 +508,10 @@ def train_ppo(
             eval_row, final_eval = evaluation_row(policy, run)
             row.update(eval_row)
             mean = eval_row["eval/return_mean"]
-            if run_dir and mean > best_mean:
+            if run_dir and (best_mean is None or mean > best_mean):
                 export_ppo_policy(agent, run_dir / "policy_best.pt", run.env_id, {
                     "algo": algo, "steps": step, "seed": run.seed, "eval_return_mean": mean})
-            best_mean = max(best_mean, mean)
+            best_mean = mean if best_mean is None else max(best_mean, mean)
             bar.set_postfix(eval=f"{mean:.1f}")
         row["time/wall_s"] = wall_before + time.perf_counter() - t0
         history.append({"step": step, **row})
@@ -524,15 +525,9 @@ def train_ppo(
     bar.close()
     collector.close()
     wall = wall_before + time.perf_counter() - t0
-    policy_path = best_path = None
+    policy_path = None
     if run_dir:
         policy_path = export_ppo_policy(agent, run_dir / "policy.pt", run.env_id,
                                         {"algo": algo, "steps": step, "seed": run.seed})
-        best_path = run_dir / "policy_best.pt" if (run_dir / "policy_best.pt").exists() else None
         save_checkpoint()
-        atomic_write_json(run_dir / "result.json", {
-            "algo": algo, "steps": step, "wall_time_s": wall, "final_eval": final_eval,
-            "best_eval_mean": best_mean, "provenance": provenance(),
-        })
-    return TrainResult(step, wall, history, final_eval, best_mean if best_mean > -float("inf") else None,
-                       str(policy_path) if policy_path else None, str(best_path) if best_path else None)
+    return finish_run(run_dir, algo, step, wall, history, final_eval, best_mean, policy_path)
