@@ -247,8 +247,23 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only the runs on this environment (repeatable)")
     p.add_argument("--algo", choices=["dac", "airl"], action="append", default=None,
                    help="only the runs of this algorithm (repeatable)")
+    p.add_argument("--seed", type=_nonnegative, action="append", default=None, dest="seeds", metavar="SEED",
+                   help="only the runs with this run seed (repeatable), e.g. one seed per machine")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
     p.add_argument("--no-progress", action="store_true", help="no line per finished run")
+
+    p = sub.add_parser("results", help="publish a sweep's records into assets/results/ (what notebooks and README read)",
+                       description="Merge the records of a sweep folder (OUT/records.jsonl of `sweep`) into "
+                                   "assets/results/<experiment>-<size>.jsonl, keyed by run id. Runs still training "
+                                   "are published as progress records (complete: false, the steps and curve so "
+                                   "far) and replaced by their full record once finished. Finished runs' final "
+                                   "policies are copied to assets/results/policies/.")
+    rsub = p.add_subparsers(dest="results_command", metavar="ACTION", required=True)
+    q = rsub.add_parser("publish", help="merge a sweep folder's records into assets/results/")
+    q.add_argument("sweep_dir", type=Path, metavar="SWEEP", help="a sweep folder (records.jsonl, runs/)")
+    q.add_argument("--no-progress-records", action="store_true", help="publish finished runs only")
+    q.add_argument("--no-policies", action="store_true", help="do not copy the finished runs' policies")
+    q.add_argument("--json", action="store_true", help="print one final JSON line of results")
     return parser
 
 
@@ -492,7 +507,10 @@ def cmd_sweep(args) -> dict:
     from .experiments import SweepError, get_experiment, run_sweep
 
     get_experiment(args.experiment)  # an unknown name fails before anything else
-    select = None if args.algo is None else (lambda spec: spec.algo in args.algo)
+    def select(spec) -> bool:
+        return ((args.algo is None or spec.algo in args.algo)
+                and (args.seeds is None or spec.seed in args.seeds))
+
     try:
         report = run_sweep(args.experiment, args.size, args.out, workers=args.workers,
                            progress=not args.no_progress, only_env=args.env, select=select,
@@ -506,8 +524,23 @@ def cmd_sweep(args) -> dict:
             "done": len(report.ran), "skipped": len(report.skipped), "records": report.records_path}
 
 
+def cmd_results(args) -> dict:
+    from .results import publish
+
+    try:
+        written = publish(args.sweep_dir, include_progress=not args.no_progress_records,
+                          policies=not args.no_policies)
+    except FileNotFoundError as exc:
+        raise CLIError(str(exc)) from None
+    if not args.json:
+        for path, n in written.items():
+            print(f"{path}: {n} records")
+    return {"written": written}
+
+
 COMMANDS = {"demo": cmd_demo, "expert": cmd_expert, "evaluate": cmd_evaluate, "notebooks": cmd_notebooks,
-            "report": cmd_report, "train": cmd_train, "experiments": cmd_experiments, "sweep": cmd_sweep}
+            "report": cmd_report, "train": cmd_train, "experiments": cmd_experiments, "sweep": cmd_sweep,
+            "results": cmd_results}
 
 
 def _strict_json(x: Any) -> Any:

@@ -42,6 +42,48 @@ def learning_curve(
     return ax
 
 
+def record_curves(
+    records: Sequence[Mapping],
+    key: str = "eval/return_mean",
+    ax=None,
+    title: str | None = None,
+    lines: Mapping[str, float] | None = None,
+    xlabel: str = "environment steps",
+):
+    """Learning curves of published run records (``dacairl.results``): one colour per algorithm, one line per seed.
+
+    Every seed is drawn (no mean band): with the few seeds a CPU allows, the spread is the result.
+    A run still training is drawn dashed and labelled with the steps it has reached. ``lines`` adds
+    labelled horizontal references, e.g. ``{"expert": 307.9, "paper AIRL (Table 1)": -56.6}``.
+    """
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 4))
+    algos = sorted({(r["algo"], r.get("learner", "")) for r in records})
+    for i, (algo, learner) in enumerate(algos):
+        for r in sorted((r for r in records if (r["algo"], r.get("learner", "")) == (algo, learner)),
+                        key=lambda r: r["seed"]):
+            steps = np.asarray(r["curve"]["step"], dtype=float)
+            values = np.asarray([np.nan if v is None else v for v in r["curve"].get(key, [np.nan] * len(steps))],
+                                dtype=float)
+            ok = np.isfinite(values)
+            label = f"{algo.upper()} ({learner}) seed {r['seed']}"
+            running = not r.get("complete", True)
+            if running:
+                label += f", running: {r['steps'] // 1000}k of {r['target_steps'] // 1000}k"
+            ax.plot(steps[ok], values[ok], color=f"C{i}", linestyle="--" if running else "-", marker="o",
+                    markersize=2, linewidth=1.2, label=label)
+    for j, (name, y) in enumerate((lines or {}).items()):
+        ax.axhline(y, color="gray", linestyle=(":", "-.", "--")[j % 3], linewidth=1, label=f"{name}: {y:g}")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(key)
+    if title:
+        ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=7)
+    return ax
+
+
 def return_bars(
     groups: Mapping[str, Sequence[float]],
     ax=None,

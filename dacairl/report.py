@@ -68,7 +68,97 @@ def speed_section() -> str:
     )
 
 
-SECTIONS = {"experts": experts_section, "speed": speed_section}
+def imitation_speed_section() -> str:
+    path = ASSETS / "results" / "dac_airl_throughput.json"
+    if not path.exists():
+        return "No DAC/AIRL throughput record yet: run `python benchmarks/dac_airl_throughput.py --peers DIR`."
+    r = json.loads(path.read_text())
+    med, ratios, m = r["median_env_steps_per_s"], r["ratios"], r["provenance"]["machine"]
+    rows = []
+    for ours, peer, label in (("dacairl_dac_td3", "sb3_td3", ("dacairl DAC (TD3 + D step)", "SB3 2.9.2 TD3 (no D)")),
+                              ("dacairl_airl_ppo", "imitation_airl", ("dacairl AIRL (PPO)", "imitation 1.0.1 AIRL"))):
+        if ours not in med:
+            continue
+        key = f"{ours}_vs_{peer}"
+        target = r["targets"][key]
+        status = "met" if ratios[key] >= target else "**not met**"
+        rows.append(f"| {label[0]} | {med[ours]:.1f} | {label[1]} | {med[peer]:.1f} | {ratios[key]:.2f}x | "
+                    f"{target:g}x ({status}) |")
+    s = r["settings"]
+    return (f"BipedalWalker-v3, {s['threads']} torch threads, median of {s['reps']} alternating runs "
+            f"(`python benchmarks/dac_airl_throughput.py`, record `assets/results/dac_airl_throughput.json`; "
+            f"settings in the script's docstring), measured on {m['cpu']} ({m['cores']} cores), "
+            f"{r['provenance']['time_utc'][:10]}:\n\n"
+            "| ours | env-steps/s | peer | env-steps/s | ratio | target |\n|---|---|---|---|---|---|\n"
+            + "\n".join(rows))
+
+
+def _fmt(x, digits: int = 1) -> str:
+    return "-" if x is None else f"{x:.{digits}f}"
+
+
+def _status(row: dict) -> str:
+    n = len(row["seeds"])
+    if row["complete"] == n:
+        return f"{n} seed{'s' if n > 1 else ''}, finished"
+    return f"{n} seed{'s' if n > 1 else ''}, {row['complete']} finished; at {row['steps'] // 1000}k of " \
+           f"{row['target_steps'] // 1000}k steps"
+
+
+def results_section() -> str:
+    from .envs import HARDCORE_SEEDS
+    from .experiments import EXPERIMENTS
+    from .results import final_table, load_results
+
+    parts = []
+    ds = load_results("domain-shift", "paper")
+    ref = EXPERIMENTS["domain-shift"].paper_reference
+    card = json.loads((ASSETS / "experts" / "BipedalWalker-v3.json").read_text())
+    expert = card["evaluation"]["return_mean"]
+    if ds:
+        rows = final_table(ds, threshold=0.9 * expert)
+        lines = ["**Table 1 (domain shift)**: BipedalWalker-v3, trained on normal terrain (30k expert transitions), "
+                 "return on the hardcore terrain seeds; the paper after 600k steps. A run still training shows its "
+                 "latest evaluation (per-seed columns need a finished run).", "",
+                 "| | " + " | ".join(f"seed {s}" for s in HARDCORE_SEEDS) + " | average | normal terrain | runs |",
+                 "|---|" + "---|" * (len(HARDCORE_SEEDS) + 3)]
+        for algo in ("dac", "airl"):
+            paper = ref["per_seed"][algo]
+            lines.append(f"| paper {algo.upper()} | " + " | ".join(f"{paper[str(s)]:.1f}" for s in HARDCORE_SEEDS)
+                         + f" | {ref['average'][algo]:.1f} | | |")
+            for row in (r for r in rows if r["algo"] == algo):
+                per = row["hardcore_per_seed"]
+                lines.append(f"| dacairl {algo.upper()} ({row['learner']}) | "
+                             + " | ".join(_fmt(per.get(str(s))) for s in HARDCORE_SEEDS)
+                             + f" | {_fmt(row['hardcore_mean'])} | {_fmt(row['normal_mean'])} | {_status(row)} |")
+        lines += ["", f"**Fig. 6 (sample efficiency)**, the same runs on normal terrain: first evaluation at or above "
+                      f"90% of the expert ({0.9 * expert:.1f}) and at or above 280 (the issue's target for DAC):", "",
+                  "| | seed | steps to 90% of expert | steps to 280 | latest return |", "|---|---|---|---|---|"]
+        from .results import steps_to
+
+        for r in sorted(ds, key=lambda r: (r["algo"], r["seed"])):
+            def at(t, r=r):
+                v = steps_to(r, t)
+                return f"{v:,}" if v is not None else f"not within {r['steps']:,}"
+            lines.append(f"| dacairl {r['algo'].upper()} ({r['learner']}) | {r['seed']} | {at(0.9 * expert)} | {at(280)} "
+                         f"| {_fmt((r.get('final_eval') or {}).get('mean'))} |")
+        parts.append("\n".join(lines))
+    sanity = load_results("sanity", "paper")
+    if sanity:
+        lines = ["**Fig. 2 (sanity)**: 50k expert transitions; target 90% of the shipped expert.", "",
+                 "| env | algorithm | final return | % of expert | runs |", "|---|---|---|---|---|"]
+        for row in final_table(sanity):
+            exp_ret = json.loads((ASSETS / "experts" / f"{row['env_id']}.json").read_text())["evaluation"]["return_mean"]
+            lines.append(f"| {row['env_id']} | {row['algo'].upper()} ({row['learner']}) | {_fmt(row['normal_mean'])} | "
+                         f"{100 * row['normal_mean'] / exp_ret:.0f}% | {_status(row)} |")
+        parts.append("\n".join(lines))
+    if not parts:
+        return "No published results yet: `python -m dacairl sweep ...` then `python -m dacairl results publish SWEEP`."
+    return "\n\n".join(parts)
+
+
+SECTIONS = {"experts": experts_section, "speed": speed_section, "imitation-speed": imitation_speed_section,
+            "results": results_section}
 
 
 def render(text: str) -> str:

@@ -1,0 +1,160 @@
+#!/usr/bin/env python
+"""DAC and AIRL throughput, side by side with the peers, in one run.
+
+| ours                                          | peer (``../shared/peers/peer_bench.py``) | target |
+|---|---|---|
+| DAC = TD3 + one discriminator step per env step | stable-baselines3 TD3 (``sb3-td3``), no discriminator | >= 1.5x |
+| AIRL = PPO + AIRL discriminator                 | ``imitation`` 1.0.1 AIRL (``imitation-airl``)           | >= 2x   |
+
+Same settings on both sides, the peers' settings:
+
+- DAC vs TD3: BipedalWalker-v3, 256x256 actor and critics, batch 256, one gradient step per env step,
+  policy delay 2, exploration noise 0.1, learning starts 1000, timed window after a warm-up of 1200
+  steps. Ours also trains its discriminator (100x100, batch 256 expert + 256 policy, gradient
+  penalty) every step, which SB3's TD3 does not do at all.
+- AIRL vs imitation: SB3's PPO defaults on both sides (n_steps 2048, 10 epochs, minibatch 64, 64x64
+  networks: ``dacairl.learners.ppo.PPOConfig``'s defaults), reward net g(s, a) 32 and potential h(s) 32x32
+  (``imitation``'s ``BasicShapedRewardNet`` defaults), 4 discriminator steps per round on 1024 expert +
+  1024 policy transitions; one warm-up round, then 3 timed rounds of 2048 env steps.
+
+The runs alternate (ours, peer, ours, peer, ...) so a change in machine load hits both; medians and
+ratios go to stdout as one final JSON line and to ``assets/results/dac_airl_throughput.json``.
+Stop other work on the machine first (e.g. ``kill -STOP`` a training run, ``kill -CONT`` after).
+
+    bash ../shared/peers/setup.sh /work/peers        # venv-sb3 and venv-imitation (once)
+    python benchmarks/dac_airl_throughput.py --peers /work/peers --reps 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PEER_BENCH = ROOT.parent / "shared" / "peers" / "peer_bench.py"
+ENV = "BipedalWalker-v3"
+
+_PRELUDE = """
+import json, time, torch
+from dacairl.data import collect_expert_dataset
+from dacairl.learners.offpolicy import RunConfig
+expert = collect_expert_dataset("BipedalWalker-v3", 5000, seed=0, progress=False)
+marks = {}
+def cb(step, row):
+    marks[step] = time.perf_counter()
+"""
+
+_DAC = _PRELUDE + """
+from dacairl.dac import DAC, DACConfig
+from dacairl.learners.td3 import TD3Config
+cfg = DACConfig(td3=TD3Config(hidden=(256, 256), batch_size=256, learning_starts=1000, compile={compile}))
+warmup, steps = 1200, {steps}
+run = RunConfig(env_id="BipedalWalker-v3", total_steps=warmup + steps, seed={seed}, eval_episodes=0,
+                log_every=200, checkpoint_every=0, threads={threads})
+DAC(expert, cfg).train(run, progress=False, callback=cb)
+wall = marks[warmup + steps] - marks[warmup]
+print(json.dumps({{"env_steps_per_s": steps / wall, "timed_env_steps": steps, "timed_wall_s": wall}}))
+"""
+
+_AIRL = _PRELUDE + """
+from dacairl.airl import AIRL, AIRLConfig
+from dacairl.discriminators import AIRLDiscriminatorConfig
+from dacairl.learners.ppo import PPOConfig
+cfg = AIRLConfig(ppo=PPOConfig(compile={compile}), disc_batch_size=1024, disc_updates_per_round=4,
+                 disc=AIRLDiscriminatorConfig(state_only=False, reward_hidden=(32,), potential_hidden=(32, 32)))
+rollout = cfg.ppo.n_steps
+run = RunConfig(env_id="BipedalWalker-v3", total_steps=4 * rollout, seed={seed}, eval_episodes=0,
+                checkpoint_every=0, threads={threads})
+AIRL(expert, cfg).train(run, progress=False, callback=cb)
+steps = sorted(marks)
+wall = marks[steps[-1]] - marks[steps[0]]
+timed = steps[-1] - steps[0]
+print(json.dumps({{"env_steps_per_s": timed / wall, "timed_env_steps": timed, "timed_wall_s": wall}}))
+"""
+
+
+def measure_ours(algo: str, steps: int, threads: int, compile: bool, seed: int) -> dict:
+    template = _DAC if algo == "dac" else _AIRL
+    code = template.format(steps=steps, threads=threads, compile=compile, seed=seed)
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
+    if out.returncode != 0:
+        raise SystemExit(f"our {algo} benchmark failed:\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def measure_peer(peers: Path, cmd: str, steps: int, threads: int, seed: int) -> dict:
+    venv = "venv-sb3" if cmd.startswith("sb3") else "venv-imitation"
+    python = peers / venv / "bin" / "python"
+    if not python.exists():
+        raise SystemExit(f"no {python}: build it with `bash ../shared/peers/setup.sh {peers}`")
+    argv = [str(python), str(PEER_BENCH), cmd, "--threads", str(threads), "--seed", str(seed)]
+    argv += ["--steps", str(steps)] if cmd.startswith("sb3") else ["--rounds", "3", "--warmup-rounds", "1"]
+    out = subprocess.run(argv, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SystemExit(f"peer {cmd} failed:\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--peers", type=Path, default=Path("/tmp/peers"), help="folder holding venv-sb3, venv-imitation")
+    parser.add_argument("--steps", type=int, default=2000, help="timed env steps of DAC / TD3 (default 2000)")
+    parser.add_argument("--reps", type=int, default=3, help="measurements of each (default 3)")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    parser.add_argument("--compile", action="store_true", help="torch.compile our networks")
+    parser.add_argument("--only", choices=["dac", "airl"], default=None, help="measure one pair only")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=ROOT / "assets" / "results" / "dac_airl_throughput.json")
+    args = parser.parse_args()
+
+    sys.path.insert(0, str(ROOT))
+    from dacairl.io import atomic_write_json, provenance
+
+    pairs = {"dac": ("dacairl_dac_td3", "sb3-td3", "sb3_td3"), "airl": ("dacairl_airl_ppo", "imitation-airl",
+                                                                       "imitation_airl")}
+    if args.only:
+        pairs = {args.only: pairs[args.only]}
+    runs: dict[str, list[float]] = {name: [] for ours, _, peer in pairs.values() for name in (ours, peer)}
+    load = []
+    for rep in range(args.reps):
+        for algo, (ours, cmd, peer) in pairs.items():
+            for name in (ours, peer):
+                t0 = time.time()
+                if name == ours:
+                    r = measure_ours(algo, args.steps, args.threads, args.compile, args.seed)
+                else:
+                    r = measure_peer(args.peers, cmd, args.steps, args.threads, args.seed)
+                runs[name].append(round(r["env_steps_per_s"], 2))
+                load.append(round(os.getloadavg()[0], 2))
+                print(f"rep {rep}: {name:18s} {r['env_steps_per_s']:8.1f} env-steps/s ({time.time() - t0:.0f} s)",
+                      file=sys.stderr, flush=True)
+    med = {k: statistics.median(v) for k, v in runs.items()}
+    ratios = {f"{ours}_vs_{peer}": round(med[ours] / med[peer], 3) for ours, _, peer in pairs.values()}
+    record = {
+        "bench": "dac_airl_throughput",
+        "env": ENV,
+        "settings": {"threads": args.threads, "compile": args.compile, "dac_timed_steps": args.steps,
+                     "reps": args.reps, "dac": "TD3 256x256, batch 256, 1 grad step/env step, policy delay 2, "
+                                               "learning starts 1000, + D 100x100 step per env step",
+                     "airl": "PPO SB3 defaults (2048 x 10 epochs x 64), g(s,a) 32, h 32x32, 4 D steps x "
+                             "(1024 + 1024) per round, 3 timed rounds"},
+        "targets": {"dacairl_dac_td3_vs_sb3_td3": 1.5, "dacairl_airl_ppo_vs_imitation_airl": 2.0},
+        "env_steps_per_s": runs,
+        "median_env_steps_per_s": med,
+        "ratios": ratios,
+        "loadavg_1min_after_each": load,
+        "provenance": provenance(command=" ".join(sys.argv)),
+    }
+    atomic_write_json(args.out, record)
+    print(json.dumps(record))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,226 @@
+"""The project's stored results: sweep records published to ``assets/results/``, and their summaries.
+
+A sweep (``dacairl.experiments.sweep``) writes big things into its own folder (expert datasets,
+run folders with checkpoints and replay buffers) and one small record per finished run into its
+``records.jsonl``. The repository ships only the records::
+
+    python -m dacairl results publish /path/to/sweep      # -> assets/results/<experiment>-<size>.jsonl
+
+``publish`` merges by ``run_id`` (a record already published is replaced by the newer one), and it
+also publishes runs that are **still training** as *progress records*: ``"complete": false``, the
+steps reached so far, the learning curve so far and the last evaluation, read from the run's
+``metrics.csv``. So a long paper-scale run can be shown honestly while it goes on ("seed 0, 350k of
+600k steps"), and it is replaced by its full record once it finishes. Nothing in a record is typed
+by hand: every field comes from the run folder or the sweep's ``records.jsonl``.
+
+Reading::
+
+    from dacairl.results import load_results, final_table
+    records = load_results("domain-shift", "paper")
+    for row in final_table(records):
+        print(row["algo"], row["seeds"], row["hardcore_mean"])
+
+The notebooks and ``python -m dacairl report`` (the README's results tables) read only this.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from .experiments import RunSpec, _curve, _finite, read_records
+from .io import atomic_write_bytes, provenance
+
+RESULTS_DIR = Path(__file__).resolve().parent.parent / "assets" / "results"
+
+
+def results_path(experiment: str, size: str, results_dir: str | os.PathLike | None = None) -> Path:
+    """``assets/results/<experiment>-<size>.jsonl`` (or under ``results_dir``)."""
+    return Path(results_dir or RESULTS_DIR) / f"{experiment}-{size}.jsonl"
+
+
+def load_results(experiment: str, size: str, results_dir: str | os.PathLike | None = None,
+                 complete_only: bool = False) -> list[dict[str, Any]]:
+    """The published records of ``experiment`` at ``size`` ([] if none), optionally only finished runs."""
+    records = read_records(results_path(experiment, size, results_dir))
+    return [r for r in records if r.get("complete", True) or not complete_only]
+
+
+def spec_for(run_id: str) -> RunSpec | None:
+    """The ``RunSpec`` of any current experiment grid whose ``run_id`` is ``run_id`` (None: none is)."""
+    from .experiments import EXPERIMENTS, SIZES
+
+    for experiment in EXPERIMENTS.values():
+        if not run_id.startswith(experiment.name + "_"):
+            continue
+        for size in SIZES:
+            for spec in experiment.grid(size):
+                if spec.run_id == run_id:
+                    return spec
+    return None
+
+
+def progress_record(run_dir: str | os.PathLike) -> dict[str, Any] | None:
+    """A record of a run that is still training (None if it has no evaluation yet).
+
+    Its spec is the grid run whose ``run_id`` is the folder's name (None for a folder of a preset that
+    has changed since), and the rest comes from ``metrics.csv``: the curve so far, the steps reached, and the last evaluation as ``final_eval`` / ``final_hardcore_eval``
+    (mean only: per-episode returns exist only in a finished run's record).
+    """
+    run_dir = Path(run_dir)
+    spec = spec_for(run_dir.name)
+    if spec is None:
+        return None
+    curve = _curve(run_dir / "metrics.csv")
+    if not curve["step"]:
+        return None
+    last = {k: v[-1] for k, v in curve.items()}
+    hardcore = last.get("eval/hardcore_return_mean")
+    prov = provenance()
+    return _finite({
+        "run_id": spec.run_id, "complete": False,
+        "experiment": spec.experiment, "size": spec.size, "algo": spec.algo, "learner": spec.learner,
+        "env_id": spec.env_id, "seed": spec.seed, "expert_size": spec.expert_size, "spec": spec.to_dict(),
+        "steps": int(last["step"]), "target_steps": spec.steps, "wall_time_s": last.get("time/wall_s"),
+        "final_eval": {"mean": last["eval/return_mean"], "std": last.get("eval/return_std")},
+        "final_hardcore_eval": None if hardcore is None or hardcore != hardcore else {"mean": hardcore},
+        "curve": curve, "commit": prov["commit"], "machine": prov["machine"], "time_utc": prov["time_utc"],
+    })
+
+
+def publish(sweep_dir: str | os.PathLike, results_dir: str | os.PathLike | None = None,
+            include_progress: bool = True, policies: bool = True) -> dict[str, int]:
+    """Merge a sweep's records (and its unfinished runs' progress) into ``assets/results/``.
+
+    Returns ``{results file: number of records written to it}``. A finished run's record replaces
+    its progress record; files are rewritten atomically. With ``policies``, each finished run's
+    final policy (and AIRL's reward ``g``) is copied to ``assets/results/policies/<run_id>[.reward_g].pt``
+    and named in the record's ``shipped`` field (a few hundred kB each), so notebooks can film them.
+    """
+    sweep_dir = Path(sweep_dir)
+    records_file = sweep_dir / "records.jsonl"
+    if not records_file.exists() and not (sweep_dir / "runs").is_dir():
+        raise FileNotFoundError(f"{sweep_dir} is not a sweep folder (no records.jsonl, no runs/)")
+    new = [dict(r, complete=True) for r in read_records(records_file)]
+    if policies:
+        for r in new:
+            r["shipped"] = _ship_policies(sweep_dir / "runs" / r["run_id"], r["run_id"],
+                                          Path(results_dir or RESULTS_DIR) / "policies")
+    finished = {r["run_id"] for r in new}
+    if include_progress and (sweep_dir / "runs").is_dir():
+        for run_dir in sorted((sweep_dir / "runs").iterdir()):
+            if run_dir.name not in finished:
+                rec = progress_record(run_dir)
+                if rec is not None:
+                    new.append(rec)
+    by_file: dict[Path, list[dict[str, Any]]] = {}
+    for rec in new:
+        by_file.setdefault(results_path(rec["experiment"], rec["size"], results_dir), []).append(rec)
+    written = {}
+    for path, recs in by_file.items():
+        merged = {r["run_id"]: r for r in read_records(path)}
+        for r in recs:
+            if merged.get(r["run_id"], {}).get("complete") and not r.get("complete"):
+                continue  # never replace a finished run with a progress snapshot
+            merged[r["run_id"]] = r
+        ordered = sorted(merged.values(), key=lambda r: (r["algo"], r.get("learner", ""), r["env_id"], r["seed"],
+                                                         r["run_id"]))
+        text = "".join(json.dumps(_finite(r), allow_nan=False, separators=(",", ":"), default=str) + "\n"
+                       for r in ordered)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, text.encode())
+        written[str(path)] = len(ordered)
+    return written
+
+
+def _ship_policies(run_dir: Path, run_id: str, dest: Path) -> dict[str, str]:
+    """Copy a finished run's policy.pt (and reward_g.pt) to ``dest``; names relative to the results folder."""
+    shipped = {}
+    for name, suffix in (("policy.pt", ".pt"), ("reward_g.pt", ".reward_g.pt")):
+        src = run_dir / name
+        if src.exists():
+            dest.mkdir(parents=True, exist_ok=True)
+            atomic_write_bytes(dest / f"{run_id}{suffix}", src.read_bytes())
+            shipped[name.removesuffix(".pt")] = f"policies/{run_id}{suffix}"
+    return shipped
+
+
+def shipped_policy(record: dict[str, Any], results_dir: str | os.PathLike | None = None):
+    """The shipped final policy of a published finished run (``load_policy``), or None if none was shipped."""
+    from .policy import load_policy
+
+    rel = (record.get("shipped") or {}).get("policy")
+    return None if rel is None else load_policy(Path(results_dir or RESULTS_DIR) / rel)
+
+
+# ------------------------------------------------------------------------------------------------
+# Summaries
+# ------------------------------------------------------------------------------------------------
+
+
+def _mean(values: Iterable[float | None]) -> float | None:
+    xs = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.mean(xs)) if xs else None
+
+
+def steps_to(record: dict[str, Any], threshold: float, key: str = "eval/return_mean") -> int | None:
+    """The first evaluated step whose ``key`` is at least ``threshold`` (None: never, so far)."""
+    curve = record.get("curve") or {}
+    for step, value in zip(curve.get("step", []), curve.get(key, [])):
+        if value is not None and value == value and value >= threshold:
+            return int(step)
+    return None
+
+
+def final_table(records: list[dict[str, Any]], threshold: float | None = None) -> list[dict[str, Any]]:
+    """One row per (env, algorithm, learner): seeds, steps, and the final returns averaged over seeds.
+
+    | column | meaning |
+    |---|---|
+    | seeds | run seeds that went into the row (finished and unfinished) |
+    | complete | how many of them finished their budget |
+    | steps | steps reached (min over the row's runs) and the budget |
+    | normal_mean | mean over seeds of each run's last normal-terrain evaluation mean |
+    | hardcore_mean | the same on the hardcore seeds (None if not evaluated) |
+    | hardcore_per_seed | terrain seed -> mean over runs (finished runs only, which keep each episode) |
+    | steps_to_threshold | per run seed: first step with eval mean >= ``threshold`` (if given) |
+    """
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    for r in records:
+        groups.setdefault((r["env_id"], r["algo"], r.get("learner", "")), []).append(r)
+    rows = []
+    for (env_id, algo, learner), recs in groups.items():
+        recs = sorted(recs, key=lambda r: r["seed"])
+        per_seed: dict[str, list[float]] = {}
+        for r in recs:
+            hc = r.get("final_hardcore_eval") or {}
+            for terrain_seed, ret in zip(hc.get("seeds") or [], hc.get("returns") or []):
+                per_seed.setdefault(str(terrain_seed), []).append(ret)
+        rows.append({
+            "env_id": env_id, "algo": algo, "learner": learner,
+            "seeds": [r["seed"] for r in recs],
+            "complete": sum(bool(r.get("complete", True)) for r in recs),
+            "steps": min(r["steps"] for r in recs),
+            "target_steps": max(r.get("target_steps", r["steps"]) or r["steps"] for r in recs),
+            "normal_mean": _mean((r.get("final_eval") or {}).get("mean") for r in recs),
+            "hardcore_mean": _mean((r.get("final_hardcore_eval") or {}).get("mean") for r in recs),
+            "hardcore_per_seed": {k: float(np.mean(v)) for k, v in per_seed.items()},
+            "steps_to_threshold": None if threshold is None else {r["seed"]: steps_to(r, threshold) for r in recs},
+        })
+    return sorted(rows, key=lambda row: (row["env_id"], row["algo"]))
+
+
+def curves(records: list[dict[str, Any]], key: str = "eval/return_mean") -> dict[str, dict[str, list]]:
+    """``{"<algo> seed <s>": {"step": [...], key: [...]}}``, ready for ``plots.learning_curve``."""
+    out = {}
+    for r in sorted(records, key=lambda r: (r["algo"], r["seed"])):
+        name = f"{r['algo'].upper()} ({r.get('learner', '')}) seed {r['seed']}"
+        if not r.get("complete", True):
+            name += f" [{r['steps'] // 1000}k of {r['target_steps'] // 1000}k, running]"
+        out[name] = {"step": r["curve"]["step"], key: r["curve"].get(key, [])}
+    return out

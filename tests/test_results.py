@@ -1,0 +1,120 @@
+"""Publishing sweep records into the results folder, and the summaries notebooks and the README read."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from cli_helpers import cli
+from dacairl.experiments import append_record, grid, read_records
+from dacairl.results import final_table, load_results, progress_record, publish, shipped_policy, spec_for, steps_to
+
+
+def _record(spec, steps, final, hardcore=None, curve=None):
+    return {"run_id": spec.run_id, "experiment": spec.experiment, "size": spec.size, "algo": spec.algo,
+            "learner": spec.learner, "env_id": spec.env_id, "seed": spec.seed, "spec": spec.to_dict(),
+            "steps": steps, "wall_time_s": 1.0, "final_eval": {"mean": final},
+            "final_hardcore_eval": hardcore, "curve": curve or {"step": [steps], "eval/return_mean": [final]}}
+
+
+def _write_metrics(run_dir, rows):
+    run_dir.mkdir(parents=True)
+    keys = ["step", "eval/return_mean", "eval/return_std", "time/wall_s"]
+    lines = [",".join(keys)] + [",".join("" if r.get(k) is None else str(r[k]) for k in keys) for r in rows]
+    (run_dir / "metrics.csv").write_text("\n".join(lines) + "\n")
+
+
+@pytest.fixture
+def specs():
+    return grid("sanity", "quick")  # InvertedPendulum-v5 and Hopper-v5, DAC and AIRL
+
+
+def test_spec_for_finds_grid_runs_and_nothing_else(specs):
+    assert spec_for(specs[1].run_id) == specs[1]
+    assert spec_for("sanity_quick_dac-td3_nothing_1234") is None
+    assert spec_for("not-an-experiment") is None
+
+
+def test_progress_record_reads_the_curve_so_far(tmp_path, specs):
+    run_dir = tmp_path / specs[0].run_id
+    _write_metrics(run_dir, [{"step": 500, "time/wall_s": 3.0},
+                             {"step": 1000, "eval/return_mean": 12.5, "eval/return_std": 1.5, "time/wall_s": 6.0}])
+    rec = progress_record(run_dir)
+    assert rec["complete"] is False and rec["steps"] == 1000 and rec["target_steps"] == specs[0].steps
+    assert rec["final_eval"] == {"mean": 12.5, "std": 1.5}
+    assert rec["curve"]["step"] == [1000] and rec["curve"]["eval/return_mean"] == [12.5]
+    assert rec["final_hardcore_eval"] is None
+    empty = tmp_path / specs[1].run_id
+    _write_metrics(empty, [{"step": 500}])
+    assert progress_record(empty) is None  # no evaluation yet: nothing to show
+
+
+def test_publish_merges_finished_and_running_runs(tmp_path, specs):
+    sweep, results = tmp_path / "sweep", tmp_path / "results"
+    (sweep / "runs").mkdir(parents=True)
+    append_record(sweep / "records.jsonl", _record(specs[0], specs[0].steps, 900.0))
+    (sweep / "runs" / specs[0].run_id).mkdir()
+    (sweep / "runs" / specs[0].run_id / "policy.pt").write_bytes(b"policy bytes")
+    _write_metrics(sweep / "runs" / specs[1].run_id, [{"step": 1000, "eval/return_mean": 5.0}])
+
+    written = publish(sweep, results)
+    path = results / "sanity-quick.jsonl"
+    assert written == {str(path): 2}
+    recs = {r["run_id"]: r for r in load_results("sanity", "quick", results)}
+    assert recs[specs[0].run_id]["complete"] is True
+    assert recs[specs[1].run_id]["complete"] is False and recs[specs[1].run_id]["steps"] == 1000
+    assert (results / recs[specs[0].run_id]["shipped"]["policy"]).read_bytes() == b"policy bytes"
+    assert [r["run_id"] for r in load_results("sanity", "quick", results, complete_only=True)] == [specs[0].run_id]
+
+    # the running run finishes: its full record replaces the progress record
+    append_record(sweep / "records.jsonl", _record(specs[1], specs[1].steps, 950.0))
+    publish(sweep, results)
+    recs = {r["run_id"]: r for r in load_results("sanity", "quick", results)}
+    assert len(recs) == 2 and recs[specs[1].run_id]["complete"] is True
+    assert recs[specs[1].run_id]["final_eval"]["mean"] == 950.0
+
+    # a second sweep folder holding an older, unfinished copy of that run never replaces the finished record
+    other = tmp_path / "other"
+    _write_metrics(other / "runs" / specs[1].run_id, [{"step": 500, "eval/return_mean": 1.0}])
+    publish(other, results)
+    assert {r["run_id"]: r for r in load_results("sanity", "quick", results)}[specs[1].run_id]["complete"] is True
+    assert all(json.loads(line) for line in path.read_text().splitlines())  # strict JSON lines
+
+
+def test_publish_refuses_a_folder_that_is_not_a_sweep(tmp_path):
+    with pytest.raises(FileNotFoundError, match="not a sweep folder"):
+        publish(tmp_path / "nothing", tmp_path / "results")
+    code, _, err = cli(["results", "publish", tmp_path / "nothing"])
+    assert code == 2 and "not a sweep folder" in err
+
+
+def test_final_table_averages_over_seeds_and_keeps_hardcore_seeds(specs):
+    a, b = specs[0], specs[0].__class__.from_dict({**specs[0].to_dict(), "seed": 1})
+    recs = [
+        dict(_record(a, 2000, 100.0, {"mean": -50.0, "seeds": [42, 37], "returns": [-40.0, -60.0]},
+                     {"step": [1000, 2000], "eval/return_mean": [50.0, 100.0]}), complete=True),
+        dict(_record(b, 1000, 300.0, {"mean": -10.0}, {"step": [1000], "eval/return_mean": [300.0]}),
+             complete=False, target_steps=2000),
+    ]
+    (row,) = final_table(recs, threshold=90.0)
+    assert row["seeds"] == [0, 1] and row["complete"] == 1
+    assert row["steps"] == 1000 and row["target_steps"] == 2000
+    assert row["normal_mean"] == pytest.approx(200.0) and row["hardcore_mean"] == pytest.approx(-30.0)
+    assert row["hardcore_per_seed"] == {"42": -40.0, "37": -60.0}
+    assert row["steps_to_threshold"] == {0: 2000, 1: 1000}
+    assert steps_to(recs[0], 1e9) is None
+
+
+def test_shipped_policy_loads_the_copied_policy(tmp_path, specs, small_policy_file):
+    sweep, results = tmp_path / "sweep", tmp_path / "results"
+    run_dir = sweep / "runs" / specs[0].run_id
+    run_dir.mkdir(parents=True)
+    shutil.copy(small_policy_file, run_dir / "policy.pt")
+    append_record(sweep / "records.jsonl", _record(specs[0], specs[0].steps, 1.0))
+    publish(sweep, results)
+    (rec,) = read_records(results / "sanity-quick.jsonl")
+    policy = shipped_policy(rec, results)
+    assert policy.act([0.0, 0.0, 0.0, 0.0]).shape == (1,)
+    assert shipped_policy({"run_id": "x"}, results) is None
