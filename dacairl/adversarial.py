@@ -183,13 +183,17 @@ class AdversarialTrainer:
         seed_everything(run.seed)
         self.generator.manual_seed(run.seed + DISC_SEED_OFFSET)
         self.disc_updates = 0
-        cfg = self.learner_config()
+        self.learner = self.build_learner(obs_dim, info.act_dim, low, high)
+        self.disc = self.build_discriminator(obs_dim, info.act_dim)
+        on_policy = isinstance(self.learner, PPO)
+        self.buffer = None if on_policy else ReplayBuffer(obs_dim, info.act_dim, self.learner_config().buffer_size)
+        self.expert_data = self.expert_transitions()
+
+    def build_learner(self, obs_dim: int, act_dim: int, low, high) -> Learner:
+        """The learner named by ``config.learner``, its rewards from this trainer's discriminator."""
         cls = LEARNER_CLASSES[self.config.learner]
         reward_fn = self.rollout_reward if cls is PPO else self.replay_reward
-        self.learner = cls(obs_dim, info.act_dim, low, high, cfg, reward_fn=reward_fn)
-        self.disc = self.build_discriminator(obs_dim, info.act_dim)
-        self.buffer = None if cls is PPO else ReplayBuffer(obs_dim, info.act_dim, cfg.buffer_size)
-        self.expert_data = self.expert_transitions()
+        return cls(obs_dim, act_dim, low, high, self.learner_config(), reward_fn=reward_fn)
 
     # ---- rewards for the learner ---------------------------------------------------------------
 

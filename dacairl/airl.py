@@ -63,7 +63,7 @@ from .adversarial import AdversarialConfig, AdversarialTrainer
 from .data import TransitionDataset
 from .discriminators import ACTIVATIONS, AIRLDiscriminator, AIRLDiscriminatorConfig, DiscBatch
 from .io import atomic_torch_save, safe_torch_load
-from .learners.ppo import PPO, PPOConfig
+from .learners.ppo import PPO, PPOConfig, RunningMeanStd
 from .learners.sac import SACConfig
 from .nets import mlp
 
@@ -147,24 +147,30 @@ class AIRL(AdversarialTrainer):
 
     def save_reward(self, path: str | os.PathLike) -> Path:
         """Write g and the observation normaliser it reads through (atomically); see ``load_reward``."""
-        cfg = self.config.disc
         norm = isinstance(self.learner, PPO) and self.learner.config.normalize_obs
-        rms = self.learner.obs_rms if norm else None
-        return atomic_torch_save(path, {
-            "format": REWARD_FORMAT,
-            "version": 1,
-            "env_id": self.expert.env_id,
-            "obs_dim": self.disc.obs_dim,
-            "act_dim": self.disc.act_dim,
-            "state_only": cfg.state_only,
-            "hidden": [int(h) for h in cfg.reward_hidden],
-            "activation": cfg.activation,
-            "obs_mean": rms.mean_f32.clone() if rms else None,
-            "obs_std": rms.std_f32.clone() if rms else None,
-            "obs_clip": float(rms.clip) if rms else None,
-            "state_dict": {k: v.detach().clone() for k, v in self.disc.g.state_dict().items()},
-            "meta": {"algo": self.algo, "learner": self.config.learner, "disc_updates": self.disc_updates},
-        })
+        return save_reward_g(path, self.disc, self.config.disc, self.expert.env_id,
+                             self.learner.obs_rms if norm else None,
+                             {"algo": self.algo, "learner": self.config.learner, "disc_updates": self.disc_updates})
+
+
+def save_reward_g(path: str | os.PathLike, disc: AIRLDiscriminator, cfg: AIRLDiscriminatorConfig, env_id: str,
+                  rms: RunningMeanStd | None, meta: dict[str, Any]) -> Path:
+    """Write an AIRL discriminator's reward g (and the normaliser ``rms`` it reads through, if any)."""
+    return atomic_torch_save(path, {
+        "format": REWARD_FORMAT,
+        "version": 1,
+        "env_id": env_id,
+        "obs_dim": disc.obs_dim,
+        "act_dim": disc.act_dim,
+        "state_only": cfg.state_only,
+        "hidden": [int(h) for h in cfg.reward_hidden],
+        "activation": cfg.activation,
+        "obs_mean": rms.mean_f32.clone() if rms else None,
+        "obs_std": rms.std_f32.clone() if rms else None,
+        "obs_clip": float(rms.clip) if rms else None,
+        "state_dict": {k: v.detach().clone() for k, v in disc.g.state_dict().items()},
+        "meta": meta,
+    })
 
 
 class AIRLReward:

@@ -26,6 +26,7 @@ EPILOG = """examples:
   python -m dacairl train airl --env BipedalWalker-v3 --expert data/bw-30k.npz --steps 600000 --hardcore-eval --out runs/airl-bw
   python -m dacairl experiments
   python -m dacairl sweep domain-shift --size lab --workers 2 --out runs/sweeps
+  python -m dacairl pipeline --env BipedalWalker-v3 --expert-size 30000 --augmented-size 300000 --dac-steps 600000 --airl-steps 600000 --out runs/dac-airl
 """
 
 
@@ -93,6 +94,14 @@ TRAIN_ALGOS: dict[str, tuple[str, str]] = {
              "f = g(s) + gamma h(s') - h(s); the learner (PPO by default, or SAC) maximises f - log pi. "
              "The disentangled reward g is exported as RUN/reward_g.pt. PPO trains in whole rollouts of "
              "2048 steps, so it may run a little past --steps."),
+    "mixed": ("DAC-regulated AIRL (paper 5.3): one SAC policy on alpha * L_DAC + (1 - alpha) * L_AIRL",
+              "DAC-regulated AIRL (the paper's section 5.3, eq. 1): DAC's discriminator D(s, a) and AIRL's "
+              "f(s, a, s') - log pi(a|s) train side by side on the same expert and replay data; one SAC "
+              "actor minimises alpha * L_DAC + (1 - alpha) * L_AIRL, where L_DAC and L_AIRL are SAC's actor "
+              "loss against a critic trained on DAC's reward and one trained on AIRL's. --alpha 1 is "
+              "DAC (SAC), --alpha 0 is AIRL (SAC). AIRL's reward g is exported as RUN/reward_g.pt. "
+              "Example: python -m dacairl train mixed --alpha 0.5 --env BipedalWalker-v3 "
+              "--expert data/bw-30k.npz --steps 600000 --hardcore-eval --out runs/mixed-bw"),
 }
 
 TRAIN_EPILOG = """run folder: config.json, metrics.csv, checkpoint.pt (resumable), policy.pt (final), policy_best.pt
@@ -116,9 +125,15 @@ def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
                        help="expert dataset (.npz from `expert collect`) for --env")
         q.add_argument("--expert-size", type=_positive(), default=None, metavar="N",
                        help="use only the first N transitions of FILE (default: all)")
+    if algo in ("dac", "airl"):
         learners = {"dac": ("td3", "sac"), "airl": ("ppo", "sac")}[algo]
         q.add_argument("--learner", choices=learners, default=learners[0],
                        help=f"policy optimiser (default {learners[0]})")
+    if algo == "mixed":
+        q.add_argument("--alpha", type=float, default=0.5, metavar="A",
+                       help="weight of DAC in the policy loss alpha * L_DAC + (1 - alpha) * L_AIRL, in [0, 1]: "
+                            "1 trains on DAC's loss alone, 0 on AIRL's alone (both discriminators train either "
+                            "way); not SAC's entropy temperature (default 0.5)")
     q.add_argument("--steps", type=_positive(), required=True, help="environment steps to train for (total, "
                    "counting those already done when resuming)")
     q.add_argument("--out", type=Path, required=True, help="run folder")
@@ -134,7 +149,8 @@ def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
     q.add_argument("--learning-starts", type=_nonnegative, default=None, metavar="N",
                    help=f"random actions and no updates for the first N steps{off_policy} "
                         f"(default {TRAIN_LEARNING_STARTS})")
-    defaults = {"sac": "256,256", "dac": "256,256 (td3, sac)", "airl": "64,64 (ppo), 256,256 (sac)"}[algo]
+    defaults = {"sac": "256,256", "dac": "256,256 (td3, sac)", "airl": "64,64 (ppo), 256,256 (sac)",
+                "mixed": "256,256 (sac)"}[algo]
     q.add_argument("--hidden", type=_hidden, default=None, metavar="SIZES",
                    help=f"hidden layer sizes of the learner's actor and critic, e.g. 32,32 for quick tests "
                         f"(default {defaults}; discriminators keep theirs)")
@@ -150,12 +166,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("demo", help="evaluate the shipped BipedalWalker expert on normal and hardcore terrain",
-                       description="Evaluate the shipped BipedalWalker-v3 expert on normal and hardcore "
-                                   "terrain, print a table, and write a GIF and a PNG filmstrip of it walking.")
-    p.add_argument("--episodes", type=_positive(), default=5, help="episodes per terrain (default 5)")
-    p.add_argument("--out", type=Path, default=Path("demo-output"), help="folder for the GIF/PNG (default demo-output)")
+    p = sub.add_parser("demo", help="the shipped BipedalWalker expert on both terrains, then the DAC-AIRL "
+                                    "workflow at demo size (a minute or two)",
+                       description="Part 1: evaluate the shipped BipedalWalker-v3 expert on normal and hardcore "
+                                   "terrain, print a table, and write a GIF and a PNG filmstrip of it walking. "
+                                   "Part 2: the DAC-AIRL workflow (expert data -> DAC -> augment -> AIRL, vs "
+                                   "AIRL-only) on InvertedPendulum-v5 at a size that runs in a minute or two on one "
+                                   "core; resumable in OUT/workflow-seed<SEED>/.")
+    p.add_argument("--episodes", type=_positive(), default=5, help="part 1: episodes per terrain (default 5)")
+    p.add_argument("--out", type=Path, default=Path("demo-output"),
+                   help="folder for the GIF/PNG and the workflow (default demo-output)")
     p.add_argument("--no-video", action="store_true", help="skip the GIF/PNG")
+    p.add_argument("--only", choices=["expert", "workflow"], default=None, help="run only this part")
     _common(p)
 
     p = sub.add_parser("expert", help="train, card and collect data from SAC experts")
@@ -213,11 +235,12 @@ def build_parser() -> argparse.ArgumentParser:
                                    "the expert cards and benchmark records in assets/.")
     p.add_argument("--check", action="store_true", help="exit 1 if the README is out of date")
     _common(p)
-    p = sub.add_parser("train", help="train SAC, DAC or AIRL into a resumable run folder",
+    p = sub.add_parser("train", help="train SAC, DAC, AIRL or DAC-regulated AIRL into a resumable run folder",
                        description="Train one algorithm into a run folder (config.json, metrics.csv, "
-                                   "checkpoint.pt, policy.pt, policy_best.pt, result.json; AIRL also "
-                                   "reward_g.pt). DAC and AIRL imitate an expert dataset made by "
-                                   "`expert collect`; SAC learns from the environment's reward.",
+                                   "checkpoint.pt, policy.pt, policy_best.pt, result.json; AIRL and mixed "
+                                   "also reward_g.pt). DAC, AIRL and mixed (DAC-regulated AIRL) imitate an "
+                                   "expert dataset made by `expert collect`; SAC learns from the "
+                                   "environment's reward.",
                        epilog=TRAIN_EPILOG)
     tsub = p.add_subparsers(dest="algo", metavar="ALGO", required=True)
     for algo, (summary, description) in TRAIN_ALGOS.items():
@@ -245,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="sweep folder (data/, runs/, records.jsonl)")
     p.add_argument("--env", type=_env_id, action="append", default=None, metavar="ENV",
                    help="only the runs on this environment (repeatable)")
-    p.add_argument("--algo", choices=["dac", "airl"], action="append", default=None,
+    p.add_argument("--algo", choices=["dac", "airl", "mixed"], action="append", default=None,
                    help="only the runs of this algorithm (repeatable)")
     p.add_argument("--seed", type=_nonnegative, action="append", default=None, dest="seeds", metavar="SEED",
                    help="only the runs with this run seed (repeatable), e.g. one seed per machine")
@@ -264,6 +287,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--no-progress-records", action="store_true", help="publish finished runs only")
     q.add_argument("--no-policies", action="store_true", help="do not copy the finished runs' policies")
     q.add_argument("--json", action="store_true", help="print one final JSON line of results")
+
+    from .pipeline import add_parser as add_pipeline_parser
+
+    add_pipeline_parser(sub)
     return parser
 
 
@@ -274,7 +301,7 @@ def cmd_demo(args) -> dict:
     from .demo import run_demo
 
     return run_demo(episodes=args.episodes, out=args.out, video=not args.no_video, seed=args.seed,
-                    progress=not args.no_progress)
+                    progress=not args.no_progress, parts=(args.only,) if args.only else ("expert", "workflow"))
 
 
 def cmd_expert(args) -> dict:
@@ -367,15 +394,18 @@ def _check_run_folder(args, learner: str, hidden: tuple[int, ...]) -> None:
                        f"or choose another --out")
     try:
         config = json.loads(path.read_text())
-        old = {"algo": config["algo"], "env": config["run"]["env_id"],
-               "learner": (config.get("algorithm") or {}).get("learner", "sac"),
-               "hidden": tuple(config["learner"]["hidden"]), "seed": config["run"]["seed"]}
+        algorithm = config.get("algorithm") or {}
+        old = {"algo": config["algo"], "env": config["run"]["env_id"], "learner": algorithm.get("learner", "sac"),
+               "hidden": tuple(config["learner"]["hidden"]), "seed": config["run"]["seed"],
+               "alpha": algorithm.get("alpha")}
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise CLIError(f"cannot resume: {path} is unreadable or not a run config "
                        f"({type(exc).__name__}: {exc})") from None
     new = {"algo": args.algo, "env": args.env, "learner": learner, "hidden": hidden, "seed": args.seed}
+    if args.algo == "mixed":
+        new["alpha"] = args.alpha
     flags = {"algo": "train ALGO", "env": "--env", "learner": "--learner", "hidden": "--hidden",
-             "seed": "--seed"}
+             "seed": "--seed", "alpha": "--alpha"}
     for key, value in new.items():
         if old[key] != value:
             shown = ",".join(map(str, old[key])) if key == "hidden" else old[key]
@@ -404,8 +434,17 @@ def train_learner_config(learner: str, hidden: tuple[int, ...] | None = None,
     return replace(learner_cfg, **overrides)
 
 
-def train_algorithm_config(algo: str, learner: str, learner_cfg: Any, expert_size: int | None = None) -> Any:
-    """``DACConfig`` or ``AIRLConfig`` for ``train dac|airl``: the learner's settings under its name."""
+def train_algorithm_config(algo: str, learner: str, learner_cfg: Any, expert_size: int | None = None,
+                           alpha: float | None = None) -> Any:
+    """``DACConfig``, ``AIRLConfig`` or ``MixedConfig`` for ``train dac|airl|mixed``: the learner's settings
+    under its name; ``alpha`` (mixed only; None: ``MixedConfig``'s default) is DAC's weight in the loss."""
+    if alpha is not None and algo != "mixed":
+        raise ValueError(f"alpha is a setting of mixed (DAC-regulated AIRL), not of {algo}")
+    if algo == "mixed":
+        from .mixed import MixedConfig
+
+        weight = {} if alpha is None else {"alpha": alpha}
+        return MixedConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg}, **weight)
     if algo == "dac":
         from .dac import DACConfig
 
@@ -414,7 +453,7 @@ def train_algorithm_config(algo: str, learner: str, learner_cfg: Any, expert_siz
         from .airl import AIRLConfig
 
         return AIRLConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg})
-    raise ValueError(f"unknown imitation algorithm {algo!r}; expected dac or airl")
+    raise ValueError(f"unknown imitation algorithm {algo!r}; expected dac, airl or mixed")
 
 
 def cmd_train(args) -> dict:
@@ -427,13 +466,15 @@ def cmd_train(args) -> dict:
     algo = args.algo
     info = env_info(args.env)
     if algo == "sac" and (args.expert is not None or args.expert_size is not None):
-        raise CLIError("sac trains on the env reward; --expert/--expert-size are for dac/airl")
+        raise CLIError("sac trains on the env reward; --expert/--expert-size are for dac/airl/mixed")
     learner = getattr(args, "learner", "sac")
     if args.hardcore_eval and not info.has_hardcore:
         raise CLIError(f"--hardcore-eval: {args.env} has no hardcore terrain (only BipedalWalker-v3 does)")
     if learner == "ppo" and args.learning_starts is not None:
         raise CLIError("--learning-starts is for off-policy learners (sac, td3); PPO has no warm-up")
     learner_cfg = train_learner_config(learner, hidden=args.hidden, learning_starts=args.learning_starts)
+    config = None if algo == "sac" else train_algorithm_config(  # bad settings (--alpha) fail here
+        algo, learner, learner_cfg, expert_size=args.expert_size, alpha=getattr(args, "alpha", None))
     _check_run_folder(args, learner, tuple(learner_cfg.hidden))
 
     expert = None
@@ -468,13 +509,15 @@ def cmd_train(args) -> dict:
     elif algo == "dac":
         from .dac import DAC
 
-        config = train_algorithm_config(algo, learner, learner_cfg, expert_size=args.expert_size)
         result = DAC(expert, config).train(run, **common)
-    else:
+    elif algo == "airl":
         from .airl import AIRL
 
-        config = train_algorithm_config(algo, learner, learner_cfg, expert_size=args.expert_size)
         result = AIRL(expert, config).train(run, **common)
+    else:
+        from .mixed import Mixed
+
+        result = Mixed(expert, config).train(run, **common)
 
     out = {"algo": algo, "env_id": args.env, "steps": result.steps, "wall_time_s": result.wall_time_s,
            "best_eval_mean": result.best_eval_mean, "final_eval_mean": (result.final_eval or {}).get("mean"),
@@ -483,6 +526,8 @@ def cmd_train(args) -> dict:
         best = "none" if result.best_eval_mean is None else f"{result.best_eval_mean:.1f}"
         final = "none" if out["final_eval_mean"] is None else f"{out['final_eval_mean']:.1f}"
         name = algo if algo == "sac" else f"{algo} ({learner})"
+        if algo == "mixed":
+            name = f"mixed (sac, alpha {config.alpha:g})"
         print(f"trained {name} on {args.env} for {result.steps} steps in {result.wall_time_s / 60:.1f} min; "
               f"final eval {final}, best eval {best}; policy {result.policy_path}")
     return out
@@ -538,9 +583,15 @@ def cmd_results(args) -> dict:
     return {"written": written}
 
 
+def cmd_pipeline(args) -> dict:
+    from .pipeline import cmd_pipeline
+
+    return cmd_pipeline(args)
+
+
 COMMANDS = {"demo": cmd_demo, "expert": cmd_expert, "evaluate": cmd_evaluate, "notebooks": cmd_notebooks,
             "report": cmd_report, "train": cmd_train, "experiments": cmd_experiments, "sweep": cmd_sweep,
-            "results": cmd_results}
+            "results": cmd_results, "pipeline": cmd_pipeline}
 
 
 def _strict_json(x: Any) -> Any:

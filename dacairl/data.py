@@ -23,9 +23,13 @@ return statistics use complete episodes only.
 Seeds
 -----
 Episode ``i`` of a collection with ``seed=s`` resets its environment with
-``DATA_SEED_BASE + s * EPISODES_PER_SEED + i`` = ``30_000_000 + s * 1_000_000 + i``. These seeds
-never meet the evaluation seeds (``10_000_000 + i``), the expert-card seeds (``20_000_000 + i``)
-or the training seeds (below ``10_000_000``, ``dacairl.evaluate.train_reset_seed``). An episode depends
+``DATA_SEED_BASE + s * EPISODES_PER_SEED + i`` = ``30_000_000 + s * 1_000_000 + i``, for
+``0 <= s < SEED_LIMIT`` (1,000,000) and ``i < EPISODES_PER_SEED``, so expert datasets use the reset
+seeds ``[30_000_000, 1_000_030_000_000)``. These seeds never meet the evaluation seeds
+(``10_000_000 + i``), the expert-card seeds (``20_000_000 + i``), the training seeds (below
+``10_000_000``, ``dacairl.evaluate.train_reset_seed``) or the rollouts of a DAC policy that
+augment a dataset (``dacairl.augment.AUGMENT_SEED_BASE + s * 1_000_000 + i``, from
+``1_100_000_000_000``: ``collect_dataset(..., seed_base=...)``). An episode depends
 only on its reset seed and the (deterministic) policy, and the cut keeps the first ``size``
 transitions in episode order. So the same seed gives the same dataset, and a smaller dataset is a
 prefix of a larger one collected with the same seed and ``n_envs`` (5k inside 30k inside 200k),
@@ -39,7 +43,11 @@ A dataset file is a NumPy ``.npz`` archive (``np.savez_compressed``). It is writ
 a temporary file, then ``os.replace``. It holds seven arrays over ``N`` transitions: ``obs``,
 ``next_obs`` ``(N, obs_dim)`` float32, ``actions`` ``(N, act_dim)`` float32, ``rewards`` ``(N,)``
 float32, ``terminated``, ``truncated`` ``(N,)`` bool, ``episode_ids`` ``(N,)`` int64
-(non-decreasing). A ``meta`` array (uint8) holds a UTF-8 JSON object: ``format``
+(non-decreasing), and an optional eighth, ``source`` ``(N,)`` uint8: where each transition came
+from, ``0`` the expert and ``1`` a DAC policy's rollout (``SOURCES``; ``dacairl.augment`` writes
+the ``1``). All transitions of one episode share their source. A file without ``source`` (every file
+written before it existed) loads as all-expert, and a reader that does not know it ignores it, so
+the format version stays 1. A ``meta`` array (uint8) holds a UTF-8 JSON object: ``format``
 (``"dacairl-dataset"``), ``format_version``, ``env_id``, ``size``, ``seed``, ``layout``,
 ``cut_episodes``, the complete episodes' ids, returns and lengths, the policy (or expert card)
 summary and ``provenance``. Nothing needs pickle: read it with
@@ -70,6 +78,11 @@ FORMAT_VERSION = 1
 DATA_SEED_BASE = 30_000_000
 #: Reset seeds reserved per collection seed: at most this many episodes per dataset.
 EPISODES_PER_SEED = 1_000_000
+#: Collection seeds are in ``[0, SEED_LIMIT)``: a range of ``SEED_LIMIT * EPISODES_PER_SEED`` reset seeds.
+SEED_LIMIT = 1_000_000
+#: Values of the ``source`` array: ``source[t] == 0`` is an expert transition, ``1`` a DAC rollout's.
+SOURCES = ("expert", "dac")
+SOURCE_EXPERT, SOURCE_DAC = 0, 1
 #: Layouts: ``episodes``: each episode is a contiguous run from its reset, ending in ``terminated`` or
 #: ``truncated``. ``transitions``: individual transitions sampled from episodes (``subsample`` with
 #: ``whole_episodes=False``), so no episode is complete.
@@ -84,25 +97,31 @@ ARRAYS: tuple[tuple[str, type, int], ...] = (
     ("terminated", np.bool_, 1),
     ("truncated", np.bool_, 1),
     ("episode_ids", np.int64, 1),
+    ("source", np.uint8, 1),
 )
 ARRAY_NAMES = tuple(name for name, _, _ in ARRAYS)
+#: Arrays a file may lack: ``source`` (then every transition is the expert's).
+OPTIONAL_ARRAYS = ("source",)
 #: Metadata computed from the arrays: recomputed whenever a dataset is built, checked on load.
 DERIVED_META = ("size", "complete_episodes", "episode_returns", "episode_lengths")
 
 
-def reset_seed(seed: int, episode: int) -> int:
-    """The reset seed of episode ``episode`` in a collection with seed ``seed``."""
-    if seed < 0:
-        raise ValueError(f"seed must be >= 0, got {seed}")
+def reset_seed(seed: int, episode: int, base: int = DATA_SEED_BASE) -> int:
+    """The reset seed ``base + seed * EPISODES_PER_SEED + episode`` of episode ``episode`` in a
+    collection with seed ``seed`` (``base``: ``DATA_SEED_BASE``, or ``AUGMENT_SEED_BASE`` for rollouts
+    that augment a dataset)."""
+    if not 0 <= seed < SEED_LIMIT:
+        raise ValueError(f"seed must be in [0, {SEED_LIMIT}), got {seed}")
     if not 0 <= episode < EPISODES_PER_SEED:
         raise ValueError(f"episode index {episode} outside [0, {EPISODES_PER_SEED}): "
                          "too many episodes for one seed")
-    return DATA_SEED_BASE + seed * EPISODES_PER_SEED + episode
+    return base + seed * EPISODES_PER_SEED + episode
 
 
 @dataclass(eq=False)  # `==` on arrays is ambiguous; compare the arrays themselves
 class TransitionDataset:
-    """``N`` transitions ``(obs, action, reward, next_obs, terminated, truncated)`` with episode ids.
+    """``N`` transitions ``(obs, action, reward, next_obs, terminated, truncated)`` with episode ids
+    and each transition's ``source`` (``SOURCES``; left out, every transition is the expert's).
 
     Building one checks every array: dtypes exactly as in ``ARRAYS``, equal lengths, shapes that match
     ``env_info(meta["env_id"])``, finite values, and the episode structure of the layout. It also
@@ -118,8 +137,11 @@ class TransitionDataset:
     truncated: np.ndarray
     episode_ids: np.ndarray
     meta: dict[str, Any]
+    source: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.source is None:
+            self.source = np.full(len(self.obs), SOURCE_EXPERT, dtype=np.uint8)
         self.meta = dict(self.meta)
         self.meta.setdefault("format", FORMAT)
         self.meta.setdefault("format_version", FORMAT_VERSION)
@@ -146,7 +168,7 @@ class TransitionDataset:
         return len(np.unique(self.episode_ids))
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The seven arrays by name (the order of ``ARRAYS``)."""
+        """The eight arrays by name (the order of ``ARRAYS``)."""
         return {name: getattr(self, name) for name in ARRAY_NAMES}
 
     def take(self, index: np.ndarray, meta: dict[str, Any]) -> TransitionDataset:
@@ -174,6 +196,7 @@ class TransitionDataset:
             "complete_episodes": len(returns),
             "cut_episodes": len(self.meta["cut_episodes"]),
             "terminations": int(self.terminated.sum()),
+            "sources": {name: int((self.source == k).sum()) for k, name in enumerate(SOURCES)},
             "truncations": int(self.truncated.sum()),
             "return_mean": stat(np.mean, returns),
             "return_std": stat(np.std, returns),
@@ -234,6 +257,11 @@ def _check(ds: TransitionDataset) -> None:
     ids = ds.episode_ids
     if ids[0] < 0 or np.any(np.diff(ids) < 0):
         raise ValueError("'episode_ids' must be >= 0 and non-decreasing (transitions ordered by episode)")
+    if ds.source.max() >= len(SOURCES):
+        raise ValueError(f"array 'source' holds {int(ds.source.max())}; its values are "
+                         + ", ".join(f"{k} ({name})" for k, name in enumerate(SOURCES)))
+    if np.any((ids[1:] == ids[:-1]) & (ds.source[1:] != ds.source[:-1])):
+        raise ValueError("array 'source' changes inside an episode (an episode has one source)")
     cut = np.asarray(meta["cut_episodes"], dtype=np.int64)
     if not np.all(np.isin(cut, ids)):
         raise ValueError(f"meta 'cut_episodes' names episodes that are not in the data: "
@@ -284,8 +312,9 @@ def load_dataset(path: str | os.PathLike, env_id: str | None = None) -> Transiti
     """Read and check a dataset file; with ``env_id``, also require that it was made on that env.
 
     A problem raises ``ValueError``. The message names the file and the problem: unreadable or
-    truncated file, missing array, wrong dtype or shape, NaN/inf, wrong env, unknown format version,
-    inconsistent metadata. A missing file raises ``FileNotFoundError``.
+    truncated file, missing array, wrong dtype or shape, NaN/inf, a ``source`` value that is not in
+    ``SOURCES``, wrong env, unknown format version, inconsistent metadata. A file without the
+    optional ``source`` array loads as all-expert. A missing file raises ``FileNotFoundError``.
     """
     path = Path(path)
     if not path.is_file():
@@ -314,13 +343,14 @@ def load_dataset(path: str | os.PathLike, env_id: str | None = None) -> Transiti
     if meta.get("format_version") != FORMAT_VERSION:
         raise ValueError(f"{path}: unknown format version {meta.get('format_version')!r} "
                          f"(this dacairl reads version {FORMAT_VERSION})")
-    missing = [name for name in ARRAY_NAMES if name not in contents]
+    missing = [name for name in ARRAY_NAMES if name not in contents and name not in OPTIONAL_ARRAYS]
     if missing:
         raise ValueError(f"{path}: missing array(s) {', '.join(missing)}")
     if env_id is not None and meta.get("env_id") != env_id:
         raise ValueError(f"{path} holds data of {meta.get('env_id')!r}, not of {env_id!r}")
     try:
-        ds = TransitionDataset(**{name: contents[name] for name in ARRAY_NAMES}, meta=meta)
+        arrays = {name: contents[name] for name in ARRAY_NAMES if name in contents}
+        ds = TransitionDataset(**arrays, meta=meta)
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
     if not all(_same(meta.get(k), ds.meta[k]) for k in DERIVED_META):
@@ -357,12 +387,13 @@ def collect_dataset(
     n_envs: int = 8,
     progress: bool = True,
     meta: dict[str, Any] | None = None,
+    seed_base: int = DATA_SEED_BASE,
 ) -> TransitionDataset:
     """Roll out ``act(obs_batch) -> action_batch`` until exactly ``size`` transitions are collected.
 
     ``n_envs`` environments run in lockstep, and ``act`` is called once per step on the
     ``(n_envs, obs_dim)`` batch of their observations. Episode ``i`` resets with
-    ``reset_seed(seed, i)``. A new episode starts only while the episodes started so far hold
+    ``reset_seed(seed, i, seed_base)``. A new episode starts only while the episodes started so far hold
     fewer than ``size`` transitions. An episode stops early once it and the episodes before it
     hold ``size``, so no step is wasted on data that the cut would drop. The result is the first ``size``
     transitions in episode order. If that ends inside an episode, its last kept transition gets
@@ -374,8 +405,7 @@ def collect_dataset(
         raise ValueError(f"size must be >= 1, got {size}")
     if n_envs < 1:
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
-    if seed < 0:
-        raise ValueError(f"seed must be >= 0, got {seed}")
+    reset_seed(seed, 0, seed_base)  # a seed out of range fails here, before any environment is made
     envs = [make_env(env_id) for _ in range(n_envs)]
     obs = np.zeros((n_envs, info.obs_dim), dtype=np.float32)
     slot: list[int | None] = [None] * n_envs  # episode id running in each environment
@@ -385,7 +415,7 @@ def collect_dataset(
 
     def start(e: int) -> None:
         i = len(episodes)
-        obs[e] = envs[e].reset(seed=reset_seed(seed, i))[0]
+        obs[e] = envs[e].reset(seed=reset_seed(seed, i, seed_base))[0]
         episodes.append(_Episode(obs[e].copy()))
         slot[e] = i
 
@@ -427,12 +457,13 @@ def collect_dataset(
         bar.close()
         for env in envs:
             env.close()
-    return _assemble(episodes, size, {"env_id": env_id, "seed": seed, **(meta or {})})
+    return _assemble(episodes, size, {"env_id": env_id, "seed": seed, **(meta or {})}, seed_base)
 
 
-def _assemble(episodes: Sequence[_Episode], size: int, meta: dict[str, Any]) -> TransitionDataset:
+def _assemble(episodes: Sequence[_Episode], size: int, meta: dict[str, Any],
+              seed_base: int) -> TransitionDataset:
     """Concatenate episodes in id order and keep the first ``size`` transitions."""
-    parts: dict[str, list[np.ndarray]] = {name: [] for name in ARRAY_NAMES}
+    parts: dict[str, list[np.ndarray]] = {name: [] for name in ARRAY_NAMES if name != "source"}
     cut: list[int] = []
     kept = 0
     for i, ep in enumerate(episodes):
@@ -465,7 +496,7 @@ def _assemble(episodes: Sequence[_Episode], size: int, meta: dict[str, Any]) -> 
         "layout": "episodes",
         "cut_episodes": cut,
         "deterministic": True,
-        "reset_seeds": f"{DATA_SEED_BASE} + seed * {EPISODES_PER_SEED} + episode_id",
+        "reset_seeds": f"{seed_base} + seed * {EPISODES_PER_SEED} + episode_id",
         "provenance": provenance(),
     }
     return TransitionDataset(**arrays, meta=meta)
@@ -560,28 +591,58 @@ def subsample(
     if ds.meta["layout"] != "episodes":
         raise ValueError("this dataset holds individual transitions (layout 'transitions'); "
                          "only subsample(..., seed=s, whole_episodes=False) applies")
+    ids = np.unique(ds.episode_ids)
+    order = ids if seed is None else ids[np.random.default_rng(seed).permutation(len(ids))]
+    return take_episodes(ds, order, size, meta)
+
+
+def take_episodes(ds: TransitionDataset, order: Sequence[int] | np.ndarray, size: int,
+                  meta: dict[str, Any] | None = None) -> TransitionDataset:
+    """Whole episodes of ``ds``, taken in the order of the episode ids ``order``, until ``size`` transitions.
+
+    The last episode taken is cut to fit (its first transitions; the last kept one becomes
+    ``truncated``, and its id goes into ``cut_episodes``). The result keeps the episodes in id order.
+    ``order`` must hold each id at most once and enough episodes to reach ``size``; ids of ``ds``
+    that it leaves out are not taken. ``meta`` replaces the metadata (default: ``ds.meta``).
+    ``subsample`` takes episodes in id order or in a random order; ``dacairl.augment`` in the order
+    of a discriminator's score.
+    """
+    if ds.meta["layout"] != "episodes":
+        raise ValueError("take_episodes needs whole episodes (layout 'episodes'), not individual transitions")
+    order = np.asarray(order, dtype=np.int64)
     ids, starts, lengths = np.unique(ds.episode_ids, return_index=True, return_counts=True)
-    order = np.arange(len(ids)) if seed is None else np.random.default_rng(seed).permutation(len(ids))
-    chosen = order[: int(np.searchsorted(np.cumsum(lengths[order]), size)) + 1]
+    pos = np.searchsorted(ids, order)
+    if len(order) == 0 or np.any(pos >= len(ids)) or np.any(ids[np.minimum(pos, len(ids) - 1)] != order):
+        raise ValueError("take_episodes: order names episode ids that are not in the dataset")
+    if len(np.unique(order)) != len(order):
+        raise ValueError("take_episodes: order names an episode twice")
+    total = np.cumsum(lengths[pos])
+    if not 1 <= size <= total[-1]:
+        raise ValueError(f"take_episodes: size must be in [1, {int(total[-1])}] (the transitions of the "
+                         f"episodes in order), got {size}")
+    chosen = pos[: int(np.searchsorted(total, size)) + 1]
     room = size - int(lengths[chosen[:-1]].sum())  # transitions left for the last chosen episode
     rows = [np.arange(s, s + n) for s, n in zip(starts[chosen[:-1]], lengths[chosen[:-1]])]
     rows.append(np.arange(starts[chosen[-1]], starts[chosen[-1]] + room))
     index = np.sort(np.concatenate(rows))  # back into id order (ids are non-decreasing)
     arrays = {name: a[index] for name, a in ds.arrays().items()}
+    meta = dict(ds.meta if meta is None else meta)
     cut = set(ds.meta["cut_episodes"]) & set(ids[chosen].tolist())
     if room < lengths[chosen[-1]]:  # the last chosen episode is cut here: it now ends truncated
         last = int(np.flatnonzero(arrays["episode_ids"] == ids[chosen[-1]])[-1])
         arrays["terminated"][last], arrays["truncated"][last] = False, True
         cut.add(int(ids[chosen[-1]]))
-    return TransitionDataset(**arrays, meta={**meta, "cut_episodes": sorted(cut)})
+    return TransitionDataset(**arrays, meta={**meta, "layout": "episodes", "cut_episodes": sorted(cut)})
 
 
-def concatenate(datasets: Sequence[TransitionDataset]) -> TransitionDataset:
+def concatenate(datasets: Sequence[TransitionDataset],
+                meta: dict[str, Any] | None = None) -> TransitionDataset:
     """One dataset with the transitions of ``datasets`` in order (e.g. expert data + DAC rollouts).
 
     All must be on the same env. Episode ids of dataset ``k`` are shifted by ``offset_k`` (the number
     of ids used before it, ``max id + 1`` of each earlier dataset), so they stay unique and ordered.
-    ``meta["sources"]`` keeps each input's metadata (without its per-episode lists) and its offset.
+    Every array, ``source`` included, is kept as it is. ``meta["sources"]`` keeps each input's
+    metadata (without its per-episode lists) and its offset; ``meta`` adds to the result's metadata.
     The layout is ``transitions`` if any input has it.
     """
     if not datasets:
@@ -597,6 +658,7 @@ def concatenate(datasets: Sequence[TransitionDataset]) -> TransitionDataset:
                 **{k: v for k, v in d.meta.items() if k not in DERIVED_META and k != "cut_episodes"}}
                for d, off in zip(datasets, offsets)]
     meta = {
+        **(meta or {}),
         "env_id": env_ids[0],
         "layout": "transitions" if "transitions" in layouts else "episodes",
         "cut_episodes": [int(c + off) for d, off in zip(datasets, offsets) for c in d.meta["cut_episodes"]],
@@ -618,5 +680,7 @@ def to_absorbing(ds: TransitionDataset) -> AbsorbingTransitions:
 
 __all__ = [
     "TransitionDataset", "collect_dataset", "collect_expert_dataset", "load_dataset", "subsample",
-    "concatenate", "to_absorbing", "reset_seed", "FORMAT", "FORMAT_VERSION", "DATA_SEED_BASE",
+    "take_episodes", "concatenate", "to_absorbing", "reset_seed", "FORMAT", "FORMAT_VERSION",
+    "DATA_SEED_BASE",
+    "EPISODES_PER_SEED", "SEED_LIMIT", "SOURCES", "SOURCE_EXPERT", "SOURCE_DAC",
 ]

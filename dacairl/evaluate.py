@@ -17,7 +17,8 @@ what                     reset seed of episode ``i``                      range
 training                 ``train_reset_seed(seed, i)``                   ``[0, 10_000_000)``
 evaluation (default)     ``EVAL_SEED_BASE + i``                          ``[10M, 20M)``
 expert cards             ``dacairl.expert.CARD_SEED_BASE + i``           ``[20M, 30M)``
-expert datasets          ``dacairl.data.reset_seed(seed, i)``            ``[30M, ...)``
+expert datasets          ``dacairl.data.reset_seed(seed, i)``            ``[30M, 1,000,030M)``
+augmentation rollouts    ``dacairl.augment.AUGMENT_SEED_BASE + ...``     ``[1.1e12, 2.1e12)``
 =======================  ==============================================  =======================
 """
 

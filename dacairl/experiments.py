@@ -18,6 +18,10 @@ run's results).
 | sanity            | Fig. 2           | InvertedPendulum-v5, Hopper-v5 x DAC, AIRL x seeds |
 | sample-efficiency | Fig. 6           | BipedalWalker-v3 x DAC, AIRL x seeds, learning curves on normal terrain |
 | domain-shift      | Table 1, Fig. 7  | as sample-efficiency, every evaluation also on the 4 hardcore seeds |
+| alpha-sweep       | Fig. 10          | BipedalWalker-v3 x DAC-regulated AIRL, alpha 0 to 1 by 0.25 x seeds, as domain-shift |
+
+An experiment compares ``algos`` and, within each, ``variants``: sets of algorithm settings (overrides)
+that make one arm each, such as the alpha values of the alpha sweep.
 
 The sweep (``sweep(name, size, out_dir)``)::
 
@@ -61,6 +65,7 @@ import time
 import traceback
 import warnings
 from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
+from itertools import product
 from pathlib import Path
 from typing import Any, Callable, Iterable, TextIO
 
@@ -69,7 +74,7 @@ from .envs import HARDCORE_SEEDS, env_info
 #: The three sizes of every experiment, smallest first.
 SIZES: tuple[str, ...] = ("quick", "lab", "paper")
 #: Learners each imitation algorithm accepts (the first is the default, as in ``python -m dacairl train``).
-ALGO_LEARNERS: dict[str, tuple[str, ...]] = {"dac": ("td3", "sac"), "airl": ("ppo", "sac")}
+ALGO_LEARNERS: dict[str, tuple[str, ...]] = {"dac": ("td3", "sac"), "airl": ("ppo", "sac"), "mixed": ("sac",)}
 #: Version of the record format written to ``records.jsonl``.
 RECORD_VERSION = 1
 RECORDS_FILE = "records.jsonl"
@@ -110,9 +115,9 @@ class RunSpec:
     size: str
     """Size of the grid it came from: 'quick', 'lab' or 'paper'."""
     algo: str
-    """Imitation algorithm: 'dac' or 'airl'."""
+    """Imitation algorithm: 'dac', 'airl' or 'mixed' (DAC-regulated AIRL, ``dacairl.mixed``)."""
     learner: str
-    """Policy optimiser: 'td3' or 'sac' for DAC, 'ppo' or 'sac' for AIRL."""
+    """Policy optimiser: 'td3' or 'sac' for DAC, 'ppo' or 'sac' for AIRL, 'sac' for mixed."""
     env_id: str
     """Environment (trained on normal terrain)."""
     expert_size: int
@@ -133,7 +138,8 @@ class RunSpec:
     """Off-policy warm-up steps (None: ``train``'s default of 1,000); must be None for PPO."""
     overrides: tuple[Override, ...] = ()
     """Further settings of the algorithm config as (dotted key, value) pairs, e.g.
-    ``("disc.hidden", (32, 32))`` or ``("ppo.n_steps", 512)``; kept sorted by key."""
+    ``("disc.hidden", (32, 32))``, ``("ppo.n_steps", 512)`` or mixed's ``("alpha", 0.25)``; kept sorted
+    by key."""
     data_seed: int = 0
     """Seed of the expert data collection (``data.collect_expert_dataset(..., seed=data_seed)``)."""
 
@@ -187,9 +193,11 @@ class RunSpec:
 
     @property
     def run_id(self) -> str:
-        """A stable, file-name-safe id, e.g. ``sanity_quick_dac-td3_InvertedPendulum-v5_x1k_t2k_s0_1a2b3c4d``."""
-        return (f"{self.experiment}_{self.size}_{self.algo}-{self.learner}_{self.env_id}_x{_k(self.expert_size)}"
-                f"_t{_k(self.steps)}_s{self.seed}_{self.digest[:8]}")
+        """A stable, file-name-safe id, e.g. ``sanity_quick_dac-td3_InvertedPendulum-v5_x1k_t2k_s0_1a2b3c4d``;
+        a mixed run also shows its alpha: ``alpha-sweep_quick_mixed-sac_BipedalWalker-v3_a0.25_x2k_...``."""
+        alpha = f"_a{self.algorithm_config().alpha:g}" if self.algo == "mixed" else ""
+        return (f"{self.experiment}_{self.size}_{self.algo}-{self.learner}_{self.env_id}{alpha}"
+                f"_x{_k(self.expert_size)}_t{_k(self.steps)}_s{self.seed}_{self.digest[:8]}")
 
     # ---- what it builds -----------------------------------------------------------------------------
 
@@ -201,7 +209,8 @@ class RunSpec:
                          eval_episodes=self.eval_episodes, eval_hardcore=self.eval_hardcore, threads=1)
 
     def algorithm_config(self):
-        """``DACConfig`` / ``AIRLConfig``, built as ``python -m dacairl train`` builds it, plus ``overrides``."""
+        """``DACConfig`` / ``AIRLConfig`` / ``MixedConfig``, built as ``python -m dacairl train`` builds it,
+        plus ``overrides``."""
         from .cli import train_algorithm_config, train_learner_config
 
         learner_cfg = train_learner_config(self.learner, hidden=self.hidden, learning_starts=self.learning_starts)
@@ -211,11 +220,15 @@ class RunSpec:
         return config
 
     def trainer(self, expert):
-        """A ``DAC`` or ``AIRL`` trainer on ``expert`` (a ``TransitionDataset`` or its file)."""
+        """A ``DAC``, ``AIRL`` or ``Mixed`` trainer on ``expert`` (a ``TransitionDataset`` or its file)."""
         if self.algo == "dac":
             from .dac import DAC
 
             return DAC(expert, self.algorithm_config())
+        if self.algo == "mixed":
+            from .mixed import Mixed
+
+            return Mixed(expert, self.algorithm_config())
         from .airl import AIRL
 
         return AIRL(expert, self.algorithm_config())
@@ -254,7 +267,7 @@ class Budget:
     learning_starts: int | None = None
     """Off-policy warm-up (None: 1,000, ``train``'s default); ignored for PPO."""
     overrides: dict[str, tuple[Override, ...]] = field(default_factory=dict)
-    """Extra settings per algorithm ('dac' / 'airl'): ``RunSpec.overrides`` of its runs."""
+    """Extra settings per algorithm ('dac' / 'airl' / 'mixed'): ``RunSpec.overrides`` of its runs."""
 
 
 @dataclass(frozen=True)
@@ -286,6 +299,9 @@ class Experiment:
     """Every evaluation also on the hardcore seeds of Table 1."""
     paper_reference: dict[str, Any] | None = None
     """The paper's numbers for this experiment (None: the paper shows curves only)."""
+    variants: tuple[tuple[Override, ...], ...] = ((),)
+    """Arms within each algorithm: one run per variant, with the variant's overrides added to the
+    budget's (e.g. ``(("alpha", 0.0),), (("alpha", 1.0),)``); ``((),)``: one arm per algorithm."""
 
     def grid(self, size: str) -> list[RunSpec]:
         """The runs of ``size`` ('quick', 'lab', 'paper'), seed-major: every arm's seed 0 first."""
@@ -299,13 +315,13 @@ class Experiment:
                 b = budgets[env_id]
                 if seed not in b.seeds:
                     continue
-                for algo, learner in self.algos:
+                for (algo, learner), variant in product(self.algos, self.variants):
                     specs.append(RunSpec(
                         experiment=self.name, size=size, algo=algo, learner=learner, env_id=env_id,
                         expert_size=b.expert_size, steps=b.steps, seed=seed, eval_every=b.eval_every,
                         eval_episodes=b.eval_episodes, eval_hardcore=self.eval_hardcore, hidden=b.hidden,
                         learning_starts=None if learner == "ppo" else b.learning_starts,
-                        overrides=b.overrides.get(algo, ())))
+                        overrides=b.overrides.get(algo, ()) + variant))
         return specs
 
     def run_counts(self) -> dict[str, int]:
@@ -316,7 +332,8 @@ class Experiment:
         """A JSON-ready description (what ``python -m dacairl experiments --json`` prints)."""
         return {
             "name": self.name, "paper": self.paper, "description": self.description, "envs": list(self.envs),
-            "algos": [f"{a} ({learner})" for a, learner in self.algos], "eval_hardcore": self.eval_hardcore,
+            "algos": [f"{a} ({learner})" for a, learner in self.algos],
+            "variants": [dict(v) for v in self.variants], "eval_hardcore": self.eval_hardcore,
             "metric": self.metric, "paper_claim": self.paper_claim, "paper_reference": self.paper_reference,
             "runs": self.run_counts(),
             "budgets": {size: {env: {"steps": b.steps, "seeds": list(b.seeds), "expert_size": b.expert_size}
@@ -329,9 +346,13 @@ _QUICK_OVERRIDES = {
     "dac": (("disc.hidden", (32, 32)), ("disc_batch_size", 64), ("td3.batch_size", 64)),
     "airl": (("disc.reward_hidden", (32, 32)), ("disc.potential_hidden", (32, 32)), ("disc_batch_size", 64),
              ("ppo.n_steps", 512)),
+    "mixed": (("dac_disc.hidden", (32, 32)), ("airl_disc.reward_hidden", (32, 32)),
+              ("airl_disc.potential_hidden", (32, 32)), ("disc_batch_size", 64), ("sac.batch_size", 64)),
 }
 _PAPER_SEEDS = (0, 1, 2, 3)
 _DAC_VS_AIRL = (("dac", "td3"), ("airl", "ppo"))
+#: The alpha values of the alpha sweep (Fig. 10): AIRL (SAC) alone, three mixes, DAC (SAC) alone.
+ALPHAS: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
 def _quick(expert_size: int) -> Budget:
@@ -398,6 +419,18 @@ EXPERIMENTS: dict[str, Experiment] = {
                "averaged over run seeds)",
         paper_claim="AIRL transfers better: after 600k steps its average hardcore return is higher than DAC's",
         paper_reference=TABLE1,
+    ),
+    "alpha-sweep": Experiment(
+        name="alpha-sweep", paper="Fig. 10",
+        description="DAC-regulated AIRL (policy loss alpha * L_DAC + (1 - alpha) * L_AIRL, SAC learner) at "
+                    "alpha 0, 0.25, 0.5, 0.75, 1; BipedalWalker-v3 normal terrain, 30k expert transitions; "
+                    "every evaluation also on the hardcore terrain seeds 42, 1126, 1140, 37",
+        envs=("BipedalWalker-v3",), algos=(("mixed", "sac"),), budgets=_bipedal_budgets(), eval_hardcore=True,
+        variants=tuple((("alpha", a),) for a in ALPHAS),
+        metric="hardcore learning curve per alpha (record 'curve': step vs eval/hardcore_return_mean) and the "
+               "final hardcore return (record 'final_hardcore_eval'.mean, averaged over run seeds)",
+        paper_claim="after a large early fluctuation the hardcore return converges near -40, better and more "
+                    "stable than running DAC and AIRL one after the other (section 6.5)",
     ),
 }
 

@@ -50,24 +50,25 @@ def record_curves(
     lines: Mapping[str, float] | None = None,
     xlabel: str = "environment steps",
 ):
-    """Learning curves of published run records (``dacairl.results``): one colour per algorithm, one line per seed.
+    """Learning curves of published run records (``dacairl.results``): one colour per arm (algorithm, and alpha for the mixed one), one line per seed.
 
     Every seed is drawn (no mean band): with the few seeds a CPU allows, the spread is the result.
     A run still training is drawn dashed and labelled with the steps it has reached. ``lines`` adds
     labelled horizontal references, e.g. ``{"expert": 307.9, "paper AIRL (Table 1)": -56.6}``.
     """
+    from .results import arm_of
+
     plt = _plt()
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 4))
-    algos = sorted({(r["algo"], r.get("learner", "")) for r in records})
-    for i, (algo, learner) in enumerate(algos):
-        for r in sorted((r for r in records if (r["algo"], r.get("learner", "")) == (algo, learner)),
-                        key=lambda r: r["seed"]):
+    arms = sorted({arm_of(r) for r in records})
+    for i, arm in enumerate(arms):
+        for r in sorted((r for r in records if arm_of(r) == arm), key=lambda r: r["seed"]):
             steps = np.asarray(r["curve"]["step"], dtype=float)
             values = np.asarray([np.nan if v is None else v for v in r["curve"].get(key, [np.nan] * len(steps))],
                                 dtype=float)
             ok = np.isfinite(values)
-            label = f"{algo.upper()} ({learner}) seed {r['seed']}"
+            label = f"{arm} seed {r['seed']}"
             running = not r.get("complete", True)
             if running:
                 label += f", running: {r['steps'] // 1000}k of {r['target_steps'] // 1000}k"

@@ -177,11 +177,29 @@ def steps_to(record: dict[str, Any], threshold: float, key: str = "eval/return_m
     return None
 
 
+def alpha_of(record: dict[str, Any]) -> float | None:
+    """The mixing weight alpha of a DAC-regulated AIRL run (None for the other algorithms)."""
+    if record["algo"] != "mixed":
+        return None
+    overrides = dict(tuple(kv) for kv in (record.get("spec") or {}).get("overrides", []))
+    if "alpha" in overrides:
+        return float(overrides["alpha"])
+    return float(((record.get("algorithm") or {}).get("alpha")))
+
+
+def arm_of(record: dict[str, Any]) -> str:
+    """A readable name of the record's arm: 'DAC (td3)', 'AIRL (ppo)', 'mixed alpha=0.25 (sac)'."""
+    alpha = alpha_of(record)
+    name = record["algo"].upper() if alpha is None else f"mixed alpha={alpha:g}"
+    return f"{name} ({record.get('learner', '')})"
+
+
 def final_table(records: list[dict[str, Any]], threshold: float | None = None) -> list[dict[str, Any]]:
-    """One row per (env, algorithm, learner): seeds, steps, and the final returns averaged over seeds.
+    """One row per (env, algorithm, learner, alpha): seeds, steps, and the final returns averaged over seeds.
 
     | column | meaning |
     |---|---|
+    | arm | readable name of the row's algorithm (and alpha, for DAC-regulated AIRL) |
     | seeds | run seeds that went into the row (finished and unfinished) |
     | complete | how many of them finished their budget |
     | steps | steps reached (min over the row's runs) and the budget |
@@ -190,11 +208,11 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     | hardcore_per_seed | terrain seed -> mean over runs (finished runs only, which keep each episode) |
     | steps_to_threshold | per run seed: first step with eval mean >= ``threshold`` (if given) |
     """
-    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in records:
-        groups.setdefault((r["env_id"], r["algo"], r.get("learner", "")), []).append(r)
+        groups.setdefault((r["env_id"], r["algo"], r.get("learner", ""), alpha_of(r)), []).append(r)
     rows = []
-    for (env_id, algo, learner), recs in groups.items():
+    for (env_id, algo, learner, alpha), recs in groups.items():
         recs = sorted(recs, key=lambda r: r["seed"])
         per_seed: dict[str, list[float]] = {}
         for r in recs:
@@ -202,7 +220,7 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
             for terrain_seed, ret in zip(hc.get("seeds") or [], hc.get("returns") or []):
                 per_seed.setdefault(str(terrain_seed), []).append(ret)
         rows.append({
-            "env_id": env_id, "algo": algo, "learner": learner,
+            "env_id": env_id, "algo": algo, "learner": learner, "alpha": alpha, "arm": arm_of(recs[0]),
             "seeds": [r["seed"] for r in recs],
             "complete": sum(bool(r.get("complete", True)) for r in recs),
             "steps": min(r["steps"] for r in recs),
@@ -212,14 +230,14 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
             "hardcore_per_seed": {k: float(np.mean(v)) for k, v in per_seed.items()},
             "steps_to_threshold": None if threshold is None else {r["seed"]: steps_to(r, threshold) for r in recs},
         })
-    return sorted(rows, key=lambda row: (row["env_id"], row["algo"]))
+    return sorted(rows, key=lambda row: (row["env_id"], row["algo"], row["alpha"] or 0.0))
 
 
 def curves(records: list[dict[str, Any]], key: str = "eval/return_mean") -> dict[str, dict[str, list]]:
     """``{"<algo> seed <s>": {"step": [...], key: [...]}}``, ready for ``plots.learning_curve``."""
     out = {}
-    for r in sorted(records, key=lambda r: (r["algo"], r["seed"])):
-        name = f"{r['algo'].upper()} ({r.get('learner', '')}) seed {r['seed']}"
+    for r in sorted(records, key=lambda r: (r["algo"], alpha_of(r) or 0.0, r["seed"])):
+        name = f"{arm_of(r)} seed {r['seed']}"
         if not r.get("complete", True):
             name += f" [{r['steps'] // 1000}k of {r['target_steps'] // 1000}k, running]"
         out[name] = {"step": r["curve"]["step"], key: r["curve"].get(key, [])}

@@ -1,5 +1,6 @@
 """Tests of dacairl.data: collection (exact size, seeds, ends of episodes), the file format and its
-checks, subsample, concatenate and the absorbing-state view."""
+checks (the optional source array included), subsample, take_episodes, concatenate and the
+absorbing-state view."""
 
 from __future__ import annotations
 
@@ -12,7 +13,11 @@ import torch
 
 from dacairl.data import (
     ARRAY_NAMES,
+    DATA_SEED_BASE,
     FORMAT_VERSION,
+    SEED_LIMIT,
+    SOURCE_DAC,
+    SOURCE_EXPERT,
     TransitionDataset,
     collect_dataset,
     collect_expert_dataset,
@@ -20,6 +25,7 @@ from dacairl.data import (
     load_dataset,
     reset_seed,
     subsample,
+    take_episodes,
     to_absorbing,
 )
 from dacairl.envs import env_info
@@ -155,10 +161,26 @@ def test_reset_seeds_follow_the_documented_rule(policy_path, ds):
     from dacairl.envs import make_env
 
     assert reset_seed(3, 7) == 30_000_000 + 3 * 1_000_000 + 7
+    assert reset_seed(3, 7, base=5) == 5 + 3 * 1_000_000 + 7
     for episode in (0, 5):
         first = np.flatnonzero(ds.episode_ids == episode)[0]
         obs0, _ = make_env(ENV).reset(seed=reset_seed(0, episode))
         np.testing.assert_array_equal(ds.obs[first], obs0.astype(np.float32))
+    with pytest.raises(ValueError, match=r"seed must be in \[0, 1000000\)"):
+        reset_seed(SEED_LIMIT, 0)
+    with pytest.raises(ValueError, match="too many episodes"):
+        reset_seed(0, 1_000_000)
+
+
+def test_collect_with_another_seed_base():
+    from dacairl.envs import make_env
+
+    d = collect_dataset(balance, ENV, 10, seed=2, n_envs=1, progress=False, seed_base=7_000)
+    obs0, _ = make_env(ENV).reset(seed=7_000 + 2 * 1_000_000)
+    np.testing.assert_array_equal(d.obs[0], obs0.astype(np.float32))
+    assert d.meta["reset_seeds"] == "7000 + seed * 1000000 + episode_id"
+    assert collect_dataset(balance, ENV, 10, n_envs=1, progress=False).meta["reset_seeds"].startswith(
+        str(DATA_SEED_BASE))
 
 
 def test_smaller_collection_is_a_prefix_and_n_envs_only_rounds(policy_path, ds):
@@ -179,6 +201,8 @@ def test_collect_rejects_bad_arguments(policy_path, tmp_path):
         collect(policy_path, size=0)
     with pytest.raises(ValueError, match="seed"):
         collect(policy_path, seed=-1)
+    with pytest.raises(ValueError, match="seed must be in"):
+        collect(policy_path, seed=SEED_LIMIT)
     with pytest.raises(ValueError, match="InvertedPendulum-v5, not Hopper-v5"):
         collect_expert_dataset("Hopper-v5", 10, policy_path=policy_path, progress=False)
 
@@ -260,6 +284,50 @@ def test_load_npz_without_meta(tmp_path):
     np.savez(tmp_path / "plain.npz", obs=np.zeros((2, 4), np.float32))
     with pytest.raises(ValueError, match="no 'meta' array"):
         load_dataset(tmp_path / "plain.npz")
+
+
+def test_source_defaults_to_expert(ds):
+    assert ds.source.dtype == np.uint8 and ds.source.shape == (SIZE,) and not ds.source.any()
+    assert ds.summary()["sources"] == {"expert": SIZE, "dac": 0}
+
+
+def test_file_without_source_loads_as_all_expert(ds, tmp_path):
+    rewrite(ds, tmp_path / "old.npz", source=None)  # a file written before the source array existed
+    with np.load(tmp_path / "old.npz") as npz:
+        assert "source" not in npz.files
+    back = load_dataset(tmp_path / "old.npz", ENV)
+    assert_same_arrays(back, ds)
+    np.testing.assert_array_equal(back.source, np.zeros(SIZE, np.uint8))
+
+
+def with_source(d: TransitionDataset, source: np.ndarray) -> TransitionDataset:
+    return TransitionDataset(**{**d.arrays(), "source": source}, meta=d.meta)
+
+
+def test_source_round_trips(ds, tmp_path):
+    tags = np.where(ds.episode_ids % 2 == 1, SOURCE_DAC, SOURCE_EXPERT).astype(np.uint8)
+    tagged = with_source(ds, tags)
+    back = load_dataset(tagged.save(tmp_path / "t.npz"), ENV)
+    np.testing.assert_array_equal(back.source, tags)
+    assert back.summary()["sources"] == {"expert": int((tags == 0).sum()), "dac": int((tags == 1).sum())}
+
+
+def test_load_bad_source(ds, tmp_path):
+    rewrite(ds, tmp_path / "d.npz", source=np.zeros(SIZE, np.int64))
+    with pytest.raises(ValueError, match=r"d\.npz: array 'source' has dtype int64, expected uint8"):
+        load_dataset(tmp_path / "d.npz")
+    rewrite(ds, tmp_path / "d.npz", source=np.full(SIZE, 2, np.uint8))
+    with pytest.raises(ValueError, match=r"d\.npz: array 'source' holds 2; its values are 0 \(expert\), "
+                                         r"1 \(dac\)"):
+        load_dataset(tmp_path / "d.npz")
+    mixed = np.zeros(SIZE, np.uint8)
+    mixed[1] = 1  # the first episode starts as the expert's and goes on as DAC's
+    rewrite(ds, tmp_path / "d.npz", source=mixed)
+    with pytest.raises(ValueError, match="'source' changes inside an episode"):
+        load_dataset(tmp_path / "d.npz")
+    rewrite(ds, tmp_path / "d.npz", source=np.zeros(SIZE - 1, np.uint8))
+    with pytest.raises(ValueError, match="'source' has 499 rows"):
+        load_dataset(tmp_path / "d.npz")
 
 
 def test_load_missing_array(ds, tmp_path):
@@ -419,6 +487,35 @@ def test_subsample_individual_transitions(varied):
         subsample(sub, 10)
     with pytest.raises(ValueError, match="subsample size"):
         subsample(varied, 3001)
+
+
+def test_take_episodes_in_a_given_order(varied):
+    ids, lengths = np.unique(varied.episode_ids, return_counts=True)
+    order = [int(ids[3]), int(ids[0]), int(ids[5])]
+    size = int(lengths[3] + lengths[0]) + 10
+    taken = take_episodes(varied, order, size)
+    assert len(taken) == size and np.unique(taken.episode_ids).tolist() == sorted(order)
+    for i in order[:2]:  # whole episodes, unchanged
+        np.testing.assert_array_equal(taken.obs[taken.episode_ids == i], varied.obs[varied.episode_ids == i])
+    assert (taken.episode_ids == order[2]).sum() == 10 and taken.meta["cut_episodes"] == [order[2]]
+    assert taken.truncated[-1] and not taken.terminated[-1]
+    with pytest.raises(ValueError, match="not in the dataset"):
+        take_episodes(varied, [10_000], 5)
+    with pytest.raises(ValueError, match="an episode twice"):
+        take_episodes(varied, order + order[:1], 5)
+    with pytest.raises(ValueError, match="size must be in"):
+        take_episodes(varied, order[:1], int(lengths[3]) + 1)
+
+
+def test_subsample_and_concatenate_keep_source(varied, ds):
+    tags = (varied.episode_ids % 2).astype(np.uint8)
+    tagged = with_source(varied, tags)
+    for sub in (subsample(tagged, 700, seed=1), subsample(tagged, 300, seed=0, whole_episodes=False),
+                subsample(tagged, 1234)):
+        np.testing.assert_array_equal(sub.source, sub.episode_ids % 2)
+    both = concatenate([ds, tagged], meta={"note": "kept"})
+    np.testing.assert_array_equal(both.source, np.concatenate([ds.source, tags]))
+    assert both.meta["note"] == "kept"
 
 
 def test_subsampled_dataset_round_trips(varied, tmp_path):

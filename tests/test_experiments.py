@@ -23,7 +23,8 @@ IP = "InvertedPendulum-v5"
 BIPEDAL = ("sample-efficiency", "domain-shift")
 RUN_COUNTS = {"sanity": {"quick": 4, "lab": 4, "paper": 16},
               "sample-efficiency": {"quick": 2, "lab": 2, "paper": 8},
-              "domain-shift": {"quick": 2, "lab": 2, "paper": 8}}
+              "domain-shift": {"quick": 2, "lab": 2, "paper": 8},
+              "alpha-sweep": {"quick": 5, "lab": 5, "paper": 20}}
 RECORD_KEYS = {"run_id", "experiment", "size", "algo", "learner", "env_id", "seed", "expert_size", "spec",
                "algorithm", "commit", "versions", "machine", "steps", "wall_time_s", "final_eval",
                "final_hardcore_eval", "curve", "run_dir", "policy"}
@@ -41,7 +42,7 @@ def one_line_error(code, err, *needles):
 
 
 def test_experiments_and_run_counts():
-    assert list(EXPERIMENTS) == ["sanity", "sample-efficiency", "domain-shift"]
+    assert list(EXPERIMENTS) == ["sanity", "sample-efficiency", "domain-shift", "alpha-sweep"]
     for name, counts in RUN_COUNTS.items():
         assert EXPERIMENTS[name].run_counts() == counts
         assert {s: len(grid(name, s)) for s in SIZES} == counts
@@ -123,6 +124,49 @@ def test_unknown_names_and_bad_specs():
         sweep("sanity", "quick", "unused", workers=0)
     with pytest.raises(ValueError, match="no environment BipedalWalker-v3"):
         sweep("sanity", "quick", "unused", only_env="BipedalWalker-v3")
+
+
+def test_alpha_sweep_grid():
+    from dacairl.mixed import MixedConfig
+
+    alphas = [0.0, 0.25, 0.5, 0.75, 1.0]
+    assert EXPERIMENTS["alpha-sweep"].paper == "Fig. 10" and EXPERIMENTS["alpha-sweep"].eval_hardcore
+    for size in SIZES:
+        specs = grid("alpha-sweep", size)
+        assert {(s.algo, s.learner, s.env_id) for s in specs} == {("mixed", "sac", "BipedalWalker-v3")}
+        assert all(s.eval_hardcore for s in specs)
+        seeds = sorted({s.seed for s in specs})
+        assert len(specs) == len(alphas) * len(seeds)
+        for seed in seeds:  # seed-major: each seed runs every alpha, in order
+            ours = [s for s in specs if s.seed == seed]
+            assert [dict(s.overrides)["alpha"] for s in ours] == alphas
+            for s, alpha in zip(ours, alphas):
+                config = s.algorithm_config()
+                assert isinstance(config, MixedConfig) and config.alpha == alpha
+                assert f"_BipedalWalker-v3_a{alpha:g}_x" in s.run_id
+    paper = grid("alpha-sweep", "paper")
+    assert {s.steps for s in paper} == {600_000} and {s.seed for s in paper} == {0, 1, 2, 3}
+    assert {s.expert_size for s in grid("alpha-sweep", "lab") + paper} == {30_000}
+    quick = grid("alpha-sweep", "quick")[0].algorithm_config()
+    assert quick.dac_disc.hidden == quick.airl_disc.reward_hidden == (32, 32) and quick.sac.batch_size == 64
+    # run ids of the other experiments do not show an alpha; a mixed run without an override shows the default
+    assert all("_a0" not in s.run_id for s in grid("domain-shift", "paper"))
+    spec = grid("alpha-sweep", "quick")[2]
+    default = replace(spec, overrides=tuple((k, v) for k, v in spec.overrides if k != "alpha"))
+    assert "_a0.5_" in default.run_id and default.run_id != spec.run_id
+    with pytest.raises(ValueError, match=r"alpha .*\[0, 1\]"):
+        replace(spec, overrides=(("alpha", 1.5),))
+    with pytest.raises(ValueError, match="learner"):
+        replace(spec, learner="td3")
+
+
+def test_alpha_sweep_spec_builds_a_mixed_trainer(tmp_path):
+    from dacairl.data import collect_expert_dataset
+    from dacairl.mixed import Mixed
+
+    spec = replace(grid("alpha-sweep", "quick")[1], env_id=IP, eval_hardcore=False)
+    trainer = spec.trainer(collect_expert_dataset(IP, 200, progress=False))
+    assert isinstance(trainer, Mixed) and trainer.config.alpha == 0.25 and trainer.config.disc_batch_size == 64
 
 
 # ---- records file ---------------------------------------------------------------------------------

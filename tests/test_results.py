@@ -118,3 +118,12 @@ def test_shipped_policy_loads_the_copied_policy(tmp_path, specs, small_policy_fi
     policy = shipped_policy(rec, results)
     assert policy.act([0.0, 0.0, 0.0, 0.0]).shape == (1,)
     assert shipped_policy({"run_id": "x"}, results) is None
+
+
+def test_final_table_keeps_each_alpha_of_the_mixed_algorithm_apart():
+    specs = grid("alpha-sweep", "quick")
+    recs = [dict(_record(s, s.steps, float(i)), complete=True) for i, s in enumerate(specs)]
+    rows = final_table(recs)
+    assert [row["alpha"] for row in rows] == [0.0, 0.25, 0.5, 0.75, 1.0]
+    assert [row["arm"] for row in rows][1] == "mixed alpha=0.25 (sac)"
+    assert [row["normal_mean"] for row in rows] == [0.0, 1.0, 2.0, 3.0, 4.0]

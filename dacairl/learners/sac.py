@@ -133,13 +133,11 @@ class SAC:
         rewards = batch.rewards if self.reward_fn is None else self.reward_fn(batch)
 
         loss_q, info = self.compute_loss_q(batch, rewards)
-        self.critic_opt.zero_grad(set_to_none=True)
-        loss_q.backward()
-        self.critic_opt.step()
+        self.step_critics(loss_q)
 
         loss_pi, info_pi = self.compute_loss_pi(batch)
         self.actor_opt.zero_grad(set_to_none=True)
-        # Only the actor's gradients are needed: `inputs=` skips the critic's weight gradients.
+        # Only the actor's gradients are needed: `inputs=` skips the critics' weight gradients.
         loss_pi.backward(inputs=self._actor_params)
         self.actor_opt.step()
         logp = info_pi.pop("logp")
@@ -152,11 +150,25 @@ class SAC:
             self.alpha_opt.step()
             info["losses/alpha_loss"] = loss_alpha.detach()
 
-        polyak_update(self.critic_target, self.critic, self.config.tau)
+        self.update_targets()
         info["losses/alpha"] = self.alpha
         info["losses/entropy"] = -logp.mean()
-        info["train/reward_mean"] = rewards.detach().mean()
+        info.update(self.reward_metrics(batch, rewards))
         return info
+
+    def step_critics(self, loss_q: torch.Tensor) -> None:
+        """One optimiser step on the critics from ``loss_q`` (a subclass with more critics steps them all)."""
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss_q.backward()
+        self.critic_opt.step()
+
+    def update_targets(self) -> None:
+        """Polyak-average the target critics towards the critics."""
+        polyak_update(self.critic_target, self.critic, self.config.tau)
+
+    def reward_metrics(self, batch: Batch, rewards: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Metrics of the minibatch's rewards."""
+        return {"train/reward_mean": rewards.detach().mean()}
 
     def state_dict(self) -> dict:
         return {

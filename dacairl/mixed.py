@@ -1,0 +1,369 @@
+"""DAC-regulated AIRL (the paper's section 5.3, eq. 1): one policy, both discriminators, a mixed loss.
+
+The paper trains one policy on ``Loss = alpha * loss_DAC + (1 - alpha) * loss_AIRL``. Here each loss is
+that algorithm's own actor loss with SAC as the shared learner: one squashed-Gaussian actor pi, one
+entropy temperature ``temp`` (SAC's auto-tuned "alpha", renamed here so it is not confused with the
+mixing weight), and two twin critics, each trained on its own algorithm's reward. Pseudocode (one
+learner step and one step of each discriminator per env step; B = ``disc_batch_size``)::
+
+    wrap the expert transitions with absorbing states                        (data.to_absorbing)
+    for t in 1..T:
+        act with pi (uniform random for learning_starts steps); store the wrapped transition in R
+        sample a minibatch from R; rewards from the CURRENT discriminators:
+            r_DAC  = log D_DAC(s, a) - log(1 - D_DAC(s, a))                  (the logit; every row)
+            r_AIRL = f(s, a, s') - log pi(a|s)                               (AIRL rows only, see below)
+        critics, with one next action a' ~ pi(.|s') and V'_X(s') = min Q'_X(s', a') - temp log pi(a'|s'):
+            Q_DAC:  minimise (Q_DAC(s, a)  - [r_DAC  + gamma V'_DAC(s')])^2                  (every row)
+            Q_AIRL: minimise (Q_AIRL(s, a) - [r_AIRL + gamma (1 - terminated) V'_AIRL(s')])^2 (AIRL rows)
+        actor, with ONE reparameterised sample a~ ~ pi(.|s) for both terms:
+            L_DAC  = mean(temp log pi(a~|s) - min Q_DAC(s, a~))                (every row)
+            L_AIRL = mean(temp log pi(a~|s) - min Q_AIRL(s, a~))               (AIRL rows)
+            minimise alpha L_DAC + (1 - alpha) L_AIRL
+        temp: SAC's entropy tuning on log pi(a~|s);  Q'_DAC, Q'_AIRL <- Polyak averages
+        D_DAC step and D_AIRL step, on the same B expert and B replay transitions
+
+So ``alpha = 1`` is exactly the DAC (SAC) actor loss and ``alpha = 0`` exactly the AIRL (SAC) actor loss
+on the same batch (``tests/test_mixed.py`` checks both, and the gradient of the mix). ``r_AIRL`` is
+``dacairl.airl``'s default with SAC, the exact logit ``f - log pi``. Both discriminators and both
+critics train at every alpha: the weight only says which critic the actor follows, and the
+``losses/actor_loss_dac`` / ``losses/actor_loss_airl`` columns show how the policy fares under each.
+(So a run at alpha 1 or 0 is not bit-identical to ``train dac --learner sac`` or ``train airl --learner
+sac``: the other half still trains and draws random numbers, and at alpha 0 the actor still sees the
+indicator feature, 0 in every state it acts in.)
+
+**One representation for the replay and the actor: DAC's absorbing states.** DAC needs them
+(``dacairl.dac``): a true termination leads to the absorbing state ``s_a = [0..0, 1]``, which loops to
+itself, and the actor sees ``obs_dim + 1`` features. AIRL needs the opposite, a ``terminated`` flag that
+drops ``h(s')`` and stops bootstrapping. Both views come from the wrapped rows without storing
+anything twice, since the indicator feature says where a row sits (``airl_flags``):
+
+| wrapped row                    | DAC sees             | AIRL sees |
+|---|---|---|
+| ``(s, a, s')``, s' ordinary    | itself               | ``(s, a, s')``, terminated 0 |
+| ``(s, a, s_a)``, a termination | itself               | ``(s, a, -)``, terminated 1 (h(s') dropped) |
+| ``(s_a, 0, s_a)``, the loop    | itself               | nothing: AIRL has no transition after the end |
+
+The AIRL discriminator reads observations without the indicator, so its g(s) is a reward on raw env
+observations, exported as ``run_dir/reward_g.pt`` exactly as ``dacairl.airl`` does (``load_reward``
+reads it). Its ``log pi(a|s)`` is the current actor's, scored at the wrapped observation (indicator 0)
+that the actor sees. The AIRL critic and ``L_AIRL`` average over the AIRL rows only (a masked mean),
+and the AIRL discriminator step uses the AIRL rows of the same sampled expert and replay minibatches
+(cut to a common length, as its optional gradient penalty pairs them). The alternative, a second replay
+of raw transitions, would hold every transition twice and give the two discriminators different data.
+The entropy temperature is tuned on every row, as DAC (SAC) does.
+
+What is easy to get wrong, as in DAC and AIRL: **rewards are never stored**, they come from the
+current discriminators (and, for AIRL, the current pi) whenever a minibatch is sampled; and only true
+terminations are absorbed (a time-limit truncation is an ordinary transition for both views).
+
+Metrics (besides the loop's ``charts/*``, ``eval/*``, ``time/*``): ``losses/actor_loss`` (the mix),
+``losses/actor_loss_dac``, ``losses/actor_loss_airl``, ``losses/qf_loss_dac``, ``losses/qf_loss_airl``,
+``losses/qf_values_dac``, ``losses/qf_values_airl``, ``losses/alpha`` (the temperature),
+``losses/alpha_loss``, ``losses/entropy``, ``train/reward_dac_mean``, ``train/reward_airl_mean``, and
+every discriminator metric twice, ``disc/dac_*`` and ``disc/airl_*`` (e.g. ``disc/dac_expert_acc``,
+``disc/airl_expert_acc``), plus ``disc/updates``.
+
+Example::
+
+    from dacairl.data import collect_expert_dataset
+    from dacairl.learners import RunConfig
+    from dacairl.mixed import Mixed, MixedConfig
+
+    expert = collect_expert_dataset("InvertedPendulum-v5", 5_000)
+    result = Mixed(expert, MixedConfig(alpha=0.5)).train(
+        RunConfig(env_id="InvertedPendulum-v5", total_steps=20_000), run_dir="runs/mixed-pendulum")
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, NamedTuple
+
+import torch
+
+from .adversarial import AdversarialConfig, AdversarialTrainer, index_batch
+from .airl import save_reward_g
+from .data import TransitionDataset, to_absorbing
+from .discriminators import (AIRLDiscriminator, AIRLDiscriminatorConfig, DACDiscriminator,
+                             DACDiscriminatorConfig, DiscBatch)
+from .envs import env_info
+from .learners.offpolicy import RunConfig
+from .learners.replay import Batch
+from .learners.sac import SAC, SACConfig
+from .nets import TwinQ, polyak_update
+
+
+@dataclass
+class MixedConfig(AdversarialConfig):
+    """Settings of DAC-regulated AIRL: the mixing weight alpha, SAC, both discriminators, the expert data."""
+
+    learner: str = "sac"
+    """Policy optimiser: 'sac' (the one learner with a stochastic actor and a critic for both losses)."""
+    alpha: float = 0.5
+    """Weight of DAC's actor loss in ``alpha * L_DAC + (1 - alpha) * L_AIRL``, in [0, 1]: 1 is DAC (SAC),
+    0 is AIRL (SAC). Not SAC's entropy temperature (that is ``sac.init_alpha`` / ``sac.autotune``)."""
+    sac: SACConfig = field(default_factory=SACConfig)
+    """SAC settings of the actor, the temperature and both twin critics (same sizes and learning rates)."""
+    dac_disc: DACDiscriminatorConfig = field(default_factory=DACDiscriminatorConfig)
+    """DAC's discriminator D(s, a): network, learning rate, gradient penalty."""
+    airl_disc: AIRLDiscriminatorConfig = field(default_factory=AIRLDiscriminatorConfig)
+    """AIRL's discriminator: g (state-only by default) and h networks, learning rate, optional penalty."""
+
+    def __post_init__(self) -> None:
+        alpha = float(self.alpha)
+        if not 0.0 <= alpha <= 1.0:  # also refuses NaN
+            raise ValueError(f"alpha (the weight of DAC's loss; 1 - alpha is AIRL's) must be in [0, 1], "
+                             f"got {self.alpha}")
+        self.alpha = alpha
+
+
+# ---------------------------------------------------------------------------------------------------
+# The AIRL view of wrapped transitions
+
+
+class MixedRewards(NamedTuple):
+    """Both rewards of a minibatch, shape ``(B,)`` each (``airl`` is meaningful on AIRL rows only)."""
+
+    dac: torch.Tensor
+    airl: torch.Tensor
+
+
+def airl_flags(batch: Batch | DiscBatch) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(keep, terminated)`` of wrapped transitions, as AIRL reads them.
+
+    ``keep`` (bool) is false on the absorbing loop ``(s_a, 0, s_a)``, which AIRL has no counterpart of;
+    ``terminated`` (float) is 1 on a transition into the absorbing state, a true termination.
+    """
+    keep = batch.obs[:, -1] == 0
+    return keep, keep * batch.next_obs[:, -1]
+
+
+def masked_mean(x: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
+    """Mean of ``x`` over the last axis where ``keep``; 0 where nothing is kept."""
+    return torch.where(keep, x, 0.0).sum(-1) / keep.sum().clamp(min=1)
+
+
+# ---------------------------------------------------------------------------------------------------
+# The learner: SAC with a second twin critic
+
+
+class MixedSAC(SAC):
+    """SAC with one actor and one temperature, and two twin critics: ``critic`` (Q_DAC) and ``critic_airl``.
+
+    | argument      | meaning |
+    |---|---|
+    | obs_dim       | observation size, including the absorbing indicator |
+    | act_dim       | action size |
+    | low, high     | the env's action box |
+    | config        | ``SACConfig`` (both critics use its sizes and learning rate) |
+    | dac_weight    | alpha of eq. 1: the actor minimises ``dac_weight L_DAC + (1 - dac_weight) L_AIRL`` |
+    | reward_fn     | ``reward_fn(batch) -> MixedRewards`` from the current discriminators |
+
+    ``config.compile`` compiles the two overridden loss functions (``SAC.__init__`` does).
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, low, high, config: SACConfig, dac_weight: float,
+                 reward_fn: Callable[[Batch], MixedRewards]):
+        super().__init__(obs_dim, act_dim, low, high, config, reward_fn=reward_fn)
+        self.dac_weight = dac_weight
+        self.critic_airl = TwinQ(obs_dim, act_dim, config.hidden)
+        self.critic_airl_target = copy.deepcopy(self.critic_airl).requires_grad_(False)
+        self.critic_airl_opt = torch.optim.Adam(self.critic_airl.parameters(), lr=config.critic_lr,
+                                                fused=True)
+
+    def compute_loss_q(self, batch: Batch, rewards: MixedRewards) -> tuple[torch.Tensor, dict]:
+        """Both critics' TD losses (summed; their weights are disjoint) from one next-action sample.
+
+        Q_DAC bootstraps everywhere (``terminated`` is 0 in wrapped data); Q_AIRL stops at a true
+        termination and averages over the AIRL rows only.
+        """
+        keep, terminated = airl_flags(batch)
+        gamma = self.config.gamma
+        with torch.no_grad():
+            next_action, next_logp = self.actor(batch.next_obs)
+
+            def soft_value(critic: TwinQ) -> torch.Tensor:
+                return critic(batch.next_obs, next_action).min(0).values - self.alpha * next_logp
+
+            y_dac = rewards.dac + gamma * (1.0 - batch.terminated) * soft_value(self.critic_target)
+            y_airl = rewards.airl + gamma * (1.0 - terminated) * soft_value(self.critic_airl_target)
+        q_dac = self.critic(batch.obs, batch.actions)
+        q_airl = self.critic_airl(batch.obs, batch.actions)
+        loss_dac = (q_dac - y_dac).pow(2).mean(dim=1).sum()
+        loss_airl = masked_mean((q_airl - y_airl).pow(2), keep).sum()
+        return loss_dac + loss_airl, {
+            "losses/qf_loss_dac": loss_dac.detach(), "losses/qf_loss_airl": loss_airl.detach(),
+            "losses/qf_values_dac": q_dac.detach().mean(),
+            "losses/qf_values_airl": masked_mean(q_airl.detach().mean(0), keep),
+        }
+
+    def compute_loss_pi(self, batch: Batch) -> tuple[torch.Tensor, dict]:
+        """``dac_weight L_DAC + (1 - dac_weight) L_AIRL`` on one reparameterised sample a~ for both terms.
+
+        info carries log pi(a~|s) for the temperature step.
+        """
+        keep, _ = airl_flags(batch)
+        action, logp = self.actor(batch.obs)
+        entropy_term = self.alpha * logp
+        loss_dac = (entropy_term - self.critic(batch.obs, action).min(0).values).mean()
+        loss_airl = masked_mean(entropy_term - self.critic_airl(batch.obs, action).min(0).values, keep)
+        loss = self.dac_weight * loss_dac + (1.0 - self.dac_weight) * loss_airl
+        return loss, {"losses/actor_loss": loss.detach(), "losses/actor_loss_dac": loss_dac.detach(),
+                      "losses/actor_loss_airl": loss_airl.detach(), "logp": logp.detach()}
+
+    def step_critics(self, loss_q: torch.Tensor) -> None:
+        """One optimiser step on both critics (``loss_q`` is the sum of their losses)."""
+        self.critic_opt.zero_grad(set_to_none=True)
+        self.critic_airl_opt.zero_grad(set_to_none=True)
+        loss_q.backward()
+        self.critic_opt.step()
+        self.critic_airl_opt.step()
+
+    def update_targets(self) -> None:
+        polyak_update(self.critic_target, self.critic, self.config.tau)
+        polyak_update(self.critic_airl_target, self.critic_airl, self.config.tau)
+
+    def reward_metrics(self, batch: Batch, rewards: MixedRewards) -> dict[str, torch.Tensor]:
+        keep, _ = airl_flags(batch)
+        return {"train/reward_dac_mean": rewards.dac.detach().mean(),
+                "train/reward_airl_mean": masked_mean(rewards.airl.detach(), keep)}
+
+    def state_dict(self) -> dict:
+        return {**super().state_dict(), "critic_airl": self.critic_airl.state_dict(),
+                "critic_airl_target": self.critic_airl_target.state_dict(),
+                "critic_airl_opt": self.critic_airl_opt.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        super().load_state_dict(state)
+        self.critic_airl.load_state_dict(state["critic_airl"])
+        self.critic_airl_target.load_state_dict(state["critic_airl_target"])
+        self.critic_airl_opt.load_state_dict(state["critic_airl_opt"])
+
+
+# ---------------------------------------------------------------------------------------------------
+# The trainer
+
+
+class Mixed(AdversarialTrainer):
+    """DAC-regulated AIRL: ``DACDiscriminator`` + ``AIRLDiscriminator`` side by side, one ``MixedSAC`` policy.
+
+    | argument | meaning |
+    |---|---|
+    | expert   | the expert's ``TransitionDataset`` (or its file); wrapped with absorbing states here |
+    | config   | ``MixedConfig`` |
+
+    ``train(run, run_dir=..., resume=..., progress=..., callback=...)`` returns a ``TrainResult``; with a
+    run folder, ``result.extra["reward_path"]`` is the exported AIRL reward g. After ``setup``, ``disc`` is
+    the DAC discriminator (as in ``DAC``) and ``disc_airl`` the AIRL one.
+    """
+
+    algo = "mixed"
+    learners = ("sac",)
+    absorbing = True
+    config: MixedConfig
+    disc: DACDiscriminator
+    learner: MixedSAC
+
+    def __init__(self, expert: TransitionDataset | str | os.PathLike, config: MixedConfig | None = None):
+        super().__init__(expert, config or MixedConfig())
+        self.disc_airl: AIRLDiscriminator | None = None
+
+    # ---- set-up ------------------------------------------------------------------------------------
+
+    def setup(self, run: RunConfig) -> None:
+        """The base set-up (the learner, the DAC discriminator, the replay), then the AIRL discriminator."""
+        super().setup(run)
+        info = env_info(run.env_id)
+        self.disc_airl = AIRLDiscriminator(info.obs_dim, info.act_dim, self.config.sac.gamma, self.config.airl_disc)
+
+    def build_learner(self, obs_dim: int, act_dim: int, low, high) -> MixedSAC:
+        return MixedSAC(obs_dim, act_dim, low, high, self.config.sac, self.config.alpha, self.replay_reward)
+
+    def build_discriminator(self, obs_dim: int, act_dim: int) -> DACDiscriminator:
+        return DACDiscriminator(obs_dim, act_dim, self.config.dac_disc)
+
+    def expert_transitions(self) -> DiscBatch:
+        """The expert data wrapped with absorbing states (``terminated`` 0); AIRL reads it through
+        ``airl_flags``."""
+        wrapped = to_absorbing(self.expert)
+        obs = torch.as_tensor(wrapped.obs, dtype=torch.float32)
+        return DiscBatch(obs, torch.as_tensor(wrapped.actions, dtype=torch.float32),
+                         torch.as_tensor(wrapped.next_obs, dtype=torch.float32), torch.zeros(len(obs)))
+
+    # ---- rewards ---------------------------------------------------------------------------------
+
+    @torch.no_grad()
+    def airl_batch(self, batch: DiscBatch) -> tuple[DiscBatch, torch.Tensor]:
+        """What the AIRL discriminator reads, for every row of a wrapped batch, and ``keep`` (its rows).
+
+        Observations lose the indicator; ``terminated`` marks transitions into the absorbing state;
+        ``log_prob`` is the current actor's log pi(a|s) at the wrapped observation it acts on.
+        """
+        keep, terminated = airl_flags(batch)
+        log_prob = self.learner.actor.log_prob(batch.obs, batch.actions)
+        return DiscBatch(batch.obs[:, :-1], batch.actions, batch.next_obs[:, :-1], terminated, log_prob), keep
+
+    def reward(self, batch: DiscBatch) -> MixedRewards:
+        """Both rewards from the current discriminators: DAC's logit and AIRL's ``f - log pi``."""
+        airl, _ = self.airl_batch(batch)
+        return MixedRewards(self.disc.reward(batch), self.disc_airl.reward(airl))
+
+    # ---- discriminator updates ---------------------------------------------------------------------
+
+    def after_step(self, step: int) -> dict[str, torch.Tensor]:
+        """``disc_updates_per_round`` x: one DAC and one AIRL step on the same expert and replay minibatches.
+
+        Returns the last round's ``disc/dac_*`` and ``disc/airl_*`` metrics and ``disc/updates``.
+        """
+        n = self.config.disc_batch_size
+        for _ in range(self.config.disc_updates_per_round):
+            expert = self.sample_expert(n)
+            policy = DiscBatch.from_batch(self.buffer.sample(n, self.generator))
+            info = _prefixed(self.disc.train_step(expert, policy, self.generator), "dac")
+            info.update(self.airl_step(expert, policy))
+            self.disc_updates += 1
+        return {**info, "disc/updates": torch.tensor(float(self.disc_updates))}
+
+    def airl_step(self, expert: DiscBatch, policy: DiscBatch) -> dict[str, torch.Tensor]:
+        """One AIRL discriminator step on the AIRL rows of two wrapped minibatches, cut to one length.
+
+        Rows are drawn independently, so the first m kept rows of each are still a uniform sample. In
+        the rare minibatch without a single AIRL row (all absorbing loops) there is no step and no metric.
+        """
+        (e, keep_e), (p, keep_p) = self.airl_batch(expert), self.airl_batch(policy)
+        rows_e, rows_p = torch.nonzero(keep_e).squeeze(-1), torch.nonzero(keep_p).squeeze(-1)
+        m = min(len(rows_e), len(rows_p))
+        if m == 0:
+            return {}
+        return _prefixed(self.disc_airl.train_step(index_batch(e, rows_e[:m]), index_batch(p, rows_p[:m]),
+                                                   self.generator), "airl")
+
+    # ---- checkpoints and exports -------------------------------------------------------------------
+
+    def state_dict(self) -> dict:
+        """The base class's (DAC discriminator, random stream, counts) plus the AIRL discriminator."""
+        return {**super().state_dict(), "disc_airl": self.disc_airl.training_state()}
+
+    def load_state_dict(self, state: dict) -> None:
+        super().load_state_dict(state)
+        self.disc_airl.load_training_state(state["disc_airl"])
+
+    def export(self, run_dir: Path) -> dict[str, str]:
+        return {"reward_path": str(self.save_reward(run_dir / "reward_g.pt"))}
+
+    def save_reward(self, path: str | os.PathLike) -> Path:
+        """Write AIRL's g (raw observations: SAC normalises nothing) in ``dacairl.airl``'s format."""
+        return save_reward_g(path, self.disc_airl, self.config.airl_disc, self.expert.env_id, None,
+                             {"algo": self.algo, "learner": self.config.learner, "alpha": self.config.alpha,
+                              "disc_updates": self.disc_updates})
+
+
+def _prefixed(info: dict[str, torch.Tensor], name: str) -> dict[str, torch.Tensor]:
+    """``disc/loss`` -> ``disc/<name>_loss``: the metrics of two discriminators side by side."""
+    return {f"disc/{name}_{key.removeprefix('disc/')}": value for key, value in info.items()}
+
+
+__all__ = ["MixedConfig", "Mixed", "MixedSAC", "MixedRewards", "airl_flags", "masked_mean"]

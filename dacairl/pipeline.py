@@ -1,0 +1,753 @@
+"""The DAC-AIRL workflow (paper sections 5.1-5.2, 6.4) as resumable stages in one output folder.
+
+The workflow trains AIRL, the learner whose reward transfers, on more data than the expert gave.
+DAC, which learns from little data, makes up the difference (the paper's Figure 3)::
+
+    expert set E (n)  ->  DAC on E  ->  E + DAC rollouts (m)  ->  AIRL on the m  ->  evaluate
+                      \\->  AIRL on E alone, same AIRL budget (the paper's "AIRL-only" baseline)
+
+It ends in a comparison of DAC alone, DAC-AIRL and AIRL-only (and the expert, for scale) on normal
+terrain and, for BipedalWalker-v3, on the hardcore terrain seeds 42, 1126, 1140, 37 of the paper.
+
+The folder (``run_pipeline(config, out_dir)``; ``python -m dacairl pipeline ... --out DIR``)::
+
+    pipeline.json        the settings (PipelineConfig) and provenance; a rerun must have the same settings
+    expert.npz           stage expert     n transitions of the shipped expert (dacairl.data)
+    dac/                 stage dac        DAC run folder on expert.npz (policy.pt, checkpoint.pt, ...)
+    augmented.npz        stage augment    m transitions: expert.npz + DAC rollouts, source-tagged
+    dac-airl/            stage dac-airl   AIRL run folder on augmented.npz
+    airl-only/           stage airl-only  AIRL run folder on expert.npz, the same steps
+    evaluation.json      stage evaluate   returns of expert, DAC, DAC-AIRL, AIRL-only on both terrains
+    comparison.txt       stage report     the comparison table
+    comparison.png       stage report     the figure (returns per episode; learning curves if recorded)
+    results.json         stage report     table, augmentation, settings, wall times, provenance
+    stages/<stage>.json  one marker per finished stage: its outputs with their SHA-256
+
+Every file is written atomically (``dacairl.io``), and a stage's marker only after its outputs.
+A rerun of the same command checks each marker (its outputs exist, unchanged) and continues at the
+first unfinished stage. A training stage continues from its run folder's checkpoint (the trainers'
+``resume=True``). A folder made with other settings, a marker whose output is missing or changed,
+or a marker after an unfinished stage raises ``PipelineError`` (a ``ValueError``) that says what to do.
+
+Which policies are compared: every run's *final* ``policy.pt``. The ``policy_best.pt`` of a run
+is picked by the environment's reward, which an imitation learner does not have.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from .envs import HARDCORE_SEEDS, env_info
+from .io import atomic_write_bytes, atomic_write_json, provenance
+
+#: The stages, in the order they run.
+STAGES: tuple[str, ...] = ("expert", "dac", "augment", "dac-airl", "airl-only", "evaluate", "report")
+FORMAT = "dacairl-pipeline"
+FORMAT_VERSION = 1
+#: Settings that may differ on a rerun: they change how fast a stage runs, not what it computes.
+RESUMABLE_CHANGES = ("threads",)
+#: The compared arms: (name in the table, run folder or None for the shipped expert, data it trained on).
+ARMS: tuple[tuple[str, str | None, str], ...] = (
+    ("expert", None, "-"),
+    ("DAC", "dac", "expert.npz"),
+    ("DAC-AIRL", "dac-airl", "augmented.npz"),
+    ("AIRL-only", "airl-only", "expert.npz"),
+)
+#: The paper's Table 2 (BipedalWalker-v3, average hardcore return after 600k steps):
+#: (n, m) -> (DAC-AIRL, AIRL only).
+PAPER_TABLE2: dict[tuple[int, int], tuple[float, float]] = {
+    (5_000, 100_000): (-59.84, -62.07),
+    (30_000, 150_000): (-52.74, -60.58),
+    (30_000, 300_000): (-45.14, -57.26),
+}
+
+
+#: ``table_rows`` reports when each run's training-time evaluation first reached this share of the
+#: expert's return.
+REACHED_SHARE = 0.9
+
+
+class PipelineError(ValueError):
+    """The output folder does not fit this pipeline: other settings, a missing or changed stage output."""
+
+
+def _hidden_tuple(value: Any) -> tuple[int, ...] | None:
+    return None if value is None else tuple(int(h) for h in value)
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Settings of one DAC-AIRL workflow: data sizes, budgets, seeds, evaluation, filter, networks."""
+
+    env_id: str = "BipedalWalker-v3"
+    """Environment (trained on normal terrain; BipedalWalker-v3 is also evaluated on hardcore terrain)."""
+    expert_size: int = 30_000
+    """n: expert transitions, rolled out by the shipped expert in assets/experts/."""
+    augmented_size: int = 300_000
+    """m: transitions after augmentation (the n expert ones + m - n of the DAC policy); m > n."""
+    dac_steps: int = 600_000
+    """Environment steps of DAC's training on the expert set."""
+    airl_steps: int = 600_000
+    """Environment steps of each AIRL run (DAC-AIRL and AIRL-only get the same budget)."""
+    seed: int = 0
+    """Seed of the training runs and of the augmentation rollouts."""
+    data_seed: int = 0
+    """Seed of the expert data collection (dacairl.data.collect_expert_dataset)."""
+    eval_episodes: int = 10
+    """Normal-terrain episodes of the final evaluation of each policy (seeds 10_000_000 + i)."""
+    eval_every: int = 0
+    """Evaluate during training every this many env steps, for learning curves (0: no curves)."""
+    filter_oversample: int = 1
+    """1: keep every DAC rollout; k >= 2: roll out k times the m - n transitions needed and keep the
+    episodes with the highest mean DAC discriminator logit (never by environment reward)."""
+    deterministic_rollouts: bool = True
+    """Augment with the DAC policy's deterministic action (False: sampled; needs dac_learner='sac')."""
+    dac_learner: str = "td3"
+    """DAC's policy optimiser: 'td3' (the paper's Algorithm 1) or 'sac'."""
+    airl_learner: str = "ppo"
+    """AIRL's policy optimiser: 'ppo' (the AIRL paper) or 'sac'."""
+    dac_hidden: tuple[int, ...] | None = None
+    """Hidden layers of DAC's actor and critic (None: the learner's default, 256x256)."""
+    airl_hidden: tuple[int, ...] | None = None
+    """Hidden layers of AIRL's actor and critic (None: the learner's default, 64x64 for PPO)."""
+    dac_disc_hidden: tuple[int, ...] = (100, 100)
+    """Hidden layers of DAC's discriminator D(s, a)."""
+    airl_disc_hidden: tuple[int, ...] = (256, 256)
+    """Hidden layers of AIRL's reward g and potential h."""
+    airl_disc_updates: int | None = None
+    """AIRL's discriminator steps per round (per rollout with PPO; None: AIRL's default, 16 with PPO,
+    1 with SAC)."""
+    disc_batch_size: int = 256
+    """Expert (and as many policy) transitions per discriminator step, DAC and AIRL."""
+    batch_size: int | None = None
+    """Minibatch of the off-policy learners (TD3/SAC; None: their default, 256)."""
+    ppo_n_steps: int = 2048
+    """Steps per PPO rollout (AIRL with PPO trains in whole rollouts and may run a little past airl_steps)."""
+    learning_starts: int = 1_000
+    """Random-action warm-up of the off-policy learners, as ``python -m dacairl train``."""
+    checkpoint_every: int = 25_000
+    """Checkpoint the training runs every this many env steps (a killed stage resumes from there)."""
+    threads: int = 1
+    """torch threads (may change between a run and its resumption)."""
+
+    def __post_init__(self) -> None:
+        for name in ("dac_hidden", "airl_hidden", "dac_disc_hidden", "airl_disc_hidden"):
+            object.__setattr__(self, name, _hidden_tuple(getattr(self, name)))
+        env_info(self.env_id)  # an unknown env raises a ValueError listing the supported ones
+        if self.expert_size < 1:
+            raise ValueError(f"expert_size must be >= 1, got {self.expert_size}")
+        if self.augmented_size <= self.expert_size:
+            raise ValueError(f"augmented size m={self.augmented_size} must be larger than the expert size "
+                             f"n={self.expert_size}: nothing to add")
+        for name in ("dac_steps", "airl_steps", "eval_episodes", "filter_oversample", "disc_batch_size",
+                     "ppo_n_steps", "checkpoint_every", "threads"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("seed", "data_seed", "eval_every", "learning_starts"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("batch_size", "airl_disc_updates"):
+            if getattr(self, name) is not None and getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("dac_hidden", "airl_hidden", "dac_disc_hidden", "airl_disc_hidden"):
+            sizes = getattr(self, name)
+            if sizes is not None and (not sizes or min(sizes) < 1):
+                raise ValueError(f"{name} must be layer sizes >= 1, got {sizes}")
+        if self.dac_learner not in ("td3", "sac"):
+            raise ValueError(f"dac_learner must be 'td3' or 'sac', got {self.dac_learner!r}")
+        if self.airl_learner not in ("ppo", "sac"):
+            raise ValueError(f"airl_learner must be 'ppo' or 'sac', got {self.airl_learner!r}")
+        if not self.deterministic_rollouts and self.dac_learner == "td3":
+            raise ValueError("deterministic_rollouts=False samples actions, but a TD3 policy is "
+                             "deterministic; use dac_learner='sac'")
+
+    # ---- identity ---------------------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        """The settings as plain JSON values (tuples as lists); ``from_dict`` reads them back."""
+        return json.loads(json.dumps(asdict(self)))
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> PipelineConfig:
+        """Settings from ``to_dict()`` (e.g. ``pipeline.json``); unknown keys are refused."""
+        unknown = set(d) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"not PipelineConfig settings: {', '.join(sorted(unknown))}")
+        return cls(**d)
+
+    # ---- what it builds -----------------------------------------------------------------------------
+
+    def _learner_config(self, learner: str, hidden: tuple[int, ...] | None) -> Any:
+        from .learners import PPOConfig, SACConfig, TD3Config
+
+        cfg = {"td3": TD3Config, "sac": SACConfig, "ppo": PPOConfig}[learner]()
+        changes: dict[str, Any] = {} if hidden is None else {"hidden": hidden}
+        if learner == "ppo":
+            changes["n_steps"] = self.ppo_n_steps
+        else:
+            changes["learning_starts"] = self.learning_starts
+            if self.batch_size is not None:
+                changes["batch_size"] = self.batch_size
+        return replace(cfg, **changes)
+
+    def dac_config(self):
+        """The ``DACConfig`` of stage dac."""
+        from .dac import DACConfig
+        from .discriminators import DACDiscriminatorConfig
+
+        return DACConfig(learner=self.dac_learner, disc=DACDiscriminatorConfig(hidden=self.dac_disc_hidden),
+                         disc_batch_size=self.disc_batch_size,
+                         **{self.dac_learner: self._learner_config(self.dac_learner, self.dac_hidden)})
+
+    def airl_config(self):
+        """The ``AIRLConfig`` of stages dac-airl and airl-only."""
+        from .airl import AIRLConfig
+        from .discriminators import AIRLDiscriminatorConfig
+
+        disc = AIRLDiscriminatorConfig(reward_hidden=self.airl_disc_hidden,
+                                       potential_hidden=self.airl_disc_hidden)
+        return AIRLConfig(learner=self.airl_learner, disc=disc, disc_batch_size=self.disc_batch_size,
+                          disc_updates_per_round=self.airl_disc_updates,
+                          **{self.airl_learner: self._learner_config(self.airl_learner, self.airl_hidden)})
+
+    def run_config(self, steps: int):
+        """The ``RunConfig`` of a training stage: normal terrain, evaluations only for learning curves."""
+        from .learners import RunConfig
+
+        curves = self.eval_every > 0
+        return RunConfig(env_id=self.env_id, total_steps=steps, seed=self.seed, eval_every=self.eval_every,
+                         eval_episodes=self.eval_episodes if curves else 0,
+                         eval_hardcore=curves and env_info(self.env_id).has_hardcore,
+                         checkpoint_every=self.checkpoint_every, threads=self.threads)
+
+
+@dataclass
+class PipelineResult:
+    """What ``run_pipeline`` did and where things are."""
+
+    out_dir: str
+    """The output folder."""
+    done: list[str]
+    """Stages finished after this call (in order)."""
+    ran: list[str]
+    """Stages this call ran (the others were finished before, or come after ``until``)."""
+    results: dict[str, Any] | None
+    """The contents of results.json once stage report is done, else None."""
+
+
+# ------------------------------------------------------------------------------------------------
+# Folder, markers
+# ------------------------------------------------------------------------------------------------
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def marker_path(out_dir: str | os.PathLike, stage: str) -> Path:
+    """Where stage ``stage`` records that it is done: ``out_dir/stages/<stage>.json``."""
+    return Path(out_dir) / "stages" / f"{stage}.json"
+
+
+#: Outputs of each stage (relative to the folder) whose SHA-256 its marker records.
+STAGE_OUTPUTS: dict[str, tuple[str, ...]] = {
+    "expert": ("expert.npz",),
+    "dac": ("dac/policy.pt", "dac/checkpoint.pt", "dac/result.json"),
+    "augment": ("augmented.npz",),
+    "dac-airl": ("dac-airl/policy.pt", "dac-airl/reward_g.pt", "dac-airl/result.json"),
+    "airl-only": ("airl-only/policy.pt", "airl-only/reward_g.pt", "airl-only/result.json"),
+    "evaluate": ("evaluation.json",),
+    "report": ("results.json", "comparison.txt", "comparison.png"),
+}
+
+
+def _write_marker(out: Path, stage: str, wall: float, summary: dict[str, Any]) -> None:
+    outputs = {rel: _sha256(out / rel) for rel in STAGE_OUTPUTS[stage]}
+    atomic_write_json(marker_path(out, stage), {"stage": stage, "outputs": outputs, "wall_time_s": wall,
+                                                "summary": summary, "provenance": provenance()})
+
+
+def _redo_hint(out: Path, stage: str) -> str:
+    """How to redo ``stage`` and what follows it: delete their outputs and markers (or use a new folder)."""
+    if stage == STAGES[0]:
+        return f"start over: empty {out} or choose another folder"
+    later = STAGES[STAGES.index(stage):]
+    paths = list(dict.fromkeys(rel.split("/")[0] for s in later for rel in STAGE_OUTPUTS[s]))
+    paths += [str(marker_path("", s)) for s in later]
+    return f"to redo it and what follows, delete {', '.join(paths)} in {out}; or start over in another folder"
+
+
+def done_stages(out_dir: str | os.PathLike) -> list[str]:
+    """The stages finished in ``out_dir``, each checked: outputs present and unchanged, no gap before it.
+
+    Raises ``PipelineError`` naming the stage and the file when a check fails.
+    """
+    out = Path(out_dir)
+    done: list[str] = []
+    for stage in STAGES:
+        path = marker_path(out, stage)
+        if not path.exists():
+            later = [s for s in STAGES[STAGES.index(stage) + 1:] if marker_path(out, s).exists()]
+            if later:
+                raise PipelineError(f"{out} is inconsistent: stage {later[0]!r} is marked done but the "
+                                    f"earlier stage {stage!r} is not; {_redo_hint(out, stage)}")
+            break
+        try:
+            outputs = json.loads(path.read_text())["outputs"]
+        except (OSError, ValueError, KeyError, TypeError):
+            raise PipelineError(f"{path} is not a readable stage marker; {_redo_hint(out, stage)}") from None
+        for rel, digest in outputs.items():
+            if not (out / rel).is_file():
+                raise PipelineError(f"stage {stage!r} is marked done but its output {out / rel} is missing; "
+                                    f"{_redo_hint(out, stage)}")
+            if _sha256(out / rel) != digest:
+                raise PipelineError(f"{out / rel} has changed since stage {stage!r} wrote it; "
+                                    f"{_redo_hint(out, stage)}")
+        done.append(stage)
+    return done
+
+
+def _open_folder(config: PipelineConfig, out: Path) -> None:
+    """Write ``pipeline.json`` into a new folder, or check that an existing one has the same settings."""
+    if out.exists() and not out.is_dir():
+        raise PipelineError(f"{out} is a file, not a pipeline folder")
+    path = out / "pipeline.json"
+    if not path.exists():
+        if out.exists() and any(out.iterdir()):
+            raise PipelineError(f"{out} is not empty and holds no pipeline.json: not a pipeline folder; "
+                                f"choose a new or empty folder")
+        atomic_write_json(path, {"format": FORMAT, "format_version": FORMAT_VERSION,
+                                 "config": config.to_dict(), "provenance": provenance()})
+        return
+    try:
+        stored = json.loads(path.read_text())
+        old = stored["config"]
+        if stored.get("format") != FORMAT or not isinstance(old, dict):
+            raise ValueError
+    except (OSError, ValueError, KeyError, TypeError):
+        raise PipelineError(f"{path} is not a readable pipeline record") from None
+    new = config.to_dict()
+    diff = [f"{k} {old.get(k)!r} -> {new[k]!r}" for k in new
+            if k not in RESUMABLE_CHANGES and old.get(k) != new[k]]
+    if diff:
+        raise PipelineError(f"{out} holds a pipeline with other settings ({'; '.join(diff)}); rerun with its "
+                            f"settings to resume it, or choose another folder")
+
+
+def _finished_run(run_dir: Path, steps: int) -> bool:
+    """Whether ``run_dir`` holds a training run of ``steps`` steps that reached the end (result.json)."""
+    try:
+        result = json.loads((run_dir / "result.json").read_text())
+        config = json.loads((run_dir / "config.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return config.get("run", {}).get("total_steps") == steps and result.get("steps", 0) >= steps
+
+
+# ------------------------------------------------------------------------------------------------
+# Stages
+# ------------------------------------------------------------------------------------------------
+
+
+class _Stages:
+    """The stage functions of one pipeline folder; each returns the summary its marker records."""
+
+    def __init__(self, config: PipelineConfig, out: Path, progress: bool,
+                 callback: Callable[[str, int, dict[str, Any]], None] | None):
+        self.config, self.out, self.progress, self.callback = config, out, progress, callback
+
+    def _dataset(self, name: str):
+        from .data import load_dataset
+
+        return load_dataset(self.out / name, env_id=self.config.env_id)
+
+    def expert(self) -> dict[str, Any]:
+        from .data import collect_expert_dataset
+
+        c = self.config
+        ds = collect_expert_dataset(c.env_id, c.expert_size, seed=c.data_seed, progress=self.progress)
+        ds.save(self.out / "expert.npz")
+        return _data_summary(ds)
+
+    def _train(self, stage: str, trainer, steps: int) -> dict[str, Any]:
+        run_dir = self.out / stage
+        if not _finished_run(run_dir, steps):
+            callback = None if self.callback is None else (lambda step, row: self.callback(stage, step, row))
+            trainer.train(self.config.run_config(steps), run_dir=run_dir, resume=True, progress=self.progress,
+                          callback=callback)
+        result = json.loads((run_dir / "result.json").read_text())
+        return {"steps": result["steps"], "wall_time_s": result["wall_time_s"],
+                "data_size": len(trainer.expert)}
+
+    def dac(self) -> dict[str, Any]:
+        from .dac import DAC
+
+        trainer = DAC(self._dataset("expert.npz"), self.config.dac_config())
+        return self._train("dac", trainer, self.config.dac_steps)
+
+    def augment(self) -> dict[str, Any]:
+        from .augment import augment, load_dac_score
+        from .policy import load_policy
+
+        c = self.config
+        filtered = c.filter_oversample > 1
+        policy = load_policy(self.out / "dac" / "policy.pt")
+        ds = augment(self._dataset("expert.npz"), policy, c.augmented_size, seed=c.seed,
+                     deterministic=c.deterministic_rollouts,
+                     score=load_dac_score(self.out / "dac") if filtered else None,
+                     oversample=c.filter_oversample, progress=self.progress)
+        ds.save(self.out / "augmented.npz")
+        return {**_data_summary(ds), "augmentation": ds.meta["augmentation"]}
+
+    def dac_airl(self) -> dict[str, Any]:
+        from .airl import AIRL
+
+        return self._train("dac-airl", AIRL(self._dataset("augmented.npz"), self.config.airl_config()),
+                           self.config.airl_steps)
+
+    def airl_only(self) -> dict[str, Any]:
+        from .airl import AIRL
+
+        return self._train("airl-only", AIRL(self._dataset("expert.npz"), self.config.airl_config()),
+                           self.config.airl_steps)
+
+    def evaluate(self) -> dict[str, Any]:
+        from .evaluate import EVAL_SEED_BASE, evaluate
+        from .expert import load_expert
+        from .policy import load_policy
+
+        c = self.config
+        hardcore = env_info(c.env_id).has_hardcore
+        sizes = {"-": None, "expert.npz": c.expert_size, "augmented.npz": c.augmented_size}
+        arms = []
+        for name, folder, data in ARMS:
+            policy = load_expert(c.env_id) if folder is None else load_policy(self.out / folder / "policy.pt")
+            normal = evaluate(policy, c.env_id, episodes=c.eval_episodes, seed=EVAL_SEED_BASE)
+            hard = evaluate(policy, c.env_id, hardcore=True, seeds=HARDCORE_SEEDS) if hardcore else None
+            where = "shipped expert" if folder is None else f"{folder}/policy.pt"
+            arms.append({"name": name, "policy": where, "data": data, "data_size": sizes[data],
+                         "normal": normal.to_dict(), "hardcore": None if hard is None else hard.to_dict()})
+        atomic_write_json(self.out / "evaluation.json", {"env_id": c.env_id, "arms": arms,
+                                                         "provenance": provenance()})
+        return {a["name"]: {"normal": a["normal"]["mean"], "hardcore": (a["hardcore"] or {}).get("mean")}
+                for a in arms}
+
+    def report(self) -> dict[str, Any]:
+        c = self.config
+        arms = json.loads((self.out / "evaluation.json").read_text())["arms"]
+        rows = table_rows(arms, self._curves() if c.eval_every > 0 else None)
+        table = format_comparison(rows, c)
+        paper = (PAPER_TABLE2.get((c.expert_size, c.augmented_size)) if c.env_id == "BipedalWalker-v3"
+                 else None)
+        markers = {s: json.loads(marker_path(self.out, s).read_text()) for s in STAGES[:-1]}
+        augmented = markers["augment"]["summary"]
+        results = {
+            "format": "dacairl-pipeline-results", "config": c.to_dict(), "rows": rows, "table": table,
+            "expert_data": markers["expert"]["summary"], "augmented_data": {
+                k: v for k, v in augmented.items() if k != "augmentation"},
+            "augmentation": augmented["augmentation"],
+            "stage_wall_time_s": {s: m["wall_time_s"] for s, m in markers.items()},
+            "paper_reference": None if paper is None else {
+                "source": "Table 2", "metric": "average hardcore return after 600k steps",
+                "dac_airl": paper[0], "airl_only": paper[1]},
+            "provenance": provenance(),
+        }
+        atomic_write_bytes(self.out / "comparison.txt", (table + "\n").encode())
+        save_comparison_figure(arms, self.out, c, self.out / "comparison.png")
+        atomic_write_json(self.out / "results.json", results)
+        return {"rows": len(rows)}
+
+    def _curves(self) -> dict[str, dict[str, list[float]]]:
+        """The training-time evaluations (metrics.csv columns) of each trained arm."""
+        from .io import read_metrics
+
+        return {name: read_metrics(self.out / folder / "metrics.csv") for name, folder, _ in ARMS if folder}
+
+
+def _data_summary(ds) -> dict[str, Any]:
+    s = ds.summary()
+    keys = ("size", "episodes", "complete_episodes", "return_mean", "length_mean", "sources")
+    return {k: s[k] for k in keys}
+
+
+def table_rows(arms: list[dict[str, Any]],
+               curves: dict[str, dict[str, list[float]]] | None = None) -> list[dict[str, Any]]:
+    """One row per compared policy: name, training data, normal and hardcore mean and std (None: no hardcore).
+
+    With ``curves`` (arm name -> metrics.csv columns), ``reached_step`` is the first env step at which the
+    arm's training-time evaluation reached ``REACHED_SHARE`` of the expert's normal-terrain return
+    (None: never; absent without curves). The first arm is the expert.
+    """
+    target = REACHED_SHARE * arms[0]["normal"]["mean"]
+    rows = []
+    for a in arms:
+        hard = a.get("hardcore")
+        row = {"method": a["name"], "data": a["data"], "data_size": a["data_size"],
+               "normal_mean": a["normal"]["mean"], "normal_std": a["normal"]["std"],
+               "normal_episodes": len(a["normal"]["returns"]),
+               "hardcore_mean": None if hard is None else hard["mean"],
+               "hardcore_std": None if hard is None else hard["std"]}
+        if curves is not None and a["name"] in curves:
+            cols = curves[a["name"]]
+            curve = zip(cols.get("step", []), cols.get("eval/return_mean", []))
+            reached = [s for s, r in curve if r >= target]
+            row["reached_step"] = int(reached[0]) if reached else None
+        rows.append(row)
+    return rows
+
+
+def format_table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
+    """A plain-text table: ``columns`` = (key, header, format spec)."""
+    cells = [[h for _, h, _ in columns]] + [[format(r[k], f) for k, _, f in columns] for r in rows]
+    widths = [max(len(c[i]) for c in cells) for i in range(len(columns))]
+    lines = ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths)))
+             for row in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def format_comparison(rows: list[dict[str, Any]], config: PipelineConfig) -> str:
+    """The comparison table: method, training data, normal and hardcore return as mean +- std, and
+    (with learning curves) the step at which each run's evaluation first reached ``REACHED_SHARE`` of
+    the expert's return."""
+
+    def pm(mean: float | None, std: float | None) -> str:
+        return "n/a" if mean is None else f"{mean:.1f} +- {std:.1f}"
+
+    def data(r: dict[str, Any]) -> str:
+        return "(shipped)" if r["data_size"] is None else f"{r['data']} ({r['data_size']:,})"
+
+    def reached(r: dict[str, Any]) -> str:
+        if "reached_step" not in r:
+            return "-"
+        return "never" if r["reached_step"] is None else f"{r['reached_step']:,}"
+
+    cells = [{"method": r["method"], "data": data(r), "normal": pm(r["normal_mean"], r["normal_std"]),
+              "hardcore": pm(r["hardcore_mean"], r["hardcore_std"]), "reached": reached(r)} for r in rows]
+    hardcore = any(r["hardcore_mean"] is not None for r in rows)
+    columns = [("method", "method", ""), ("data", "trained on", ""),
+               ("normal", f"normal terrain ({config.eval_episodes} ep.)" if hardcore
+                else f"return ({config.eval_episodes} episodes)", "")]
+    if hardcore:
+        columns.append(("hardcore", "hardcore (seeds " + ",".join(map(str, HARDCORE_SEEDS)) + ")", ""))
+    if any("reached_step" in r for r in rows):
+        columns.append(("reached", f"step at {REACHED_SHARE:.0%} of expert", ""))
+    return format_table(cells, columns)
+
+
+def save_comparison_figure(arms: list[dict[str, Any]], out: Path, config: PipelineConfig, path: Path) -> Path:
+    """Returns per episode of every arm on each terrain, and the runs' learning curves when recorded.
+
+    Each arm has the same colour in every panel; the dashed line of the curves is the expert's return.
+    """
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter
+
+    from .io import read_metrics
+    from .plots import return_bars, save_figure
+
+    terrains = ["normal"] + (["hardcore"] if arms[0]["hardcore"] is not None else [])
+    panels = len(terrains) + (1 if config.eval_every > 0 else 0)
+    fig = Figure(figsize=(4.5 * panels, 3.6))
+    axes = fig.subplots(1, panels, squeeze=False)[0]
+    for ax, terrain in zip(axes, terrains):
+        return_bars({a["name"]: a[terrain]["returns"] for a in arms}, ax=ax,
+                    title=f"{config.env_id}, {terrain} terrain" if len(terrains) > 1 else config.env_id)
+    if config.eval_every > 0:
+        ax = axes[-1]
+        for i, (name, folder, _) in enumerate(ARMS):
+            if folder is None:
+                ax.axhline(arms[i]["normal"]["mean"], color=f"C{i}", linestyle="--", linewidth=1, label=name)
+                continue
+            cols = read_metrics(out / folder / "metrics.csv")
+            steps = np.asarray(cols["step"], dtype=float)
+            values = np.asarray(cols.get("eval/return_mean", [np.nan] * len(steps)), dtype=float)
+            ok = np.isfinite(values)
+            ax.plot(steps[ok], values[ok], marker="o", markersize=3, color=f"C{i}", label=name)
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k"))
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("evaluation return" + (" (normal terrain)" if len(terrains) > 1 else ""))
+        ax.set_title("evaluation during training")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(f"DAC-AIRL: n = {config.expert_size:,} expert transitions, augmented to m = "
+                 f"{config.augmented_size:,}", fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def _describe(stage: str, c: PipelineConfig) -> str:
+    """What ``stage`` does with the settings ``c``, for its progress line."""
+    return {
+        "expert": f"collect n = {c.expert_size:,} transitions of the shipped expert -> expert.npz",
+        "dac": f"train DAC ({c.dac_learner}) on the {c.expert_size:,} expert transitions for "
+               f"{c.dac_steps:,} steps -> dac/",
+        "augment": f"roll out the DAC policy: {c.augmented_size - c.expert_size:,} transitions added, "
+                   f"m = {c.augmented_size:,}" + (f", filtered by D from {c.filter_oversample}x as many"
+                                                 if c.filter_oversample > 1 else "") + " -> augmented.npz",
+        "dac-airl": f"train AIRL ({c.airl_learner}) on the {c.augmented_size:,} augmented transitions for "
+                    f"{c.airl_steps:,} steps -> dac-airl/",
+        "airl-only": f"train AIRL ({c.airl_learner}) on the {c.expert_size:,} expert transitions only, "
+                     f"{c.airl_steps:,} steps -> airl-only/",
+        "evaluate": f"evaluate expert, DAC, DAC-AIRL, AIRL-only ({c.eval_episodes} normal episodes"
+                    + (", hardcore seeds " + ",".join(map(str, HARDCORE_SEEDS))
+                       if env_info(c.env_id).has_hardcore else "") + ") -> evaluation.json",
+        "report": "table, figure, results -> comparison.txt, comparison.png, results.json",
+    }[stage]
+
+
+def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: str | None = None,
+                 progress: bool = True, file: TextIO | None = None,
+                 callback: Callable[[str, int, dict[str, Any]], None] | None = None) -> PipelineResult:
+    """Run (or resume) the DAC-AIRL workflow of ``config`` in ``out_dir``; see the module docstring.
+
+    | argument | meaning |
+    |---|---|
+    | config   | ``PipelineConfig`` |
+    | out_dir  | the output folder (new, empty, or one made by the same settings) |
+    | until    | stop after this stage (one of ``STAGES``); a later call continues |
+    | progress | print one line per stage (to ``file``, default stdout) and show tqdm bars |
+    | callback | ``callback(stage, step, metrics)`` after each metrics row of a training stage |
+    """
+    if until is not None and until not in STAGES:
+        raise ValueError(f"unknown stage {until!r}; stages: {', '.join(STAGES)}")
+    out = Path(out_dir)
+    _open_folder(config, out)
+    done = done_stages(out)
+    stream = file if file is not None else sys.stdout
+    stages = _Stages(config, out, progress, callback)
+    last = STAGES.index(until) if until is not None else len(STAGES) - 1
+    ran: list[str] = []
+    for k, stage in enumerate(STAGES[: last + 1]):
+        head = f"[{k + 1}/{len(STAGES)}] {stage}:"
+        if stage in done:
+            if progress:
+                print(f"{head} done earlier", file=stream, flush=True)
+            continue
+        if progress:
+            print(f"{head} {_describe(stage, config)}", file=stream, flush=True)
+        t0 = time.perf_counter()
+        summary = getattr(stages, stage.replace("-", "_"))()
+        _write_marker(out, stage, time.perf_counter() - t0, summary)
+        done.append(stage)
+        ran.append(stage)
+    results = json.loads((out / "results.json").read_text()) if "report" in done else None
+    return PipelineResult(str(out), done, ran, results)
+
+
+# ------------------------------------------------------------------------------------------------
+# Command line: python -m dacairl pipeline
+# ------------------------------------------------------------------------------------------------
+
+CLI_EPILOG = """stages: expert -> dac -> augment -> dac-airl -> airl-only -> evaluate -> report. Rerunning
+the same command resumes at the first unfinished stage (a training stage from its checkpoint); a folder
+made with other settings is refused. OUT: pipeline.json, expert.npz, dac/, augmented.npz, dac-airl/,
+airl-only/, evaluation.json, comparison.txt, comparison.png, results.json, stages/<stage>.json.
+
+example (the paper's main case, 30k -> 300k, hours):
+  python -m dacairl pipeline --env BipedalWalker-v3 --expert-size 30000 --augmented-size 300000 \\
+      --dac-steps 600000 --airl-steps 600000 --seed 0 --out runs/dac-airl-30k-300k
+"""
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``pipeline`` on the CLI's subparsers."""
+    from .cli import _common, _env_id, _hidden, _nonnegative, _positive
+
+    defaults = PipelineConfig()
+    p = subparsers.add_parser(
+        "pipeline",
+        help="the DAC-AIRL workflow: expert data -> DAC -> augment -> AIRL, vs AIRL-only (resumable)",
+        description="The DAC-AIRL workflow (paper sections 5.1-5.2, 6.4): collect n expert transitions, train\n"
+                    "DAC on them, augment them to m with DAC rollouts, train AIRL on the m and, for comparison,\n"
+                    "AIRL on the n alone; evaluate DAC, DAC-AIRL and AIRL-only on normal and (BipedalWalker)\n"
+                    "hardcore terrain. Writes a table, a figure and results.json into OUT.",
+        epilog=CLI_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", type=_env_id, required=True, help="environment id")
+    p.add_argument("--expert-size", type=_positive(), required=True, metavar="N",
+                   help="n: expert transitions")
+    p.add_argument("--augmented-size", type=_positive(), required=True, metavar="M",
+                   help="m: transitions after augmentation (M > N)")
+    p.add_argument("--dac-steps", type=_positive(), required=True, metavar="STEPS", help="env steps of DAC")
+    p.add_argument("--airl-steps", type=_positive(), required=True, metavar="STEPS",
+                   help="env steps of each AIRL run (DAC-AIRL and AIRL-only)")
+    p.add_argument("--out", type=Path, required=True, help="output folder (new, or one to resume)")
+    p.add_argument("--data-seed", type=_nonnegative, default=0, help="seed of the expert data (default 0)")
+    p.add_argument("--filter", type=_positive(), default=1, metavar="K",
+                   help="roll out K times the transitions needed and keep the episodes the DAC discriminator "
+                        "scores highest (default 1: no filter)")
+    p.add_argument("--stochastic-rollouts", action="store_true",
+                   help="augment with sampled actions instead of the mean (needs --dac-learner sac)")
+    p.add_argument("--eval-episodes", type=_positive(), default=defaults.eval_episodes, metavar="N",
+                   help=f"normal-terrain episodes of the final evaluation (default {defaults.eval_episodes})")
+    p.add_argument("--eval-every", type=_nonnegative, default=0, metavar="N",
+                   help="also evaluate during training every N steps, for learning curves (default 0: no)")
+    p.add_argument("--dac-learner", choices=["td3", "sac"], default="td3", help="DAC's learner (default td3)")
+    p.add_argument("--airl-learner", choices=["ppo", "sac"], default="ppo",
+                   help="AIRL's learner (default ppo)")
+    p.add_argument("--dac-hidden", type=_hidden, default=None, metavar="SIZES",
+                   help="DAC's actor/critic layers, e.g. 64,64 (default 256,256)")
+    p.add_argument("--airl-hidden", type=_hidden, default=None, metavar="SIZES",
+                   help="AIRL's actor/critic layers (default 64,64 with ppo, 256,256 with sac)")
+    p.add_argument("--ppo-n-steps", type=_positive(), default=defaults.ppo_n_steps, metavar="N",
+                   help=f"steps per PPO rollout of AIRL (default {defaults.ppo_n_steps}; less: quicker runs)")
+    p.add_argument("--learning-starts", type=_nonnegative, default=defaults.learning_starts, metavar="N",
+                   help=f"random-action warm-up of the off-policy learners "
+                        f"(default {defaults.learning_starts})")
+    p.add_argument("--threads", type=_positive(), default=1, help="torch threads (default 1)")
+    p.add_argument("--until", choices=STAGES, default=None, metavar="STAGE",
+                   help=f"stop after this stage ({', '.join(STAGES)}); rerun without it to continue")
+    _common(p)
+    return p
+
+
+def cmd_pipeline(args) -> dict[str, Any]:
+    """``python -m dacairl pipeline``: run or resume; prints the table (or, with --json, the results)."""
+    config = PipelineConfig(
+        env_id=args.env, expert_size=args.expert_size, augmented_size=args.augmented_size,
+        dac_steps=args.dac_steps, airl_steps=args.airl_steps, seed=args.seed, data_seed=args.data_seed,
+        eval_episodes=args.eval_episodes, eval_every=args.eval_every, filter_oversample=args.filter,
+        deterministic_rollouts=not args.stochastic_rollouts, dac_learner=args.dac_learner,
+        airl_learner=args.airl_learner, dac_hidden=args.dac_hidden, airl_hidden=args.airl_hidden,
+        ppo_n_steps=args.ppo_n_steps, learning_starts=args.learning_starts, threads=args.threads)
+    result = run_pipeline(config, args.out, until=args.until, progress=not args.no_progress,
+                          file=sys.stderr if args.json else sys.stdout)
+    if not args.json:
+        if result.results is not None:
+            print(f"\n{result.results['table']}\n\nwrote {args.out / 'comparison.txt'}, "
+                  f"{args.out / 'comparison.png'} and {args.out / 'results.json'}")
+        else:
+            print(f"stopped after stage {result.done[-1]!r}; rerun without --until to continue")
+    return {"out": result.out_dir, "done": result.done, "ran": result.ran, "results": result.results}
+
+
+__all__ = [
+    "STAGES",
+    "PipelineConfig",
+    "PipelineError",
+    "PipelineResult",
+    "add_parser",
+    "cmd_pipeline",
+    "done_stages",
+    "format_comparison",
+    "format_table",
+    "marker_path",
+    "run_pipeline",
+    "save_comparison_figure",
+    "table_rows",
+]
