@@ -45,7 +45,7 @@ import json, time, torch
 from dacairl.data import collect_expert_dataset
 from dacairl.learners.offpolicy import RunConfig
 expert = collect_expert_dataset("BipedalWalker-v3", 5000, seed=0, progress=False)
-marks = {}
+marks = {{}}
 def cb(step, row):
     marks[step] = time.perf_counter()
 """
@@ -58,8 +58,9 @@ warmup, steps = 1200, {steps}
 run = RunConfig(env_id="BipedalWalker-v3", total_steps=warmup + steps, seed={seed}, eval_episodes=0,
                 log_every=200, checkpoint_every=0, threads={threads})
 DAC(expert, cfg).train(run, progress=False, callback=cb)
-wall = marks[warmup + steps] - marks[warmup]
-print(json.dumps({{"env_steps_per_s": steps / wall, "timed_env_steps": steps, "timed_wall_s": wall}}))
+end = max(marks)  # the loop logs every 200 steps and at the end
+wall = marks[end] - marks[warmup]
+print(json.dumps({{"env_steps_per_s": (end - warmup) / wall, "timed_env_steps": end - warmup, "timed_wall_s": wall}}))
 """
 
 _AIRL = _PRELUDE + """

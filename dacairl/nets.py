@@ -62,6 +62,13 @@ class TwinQ(nn.Module):
             x = F.relu(layer(x))
         return self.out(x).squeeze(-1)
 
+    def first(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """``Q_1(s, a)`` alone, shape ``(B,)``: equal to ``forward(obs, act)[0]`` at half the cost."""
+        x = torch.cat([obs, act], dim=-1)
+        for layer in self.layers:
+            x = F.relu(torch.addmm(layer.bias[0], x, layer.weight[0]))
+        return torch.addmm(self.out.bias[0], x, self.out.weight[0]).squeeze(-1)
+
 
 class ActionScaler(nn.Module):
     """Maps ``[-1, 1]`` to the env's box ``[low, high]`` and back (buffers, so they are saved)."""

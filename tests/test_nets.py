@@ -245,3 +245,20 @@ def test_actor_log_prob_finite_at_box_edges(actor):
     logp = actor.log_prob(obs, edges)
     assert logp.shape == (4,) and torch.isfinite(logp).all()
     assert (logp[:3] < logp[3]).all()  # the edges are far less likely than the centre
+
+
+def test_twin_q_first_is_the_first_member_alone():
+    import torch
+
+    from dacairl.nets import TwinQ
+
+    torch.manual_seed(0)
+    q = TwinQ(5, 2, (16, 16))
+    obs, act = torch.randn(7, 5), torch.randn(7, 2)
+    assert q.first(obs, act).shape == (7,)
+    torch.testing.assert_close(q.first(obs, act), q(obs, act)[0], rtol=1e-5, atol=1e-6)
+    # gradients w.r.t. the action agree too (TD3's actor step differentiates through Q_1)
+    a1, a2 = act.clone().requires_grad_(), act.clone().requires_grad_()
+    q.first(obs, a1).sum().backward()
+    q(obs, a2)[0].sum().backward()
+    torch.testing.assert_close(a1.grad, a2.grad, rtol=1e-5, atol=1e-6)

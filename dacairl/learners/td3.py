@@ -141,7 +141,7 @@ class TD3:
 
     def compute_loss_pi(self, batch: Batch) -> tuple[torch.Tensor, dict]:
         """Deterministic policy gradient: ``mean -Q_1(s, mu(s))`` (the first critic only, as in TD3)."""
-        q1 = self.critic(batch.obs, self.actor(batch.obs))[0]
+        q1 = self.critic.first(batch.obs, self.actor(batch.obs))
         loss = -q1.mean()
         return loss, {"losses/actor_loss": loss.detach()}
 
