@@ -8,8 +8,8 @@ built for the discriminator and how the reward is computed:
 |---|---|---|
 | ``build_discriminator`` | ``DACDiscriminator``, D(s, a)      | ``AIRLDiscriminator``, D(s, a, s') |
 | ``learners``            | TD3 (default), SAC                 | PPO (default), SAC |
-| ``expert_transitions``  | expert data with absorbing states  | expert data as is (``terminated`` flags) |
-| ``prepare``             | nothing to add                     | normalise s, s'; add current log pi(a|s) |
+| ``expert_transitions``  | expert data with absorbing states  | expert data, plus absorbing self-loop rows (PPO) |
+| ``prepare``             | nothing to add                     | normalise s, s'; absorbing view; current log pi(a|s) |
 | ``reward``              | the logit ``log D - log(1 - D)``   | ``f`` or ``f - log pi`` |
 
 The schedule. A *round* is one env step for an off-policy learner and one rollout for PPO::
@@ -201,6 +201,10 @@ class AdversarialTrainer:
         """Off-policy ``reward_fn``: rewards of a replay minibatch from the current discriminator."""
         return self.reward(DiscBatch.from_batch(batch))
 
+    def policy_transitions(self, rollout: Rollout) -> DiscBatch:
+        """A PPO rollout's transitions as the discriminator's policy data."""
+        return rollout_batch(rollout)
+
     def rollout_reward(self, rollout: Rollout) -> torch.Tensor:
         """PPO's ``reward_fn``: rewards ``(T, N)`` of a rollout from the current discriminator."""
         return self.reward(rollout_batch(rollout)).reshape(rollout.rewards.shape)
@@ -236,7 +240,7 @@ class AdversarialTrainer:
         epochs do); the metrics are the means over the round's steps.
         """
         n, updates = self.config.disc_batch_size, self.config.disc_updates_per_round
-        policy = rollout_batch(rollout)
+        policy = self.policy_transitions(rollout)
         size = len(policy.obs)
         passes = math.ceil(n * updates / size)
         order = torch.cat([torch.randperm(size, generator=self.generator) for _ in range(passes)])

@@ -8,7 +8,8 @@ state-only g by default, the reward that transfers to new dynamics). Pseudocode 
         disc_updates_per_round x: one D step on B expert vs B rollout transitions, where both
             batches are read through the SAME normaliser as PPO's (agent.normalize) and carry
             log pi(a|s) of the CURRENT policy
-        rewards of the rollout from the D just trained: f   (PPO's entropy bonus stands in for -log pi)
+        rewards of the rollout from the D just trained: f - log pi, and at a true termination
+            also the absorbing state's discounted future (see "Terminations" below)
         PPO update on them
 
 What is easy to get wrong:
@@ -24,8 +25,9 @@ What is easy to get wrong:
   discriminator reads ``agent.normalize(obs)`` (and ``agent.normalize(next_obs)``) for expert and
   policy data alike. Raw expert observations against normalised policy ones would be classified by
   their scale alone.
-- **h(s') is dropped at a true termination only** (the ``terminated`` flag of the rollout, replay
-  or dataset). A time-limit truncation keeps ``gamma h(s')``: the episode was cut, the task goes on.
+- **Terminations** (see below): only a true termination (the ``terminated`` flag of the rollout,
+  replay or dataset) ends the task. A time-limit truncation keeps ``gamma h(s')``: the episode was
+  cut, the task goes on.
 - ``gamma`` in f is the learner's discount. Then f differs from g by potential-based shaping, which
   leaves the learner's optimal policy unchanged.
 
@@ -44,6 +46,22 @@ learns to fall (evaluation return 2 with ent_coef 0.01 or 0), reward f - log pi 
 1000 from 10k steps). With SAC, the auto-tuned alpha then only adds entropy while the policy is below
 its target entropy.
 
+Terminations: absorbing states (``AIRLConfig.absorbing``, the default with PPO). The discriminator
+beats the policy, so the policy's rewards ``f - log pi`` are mostly negative, and in Fu et al.'s
+form nothing follows a termination (h(s') dropped, no bootstrap): ending the episode is then the
+best thing the policy can do. Measured on InvertedPendulum-v5 (50k expert transitions, the sanity
+preset's 100k steps, seed 0): the policy learns to fall within a few steps (evaluation return 2),
+with or without a gradient penalty on D. The fix is DAC's (Kostrikov et al., 2019): a termination
+leads to an absorbing state ``s_a = [0..0, 1]`` (one indicator feature, on the discriminator's inputs
+only; the policy never acts there) that loops to itself with a zero action. The expert data gets
+``(s, a, s_a)`` and one ``(s_a, 0, s_a)`` row per termination, each rollout the same, so D learns
+what the absorbing state is worth (in ``log pi`` the self-loop counts 0: the policy has no choice
+there). The learner's return keeps it: at a termination PPO's reward gains the absorbing state's
+discounted future ``gamma r(s_a) / (1 - gamma)``, ``r(s_a) = g(s_a) + (gamma - 1) h(s_a)``, since PPO
+does not bootstrap there. With it the same run balances the pole (1000 from 61k steps). ``absorbing=False``
+keeps Fu et al.'s form (h(s') dropped at a termination); SAC runs use it (absorbing states for the
+off-policy AIRL are not implemented).
+
 ``reward_test`` = g, the disentangled reward, is exported at the end of ``train`` as
 ``run_dir/reward_g.pt`` (with the normaliser it expects). ``load_reward`` reads it back for
 reward-transfer experiments (e.g. train a fresh policy on g on hardcore terrain).
@@ -59,11 +77,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from .adversarial import AdversarialConfig, AdversarialTrainer
+from .adversarial import AdversarialConfig, AdversarialTrainer, rollout_batch
 from .data import TransitionDataset
 from .discriminators import ACTIVATIONS, AIRLDiscriminator, AIRLDiscriminatorConfig, DiscBatch
 from .io import atomic_torch_save, safe_torch_load
-from .learners.ppo import PPO, PPOConfig, RunningMeanStd
+from .learners.ppo import PPO, PPOConfig, Rollout, RunningMeanStd
 from .learners.sac import SACConfig
 from .nets import mlp
 
@@ -92,10 +110,19 @@ class AIRLConfig(AdversarialConfig):
     disc_updates_per_round: int | None = None
     """D steps per round (PPO: per rollout; SAC: per env step); None: 16 with PPO (two passes over a
     2048-step rollout at batch 256), 1 with SAC."""
+    absorbing: bool | None = None
+    """A true termination leads to an absorbing state that the discriminator scores and the return
+    keeps (see "Terminations" in the module docstring); False: h(s') is dropped and nothing follows
+    (Fu et al.). None: True with PPO, False with SAC (not implemented there)."""
 
     def __post_init__(self) -> None:
         if self.disc_updates_per_round is None:
             self.disc_updates_per_round = 16 if self.learner == "ppo" else 1
+        if self.absorbing is None:
+            self.absorbing = self.learner == "ppo"
+        if self.absorbing and self.learner != "ppo":
+            raise ValueError("AIRL's absorbing states are implemented for the PPO learner; use absorbing=False "
+                             "with SAC")
 
 
 class AIRL(AdversarialTrainer):
@@ -119,13 +146,18 @@ class AIRL(AdversarialTrainer):
         super().__init__(expert, config or AIRLConfig())
 
     def build_discriminator(self, obs_dim: int, act_dim: int) -> AIRLDiscriminator:
-        return AIRLDiscriminator(obs_dim, act_dim, self.learner_config().gamma, self.config.disc)
+        extra = 1 if self.config.absorbing else 0  # the indicator feature of the absorbing state
+        return AIRLDiscriminator(obs_dim + extra, act_dim, self.learner_config().gamma, self.config.disc)
 
     def expert_transitions(self) -> DiscBatch:
-        """Raw expert transitions; ``terminated`` is the dataset's true termination, not ``truncated``."""
+        """Raw expert transitions; ``terminated`` is the dataset's true termination, not ``truncated``.
+
+        With absorbing states, one self-loop row (s_a, 0, s_a) per termination follows, as
+        ``data.to_absorbing`` does for DAC."""
         ds = self.expert
-        return DiscBatch(*(torch.as_tensor(a, dtype=torch.float32)
-                           for a in (ds.obs, ds.actions, ds.next_obs, ds.terminated)))
+        batch = DiscBatch(*(torch.as_tensor(a, dtype=torch.float32)
+                            for a in (ds.obs, ds.actions, ds.next_obs, ds.terminated)))
+        return with_absorbing_rows(batch) if self.config.absorbing else batch
 
     def normalize(self, obs: torch.Tensor) -> torch.Tensor:
         """The learner's observation normaliser (PPO's running statistics; the identity for SAC)."""
@@ -133,14 +165,50 @@ class AIRL(AdversarialTrainer):
 
     @torch.no_grad()
     def prepare(self, batch: DiscBatch) -> DiscBatch:
-        """Normalise s and s' as the learner does and attach log pi(a|s) of the current policy."""
+        """Normalise s and s' as the learner does and attach log pi(a|s) of the current policy.
+
+        With absorbing states: every observation gets the indicator feature (0), a termination's s'
+        becomes s_a = [0..0, 1] and its ``terminated`` 0, and a self-loop row is (s_a, 0, s_a) with
+        log pi = 0 (the policy has no choice there)."""
         obs, next_obs = self.normalize(batch.obs), self.normalize(batch.next_obs)
-        return DiscBatch(obs, batch.actions, next_obs, batch.terminated,
-                         self.learner.actor.log_prob(obs, batch.actions))
+        log_prob = self.learner.actor.log_prob(obs, batch.actions)
+        if not self.config.absorbing:
+            return DiscBatch(obs, batch.actions, next_obs, batch.terminated, log_prob)
+        n = obs.shape[0]
+        loop = torch.zeros(n) if batch.absorbing is None else batch.absorbing
+        s_a = torch.cat([torch.zeros(obs.shape[1]), torch.ones(1)])
+        zero = torch.zeros(n, 1)
+        obs = torch.where(loop[:, None] > 0, s_a, torch.cat([obs, zero], dim=1))
+        ends = (batch.terminated > 0) | (loop > 0)
+        next_obs = torch.where(ends[:, None], s_a, torch.cat([next_obs, zero], dim=1))
+        actions = torch.where(loop[:, None] > 0, 0.0, batch.actions)
+        log_prob = torch.where(loop > 0, 0.0, log_prob)
+        return DiscBatch(obs, actions, next_obs, torch.zeros(n), log_prob)
 
     def reward(self, batch: DiscBatch) -> torch.Tensor:
         """``f`` (``entropy_from_learner``) or ``f - log pi``, from the current discriminator and policy."""
         return self.disc.reward(self.prepare(batch), entropy_from_learner=self.config.entropy_from_learner)
+
+    def rollout_reward(self, rollout: Rollout) -> torch.Tensor:
+        """PPO's rewards ``(T, N)``; with absorbing states a termination also earns the absorbing state's
+        discounted future, ``gamma r(s_a) / (1 - gamma)``, since PPO does not bootstrap there."""
+        rewards = super().rollout_reward(rollout)
+        if not self.config.absorbing:
+            return rewards
+        gamma = self.learner_config().gamma
+        return rewards + rollout.terminated * (gamma * self.absorbing_reward() / (1.0 - gamma))
+
+    def absorbing_reward(self) -> torch.Tensor:
+        """The reward of one step in the absorbing state, ``f(s_a, 0, s_a) = g(s_a) + (gamma - 1) h(s_a)``."""
+        loop = with_absorbing_rows(DiscBatch(torch.zeros(0, self.disc.obs_dim - 1), torch.zeros(0, self.disc.act_dim),
+                                             torch.zeros(0, self.disc.obs_dim - 1), torch.ones(0)), count=1)
+        return self.reward(loop)[0]
+
+    def policy_transitions(self, rollout: Rollout) -> DiscBatch:
+        """A rollout's transitions for the discriminator (and, with absorbing states, a self-loop row after
+        each termination, as the expert data has)."""
+        batch = rollout_batch(rollout)
+        return with_absorbing_rows(batch) if self.config.absorbing else batch
 
     def export(self, run_dir: Path) -> dict[str, str]:
         return {"reward_path": str(self.save_reward(run_dir / "reward_g.pt"))}
@@ -150,17 +218,22 @@ class AIRL(AdversarialTrainer):
         norm = isinstance(self.learner, PPO) and self.learner.config.normalize_obs
         return save_reward_g(path, self.disc, self.config.disc, self.expert.env_id,
                              self.learner.obs_rms if norm else None,
-                             {"algo": self.algo, "learner": self.config.learner, "disc_updates": self.disc_updates})
+                             {"algo": self.algo, "learner": self.config.learner, "disc_updates": self.disc_updates},
+                             absorbing=bool(self.config.absorbing))
 
 
 def save_reward_g(path: str | os.PathLike, disc: AIRLDiscriminator, cfg: AIRLDiscriminatorConfig, env_id: str,
-                  rms: RunningMeanStd | None, meta: dict[str, Any]) -> Path:
-    """Write an AIRL discriminator's reward g (and the normaliser ``rms`` it reads through, if any)."""
+                  rms: RunningMeanStd | None, meta: dict[str, Any], absorbing: bool = False) -> Path:
+    """Write an AIRL discriminator's reward g (and the normaliser ``rms`` it reads through, if any).
+
+    With ``absorbing``, g reads one more feature, the absorbing-state indicator; ``obs_dim`` is the
+    env's and ``AIRLReward`` appends the indicator (0: an ordinary state)."""
     return atomic_torch_save(path, {
         "format": REWARD_FORMAT,
         "version": 1,
         "env_id": env_id,
-        "obs_dim": disc.obs_dim,
+        "absorbing": absorbing,
+        "obs_dim": disc.obs_dim - (1 if absorbing else 0),
         "act_dim": disc.act_dim,
         "state_only": cfg.state_only,
         "hidden": [int(h) for h in cfg.reward_hidden],
@@ -171,6 +244,16 @@ def save_reward_g(path: str | os.PathLike, disc: AIRLDiscriminator, cfg: AIRLDis
         "state_dict": {k: v.detach().clone() for k, v in disc.g.state_dict().items()},
         "meta": meta,
     })
+
+
+def with_absorbing_rows(batch: DiscBatch, count: int | None = None) -> DiscBatch:
+    """``batch`` (absorbing 0) followed by ``count`` self-loop rows (absorbing 1; default: one per termination)."""
+    n_loops = int(batch.terminated.sum().item()) if count is None else count
+    obs_dim, act_dim = batch.obs.shape[1], batch.actions.shape[1]
+    zeros = torch.zeros(n_loops, obs_dim)
+    return DiscBatch(torch.cat([batch.obs, zeros]), torch.cat([batch.actions, torch.zeros(n_loops, act_dim)]),
+                     torch.cat([batch.next_obs, zeros]), torch.cat([batch.terminated, torch.zeros(n_loops)]),
+                     None, torch.cat([torch.zeros(len(batch.obs)), torch.ones(n_loops)]))
 
 
 class AIRLReward:
@@ -189,7 +272,8 @@ class AIRLReward:
         self.meta: dict[str, Any] = payload["meta"]
         self.obs_mean, self.obs_std = payload["obs_mean"], payload["obs_std"]
         self.obs_clip = payload["obs_clip"]
-        in_dim = self.obs_dim + (0 if self.state_only else self.act_dim)
+        self.absorbing: bool = bool(payload.get("absorbing", False))
+        in_dim = self.obs_dim + (1 if self.absorbing else 0) + (0 if self.state_only else self.act_dim)
         self.g = mlp(in_dim, 1, payload["hidden"], ACTIVATIONS[payload["activation"]])
         self.g.load_state_dict(payload["state_dict"])
         self.g.eval()
@@ -202,6 +286,8 @@ class AIRLReward:
                              f"{self.obs_dim} features")
         if self.obs_mean is not None:
             x = torch.clamp((x - self.obs_mean) / self.obs_std, -self.obs_clip, self.obs_clip)
+        if self.absorbing:  # an ordinary state: indicator 0
+            x = torch.cat([x, torch.zeros(*x.shape[:-1], 1)], dim=-1)
         if not self.state_only:
             if actions is None:
                 raise ValueError("this AIRL reward is g(s, a): pass actions")

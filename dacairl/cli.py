@@ -257,7 +257,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    "OUT/data/ (collected once from the shipped experts), run folders in "
                                    "OUT/runs/<run_id>/, one JSON line per finished run appended to "
                                    "OUT/records.jsonl. Rerunning the same command skips recorded runs and "
-                                   "resumes interrupted ones from their checkpoints.",
+                                   "resumes interrupted ones from their checkpoints. A run of an augmentation "
+                                   "experiment is a DAC-AIRL pipeline (OUT/runs/<run_id>/ is its folder, "
+                                   "resumed at its first unfinished stage) with one record per arm: DAC, "
+                                   "DAC-AIRL, AIRL-only.",
                        epilog="experiments: see `python -m dacairl experiments`.")
     p.add_argument("experiment", metavar="EXPERIMENT", help="experiment name (see `python -m dacairl experiments`)")
     p.add_argument("--size", default="quick", metavar="SIZE",
@@ -268,8 +271,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="sweep folder (data/, runs/, records.jsonl)")
     p.add_argument("--env", type=_env_id, action="append", default=None, metavar="ENV",
                    help="only the runs on this environment (repeatable)")
-    p.add_argument("--algo", choices=["dac", "airl", "mixed"], action="append", default=None,
-                   help="only the runs of this algorithm (repeatable)")
+    p.add_argument("--algo", choices=["dac", "airl", "mixed", "dac-airl"], action="append", default=None,
+                   help="only the runs of this algorithm (repeatable; dac-airl: the pipelines of the augmentation "
+                        "experiments)")
     p.add_argument("--seed", type=_nonnegative, action="append", default=None, dest="seeds", metavar="SEED",
                    help="only the runs with this run seed (repeatable), e.g. one seed per machine")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
@@ -534,7 +538,7 @@ def cmd_train(args) -> dict:
 
 
 def cmd_experiments(args) -> dict:
-    from .experiments import EXPERIMENTS, SIZES
+    from .experiments import ALGO_NAMES, EXPERIMENTS, SIZES
 
     out = {"experiments": [e.summary() for e in EXPERIMENTS.values()]}
     if not args.json:
@@ -543,7 +547,7 @@ def cmd_experiments(args) -> dict:
             print(f"{e.name} ({e.paper}): {e.description}")
             print("    runs: " + ", ".join(f"{size} {counts[size]}" for size in SIZES))
             if e.paper_reference and "average" in e.paper_reference:
-                ref = ", ".join(f"{k.upper()} {v}" for k, v in e.paper_reference["average"].items())
+                ref = ", ".join(f"{ALGO_NAMES[k]} {v}" for k, v in e.paper_reference["average"].items())
                 print(f"    paper ({e.paper_reference['source']}): {ref}")
     return out
 
@@ -565,7 +569,8 @@ def cmd_sweep(args) -> dict:
     if not args.json:
         print(f"done: {len(report.ran)} runs recorded, {len(report.skipped)} skipped (already recorded); "
               f"records {report.records_path}")
-    return {"experiment": args.experiment, "size": args.size, "runs": len(report.records) + len(report.failed),
+    runs = len(report.ran) + len(report.skipped) + len(report.failed)
+    return {"experiment": args.experiment, "size": args.size, "runs": runs,
             "done": len(report.ran), "skipped": len(report.skipped), "records": report.records_path}
 
 

@@ -48,6 +48,9 @@ class DiscBatch(NamedTuple):
     #: log pi(a|s) of the *current* policy at these (s, a), for expert and policy batches alike
     #: (AIRL needs it; DAC ignores it).
     log_prob: torch.Tensor | None = None
+    #: 1.0 on an absorbing state's self-loop row (s_a, 0, s_a) that AIRL adds after a termination
+    #: (``dacairl.airl``, absorbing=True); None: no such rows.
+    absorbing: torch.Tensor | None = None
 
     @classmethod
     def from_batch(cls, batch: Any, log_prob: torch.Tensor | None = None) -> DiscBatch:

@@ -9,40 +9,54 @@ algorithms, how much expert data, and what to measure. Each comes in three **siz
 | lab     | a course lab on 2 cores      | minutes per run: 1 seed, 20k-50k env steps, the paper's expert set size |
 | paper   | reproducing the paper        | the paper's budgets: 600k env steps (BipedalWalker), 4 seeds; hours per run |
 
-``Experiment.grid(size)`` expands an experiment into its runs, one frozen ``RunSpec`` each, with a
-stable ``run_id`` (readable fields + a hash of every setting, so a changed preset never reuses an old
-run's results).
+A run of an augmentation experiment is a whole DAC-AIRL pipeline (three training runs, the augmentation
+and the evaluation): quick, under a minute, with (n, m) scaled down to at most 2k -> 10k at the paper's
+ratios m / n; lab, the paper's (n, m) with 50k steps per training run (tens of minutes; 200k -> 1M
+rolls out 800k transitions); paper, the paper's (n, m) with 600k steps per training run.
 
-| name              | paper            | runs (quick / lab / paper) |
+``Experiment.grid(size)`` expands an experiment into its runs, one frozen spec each, with a stable
+``run_id`` (readable fields + a hash of every setting, so a changed preset never reuses an old run's
+results). A spec is a ``RunSpec`` (one training run) or, for the augmentation experiments, a
+``PipelineSpec`` (one DAC-AIRL workflow of ``dacairl.pipeline``: DAC, DAC-AIRL and AIRL-only).
+
+| name                  | paper            | runs (quick / lab / paper) |
 |---|---|---|
-| sanity            | Fig. 2           | InvertedPendulum-v5, Hopper-v5 x DAC, AIRL x seeds |
-| sample-efficiency | Fig. 6           | BipedalWalker-v3 x DAC, AIRL x seeds, learning curves on normal terrain |
-| domain-shift      | Table 1, Fig. 7  | as sample-efficiency, every evaluation also on the 4 hardcore seeds |
-| alpha-sweep       | Fig. 10          | BipedalWalker-v3 x DAC-regulated AIRL, alpha 0 to 1 by 0.25 x seeds, as domain-shift |
+| sanity                | Fig. 2           | InvertedPendulum-v5, Hopper-v5 x DAC, AIRL x seeds |
+| sample-efficiency     | Fig. 6           | BipedalWalker-v3 x DAC, AIRL x seeds, learning curves on normal terrain |
+| domain-shift          | Table 1, Fig. 7  | as sample-efficiency, every evaluation also on the 4 hardcore seeds |
+| augmentation-normal   | Fig. 8           | BipedalWalker-v3 pipelines 5k->25k, 30k->300k, 200k->1M x seeds; normal-terrain returns |
+| augmentation-hardcore | Table 2, Fig. 9  | BipedalWalker-v3 pipelines 5k->100k, 30k->150k, 30k->300k x seeds; hardcore returns |
+| alpha-sweep           | Fig. 10          | BipedalWalker-v3 x DAC-regulated AIRL, alpha 0 to 1 by 0.25 x seeds, as domain-shift |
 
 An experiment compares ``algos`` and, within each, ``variants``: sets of algorithm settings (overrides)
-that make one arm each, such as the alpha values of the alpha sweep.
+that make one arm each, such as the alpha values of the alpha sweep. An augmentation experiment runs
+one pipeline per (n, m) pair of its ``PipelineBudget`` and seed; each pipeline compares three arms.
 
 The sweep (``sweep(name, size, out_dir)``)::
 
     out_dir/
       data/<env>-<size>-seed<s>.npz   expert datasets, collected once from assets/experts/ and reused
-      runs/<run_id>/                  one run folder each (config.json, metrics.csv, checkpoint.pt, ...)
-      records.jsonl                   one JSON line per finished run, append-only, keyed by run_id
+      runs/<run_id>/                  one run folder each (config.json, metrics.csv, checkpoint.pt, ...);
+                                      a pipeline run's is a pipeline folder (pipeline.json, dac/, dac-airl/, ...)
+      records.jsonl                   one JSON line per finished run, append-only, keyed by run_id; a
+                                      pipeline run has one per arm: <run_id>/dac, <run_id>/dac-airl,
+                                      <run_id>/airl-only
 
 1. Check the grid (a shipped expert for every environment in it) before anything runs.
-2. Collect each expert dataset the grid needs, once (in this process).
-3. Run every ``RunSpec`` whose ``run_id`` is not in ``records.jsonl`` on a local process pool
+2. Collect each expert dataset the grid's training runs need, once (in this process); a pipeline
+   collects its own in its expert stage.
+3. Run every spec whose records are not all in ``records.jsonl`` on a local process pool
    (``concurrent.futures.ProcessPoolExecutor``, ``spawn`` context, one torch thread per worker).
-   A run always trains with ``resume=True``, so an interrupted run continues from its checkpoint.
-4. As each run finishes, the parent process (only it) appends its record to ``records.jsonl``,
+   A run always trains with ``resume=True``, so an interrupted run continues from its checkpoint;
+   a pipeline resumes at its first unfinished stage (its own markers).
+4. As each run finishes, the parent process (only it) appends its records to ``records.jsonl``,
    flushed and fsynced. A crash can at worst leave a truncated last line, which ``read_records``
    ignores; rerunning the same sweep skips what is recorded and resumes what is not.
 
 Beyond one machine: ``run_one(spec, out_dir)`` is the whole unit of work (it collects the expert
-dataset itself when it is missing, trains, and returns the record), so a Ray task (the optional
-``ray`` extra) is ``ray.remote(run_one).remote(spec, out_dir)`` on a shared ``out_dir``, with the
-driver appending the returned records. Ray is not needed for, nor used by, this module.
+dataset itself when it is missing, trains, and returns the run's records), so a Ray task (the
+optional ``ray`` extra) is ``ray.remote(run_one).remote(spec, out_dir)`` on a shared ``out_dir``,
+with the driver appending the returned records. Ray is not needed for, nor used by, this module.
 
 Example::
 
@@ -70,11 +84,20 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, TextIO
 
 from .envs import HARDCORE_SEEDS, env_info
+from .pipeline import ARMS, PAPER_TABLE2, STAGES, PipelineConfig
 
 #: The three sizes of every experiment, smallest first.
 SIZES: tuple[str, ...] = ("quick", "lab", "paper")
 #: Learners each imitation algorithm accepts (the first is the default, as in ``python -m dacairl train``).
 ALGO_LEARNERS: dict[str, tuple[str, ...]] = {"dac": ("td3", "sac"), "airl": ("ppo", "sac"), "mixed": ("sac",)}
+#: The algorithm of a pipeline run (``PipelineSpec``): the DAC-AIRL workflow of ``dacairl.pipeline``.
+PIPELINE_ALGO = "dac-airl"
+#: The ``algo`` of each compared arm's record of a pipeline run, in the pipeline's order; each is also
+#: the arm's run folder inside the pipeline folder (``dacairl.pipeline.ARMS``).
+PIPELINE_ARMS: tuple[str, ...] = tuple(folder for _, folder, _ in ARMS if folder is not None)
+#: How records and tables name each algorithm.
+ALGO_NAMES: dict[str, str] = {"dac": "DAC", "airl": "AIRL", "mixed": "mixed", "dac-airl": "DAC-AIRL",
+                              "airl-only": "AIRL-only"}
 #: Version of the record format written to ``records.jsonl``.
 RECORD_VERSION = 1
 RECORDS_FILE = "records.jsonl"
@@ -100,6 +123,11 @@ def _freeze(value: Any) -> Any:
 def _k(n: int) -> str:
     """30000 -> '30k', 600000 -> '600k', 1500 -> '1500': the paper's way of writing sizes."""
     return f"{n // 1000}k" if n % 1000 == 0 else str(n)
+
+
+def augmentation_label(expert_size: int, augmented_size: int) -> str:
+    """(30000, 300000) -> '30k->300k': how the paper names an augmentation scale n -> m."""
+    return f"{_k(expert_size)}->{_k(augmented_size)}"
 
 
 @dataclass(frozen=True)
@@ -176,6 +204,11 @@ class RunSpec:
         """The fields as plain JSON values (tuples as lists); ``RunSpec.from_dict`` reads it back."""
         return json.loads(json.dumps(asdict(self)))
 
+    @property
+    def record_ids(self) -> tuple[str, ...]:
+        """The ``run_id`` of each record this run yields: its own."""
+        return (self.run_id,)
+
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> RunSpec:
         """A spec from ``to_dict()`` (e.g. a record's ``spec``); unknown keys are refused."""
@@ -243,6 +276,117 @@ def _set_path(config: Any, path: list[str], value: Any, key: str) -> Any:
     return replace(config, **{path[0]: _set_path(getattr(config, path[0]), path[1:], value, key)})
 
 
+@dataclass(frozen=True)
+class PipelineSpec:
+    """One DAC-AIRL workflow run of an experiment grid (``dacairl.pipeline.run_pipeline``): n expert
+    transitions -> DAC -> augmented to m -> AIRL, beside AIRL-only on the n, all evaluated on both terrains.
+
+    The same contract as ``RunSpec``: ``run_id`` (readable fields and a hash of every setting),
+    ``digest``, ``to_dict`` / ``from_dict``. Its folder is ``out_dir/runs/<run_id>/`` (a pipeline folder,
+    resumable by its stage markers), and it yields one record per compared arm (``PIPELINE_ARMS``),
+    whose run ids are ``record_ids``: ``<run_id>/dac``, ``<run_id>/dac-airl``, ``<run_id>/airl-only``.
+    """
+
+    experiment: str
+    """Name of the experiment in ``EXPERIMENTS`` this run belongs to."""
+    size: str
+    """Size of the grid it came from: 'quick', 'lab' or 'paper'."""
+    config: PipelineConfig
+    """The pipeline's settings: (n, m), DAC and AIRL budgets, seeds, evaluation, networks."""
+
+    def __post_init__(self) -> None:
+        if self.size not in SIZES:
+            raise ValueError(f"unknown size {self.size!r}; valid: {', '.join(SIZES)}")
+        if not isinstance(self.config, PipelineConfig):
+            raise TypeError(f"config must be a PipelineConfig, got {type(self.config).__name__}")
+
+    algo = PIPELINE_ALGO
+    """What runs: the DAC-AIRL workflow (what ``sweep --algo dac-airl`` selects)."""
+
+    @property
+    def learner(self) -> str:
+        """AIRL's learner (the DAC-AIRL arm's policy optimiser)."""
+        return self.config.airl_learner
+
+    @property
+    def env_id(self) -> str:
+        return self.config.env_id
+
+    @property
+    def seed(self) -> int:
+        return self.config.seed
+
+    @property
+    def expert_size(self) -> int:
+        """n: expert transitions."""
+        return self.config.expert_size
+
+    @property
+    def augmented_size(self) -> int:
+        """m: transitions after augmentation."""
+        return self.config.augmented_size
+
+    # ---- identity ---------------------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"experiment", "size", "pipeline": PipelineConfig.to_dict()}``; ``from_dict`` reads it back."""
+        return {"experiment": self.experiment, "size": self.size, "pipeline": self.config.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> PipelineSpec:
+        """A spec from ``to_dict()`` (e.g. a record's ``spec``); other keys are refused."""
+        if set(d) != {"experiment", "size", "pipeline"}:
+            raise ValueError(f"not PipelineSpec fields: {', '.join(sorted(d))} "
+                             f"(expected experiment, size, pipeline)")
+        return cls(d["experiment"], d["size"], PipelineConfig.from_dict(d["pipeline"]))
+
+    @property
+    def digest(self) -> str:
+        """SHA-1 of every setting (sorted JSON): the part of ``run_id`` that changes with any setting."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha1(text.encode()).hexdigest()
+
+    @property
+    def run_id(self) -> str:
+        """A stable, file-name-safe id, e.g.
+        ``augmentation-hardcore_paper_dac-airl-ppo_BipedalWalker-v3_x5k_m100k_t600k_s0_1a2b3c4d``
+        (x: n, m: m, t: the AIRL runs' steps)."""
+        c = self.config
+        return (f"{self.experiment}_{self.size}_{self.algo}-{self.learner}_{c.env_id}_x{_k(c.expert_size)}"
+                f"_m{_k(c.augmented_size)}_t{_k(c.airl_steps)}_s{c.seed}_{self.digest[:8]}")
+
+    @property
+    def record_ids(self) -> tuple[str, ...]:
+        """The ``run_id`` of each arm's record: ``<run_id>/<arm>`` for the arms of ``PIPELINE_ARMS``."""
+        return tuple(f"{self.run_id}/{algo}" for algo in PIPELINE_ARMS)
+
+    def arms(self) -> list[dict[str, Any]]:
+        """The identity fields of each compared arm's record (its run folder is ``<pipeline folder>/<algo>``):
+        run_id, pipeline_run_id, experiment, size, algo, learner, env_id, seed, expert_size (n),
+        augmented_size (m), data and data_size (what the arm trained on), target_steps and spec."""
+        c = self.config
+        out = []
+        for _, folder, data in ARMS:
+            if folder is None:
+                continue
+            out.append({
+                "run_id": f"{self.run_id}/{folder}", "pipeline_run_id": self.run_id,
+                "experiment": self.experiment, "size": self.size, "algo": folder,
+                "learner": c.dac_learner if folder == "dac" else c.airl_learner, "env_id": c.env_id,
+                "seed": c.seed, "expert_size": c.expert_size, "augmented_size": c.augmented_size,
+                "data": data, "data_size": c.augmented_size if data == "augmented.npz" else c.expert_size,
+                "target_steps": c.dac_steps if folder == "dac" else c.airl_steps, "spec": self.to_dict()})
+        return out
+
+
+Spec = RunSpec | PipelineSpec
+
+
+def spec_from_dict(d: dict[str, Any]) -> Spec:
+    """``RunSpec.from_dict`` or ``PipelineSpec.from_dict``, whichever ``d`` (a record's ``spec``) is."""
+    return PipelineSpec.from_dict(d) if "pipeline" in d else RunSpec.from_dict(d)
+
+
 # ------------------------------------------------------------------------------------------------
 # Experiments
 # ------------------------------------------------------------------------------------------------
@@ -271,6 +415,24 @@ class Budget:
 
 
 @dataclass(frozen=True)
+class PipelineBudget:
+    """How big one size of an augmentation experiment is on one environment: one pipeline per (n, m) and seed."""
+
+    augmentations: tuple[tuple[int, int], ...]
+    """(n, m) pairs: n expert transitions augmented to m."""
+    steps: int
+    """Environment steps of DAC and of each AIRL run (DAC-AIRL and AIRL-only get the same)."""
+    seeds: tuple[int, ...]
+    """Run seeds (one pipeline per seed and pair)."""
+    eval_every: int
+    """Evaluate during training every this many env steps, for learning curves and progress records."""
+    eval_episodes: int
+    """Normal-terrain episodes per evaluation (and of the pipeline's final evaluation)."""
+    settings: dict[str, Any] = field(default_factory=dict)
+    """Further ``PipelineConfig`` settings (networks, batch sizes, PPO rollout, warm-up)."""
+
+
+@dataclass(frozen=True)
 class Experiment:
     """One experiment of the paper: environments x algorithms x seeds, in three sizes.
 
@@ -289,8 +451,9 @@ class Experiment:
     """Environments (training on normal terrain)."""
     algos: tuple[tuple[str, str], ...]
     """(algorithm, learner) pairs compared."""
-    budgets: dict[str, dict[str, Budget]]
-    """size -> environment -> ``Budget``."""
+    budgets: dict[str, dict[str, Budget | PipelineBudget]]
+    """size -> environment -> ``Budget`` (training runs) or ``PipelineBudget`` (DAC-AIRL pipelines, with
+    ``algos`` ``(("dac-airl", airl_learner),)``)."""
     metric: str
     """The figure of merit and how to read it off the records."""
     paper_claim: str
@@ -301,10 +464,12 @@ class Experiment:
     """The paper's numbers for this experiment (None: the paper shows curves only)."""
     variants: tuple[tuple[Override, ...], ...] = ((),)
     """Arms within each algorithm: one run per variant, with the variant's overrides added to the
-    budget's (e.g. ``(("alpha", 0.0),), (("alpha", 1.0),)``); ``((),)``: one arm per algorithm."""
+    budget's (e.g. ``(("alpha", 0.0),), (("alpha", 1.0),)``; for a pipeline, ``PipelineConfig``
+    settings); ``((),)``: one arm per algorithm."""
 
-    def grid(self, size: str) -> list[RunSpec]:
-        """The runs of ``size`` ('quick', 'lab', 'paper'), seed-major: every arm's seed 0 first."""
+    def grid(self, size: str) -> list[Spec]:
+        """The runs of ``size`` ('quick', 'lab', 'paper'), seed-major: every arm's seed 0 first (for an
+        augmentation experiment: every (n, m) pair's)."""
         if size not in SIZES:
             raise ValueError(f"unknown size {size!r} for experiment {self.name!r}; valid: {', '.join(SIZES)}")
         budgets = self.budgets[size]
@@ -315,6 +480,9 @@ class Experiment:
                 b = budgets[env_id]
                 if seed not in b.seeds:
                     continue
+                if isinstance(b, PipelineBudget):
+                    specs += self._pipelines(size, env_id, seed, b)
+                    continue
                 for (algo, learner), variant in product(self.algos, self.variants):
                     specs.append(RunSpec(
                         experiment=self.name, size=size, algo=algo, learner=learner, env_id=env_id,
@@ -322,6 +490,18 @@ class Experiment:
                         eval_episodes=b.eval_episodes, eval_hardcore=self.eval_hardcore, hidden=b.hidden,
                         learning_starts=None if learner == "ppo" else b.learning_starts,
                         overrides=b.overrides.get(algo, ()) + variant))
+        return specs
+
+    def _pipelines(self, size: str, env_id: str, seed: int, b: PipelineBudget) -> list[PipelineSpec]:
+        specs = []
+        for (algo, learner), (n, m), variant in product(self.algos, b.augmentations, self.variants):
+            if algo != PIPELINE_ALGO:
+                raise ValueError(f"experiment {self.name!r}: a PipelineBudget runs {PIPELINE_ALGO!r}, not {algo!r}")
+            config = PipelineConfig(env_id=env_id, expert_size=n, augmented_size=m, dac_steps=b.steps,
+                                    airl_steps=b.steps, seed=seed, eval_every=b.eval_every,
+                                    eval_episodes=b.eval_episodes, airl_learner=learner,
+                                    **{**b.settings, **dict(variant)})
+            specs.append(PipelineSpec(experiment=self.name, size=size, config=config))
         return specs
 
     def run_counts(self) -> dict[str, int]:
@@ -336,9 +516,16 @@ class Experiment:
             "variants": [dict(v) for v in self.variants], "eval_hardcore": self.eval_hardcore,
             "metric": self.metric, "paper_claim": self.paper_claim, "paper_reference": self.paper_reference,
             "runs": self.run_counts(),
-            "budgets": {size: {env: {"steps": b.steps, "seeds": list(b.seeds), "expert_size": b.expert_size}
-                               for env, b in self.budgets[size].items()} for size in SIZES},
+            "budgets": {size: {env: _budget_summary(b) for env, b in self.budgets[size].items()}
+                        for size in SIZES},
         }
+
+
+def _budget_summary(b: Budget | PipelineBudget) -> dict[str, Any]:
+    if isinstance(b, PipelineBudget):
+        return {"steps": b.steps, "seeds": list(b.seeds),
+                "augmentations": [augmentation_label(n, m) for n, m in b.augmentations]}
+    return {"steps": b.steps, "seeds": list(b.seeds), "expert_size": b.expert_size}
 
 
 # Quick: tiny networks and short PPO rollouts, so a run takes seconds on one core.
@@ -381,6 +568,43 @@ TABLE1 = {
     "note": "as printed; the means of the printed per-seed rows are -73.86 (DAC) and -55.82 (AIRL)",
 }
 
+
+# Quick pipelines: the quick training runs' tiny networks and short PPO rollouts, in PipelineConfig's terms.
+_QUICK_PIPELINE = {"dac_hidden": (32, 32), "airl_hidden": (32, 32), "dac_disc_hidden": (32, 32),
+                   "airl_disc_hidden": (32, 32), "disc_batch_size": 64, "batch_size": 64, "ppo_n_steps": 512,
+                   "learning_starts": 500}
+#: The paper's augmentation scales (n, m): Fig. 8 (normal terrain) and Table 2 / Fig. 9 (hardcore terrain).
+AUGMENTATIONS_NORMAL: tuple[tuple[int, int], ...] = ((5_000, 25_000), (30_000, 300_000), (200_000, 1_000_000))
+AUGMENTATIONS_HARDCORE: tuple[tuple[int, int], ...] = tuple(PAPER_TABLE2)
+
+
+def _augmentation_budgets(paper_pairs: tuple[tuple[int, int], ...],
+                          quick_pairs: tuple[tuple[int, int], ...]) -> dict[str, dict[str, PipelineBudget]]:
+    """Quick: small stand-ins for the paper's (n, m) at the same ratios of m to n; lab and paper: the paper's
+    data sizes, with lab's 50k and the paper's 600k steps for DAC and for each AIRL run."""
+    env = "BipedalWalker-v3"
+    return {
+        "quick": {env: PipelineBudget(augmentations=quick_pairs, steps=2_000, seeds=(0,), eval_every=1_000,
+                                      eval_episodes=1, settings=_QUICK_PIPELINE)},
+        "lab": {env: PipelineBudget(augmentations=paper_pairs, steps=50_000, seeds=(0,), eval_every=5_000,
+                                    eval_episodes=5)},
+        "paper": {env: PipelineBudget(augmentations=paper_pairs, steps=600_000, seeds=_PAPER_SEEDS,
+                                      eval_every=10_000, eval_episodes=10, settings={"learning_starts": 10_000})},
+    }
+
+
+#: Table 2 of the paper: average hardcore return after 600k steps per augmentation scale n -> m, and the
+#: printed average (from ``dacairl.pipeline.PAPER_TABLE2``).
+TABLE2 = {
+    "source": "Table 2",
+    "metric": "average hardcore return after 600k steps, per augmentation scale n -> m, and their average",
+    "augmentations": [augmentation_label(n, m) for n, m in PAPER_TABLE2],
+    "per_augmentation": {algo: {augmentation_label(n, m): row[i] for (n, m), row in PAPER_TABLE2.items()}
+                         for i, algo in enumerate(("dac-airl", "airl-only"))},
+    "average": {"dac-airl": -52.5, "airl-only": -60.0},
+    "note": "as printed; the means of the printed rows are -52.57 (DAC-AIRL) and -59.97 (AIRL-only)",
+}
+
 EXPERIMENTS: dict[str, Experiment] = {
     "sanity": Experiment(
         name="sanity", paper="Fig. 2",
@@ -419,6 +643,34 @@ EXPERIMENTS: dict[str, Experiment] = {
                "averaged over run seeds)",
         paper_claim="AIRL transfers better: after 600k steps its average hardcore return is higher than DAC's",
         paper_reference=TABLE1,
+    ),
+    "augmentation-normal": Experiment(
+        name="augmentation-normal", paper="Fig. 8",
+        description="the DAC-AIRL pipeline on BipedalWalker-v3 at the augmentation scales 5k->25k, 30k->300k, "
+                    "200k->1M: DAC on n expert transitions, its rollouts added up to m, AIRL (PPO) on the m "
+                    "(DAC-AIRL) beside AIRL on the n alone (AIRL-only, same steps); normal-terrain learning "
+                    "curves and final returns (every evaluation is also on the hardcore seeds)",
+        envs=("BipedalWalker-v3",), algos=((PIPELINE_ALGO, "ppo"),),
+        budgets=_augmentation_budgets(AUGMENTATIONS_NORMAL, ((500, 2_500), (1_000, 10_000), (2_000, 10_000))),
+        eval_hardcore=True,
+        metric="normal-terrain learning curve (record 'curve': step vs eval/return_mean) and final return "
+               "(record 'final_eval'.mean) of the DAC-AIRL and AIRL-only records per n -> m, averaged over seeds",
+        paper_claim="at every scale the augmented run converges faster and more stably than AIRL on the original "
+                    "data; only 30k->300k improves markedly, and past 200k-300k transitions more data adds little",
+    ),
+    "augmentation-hardcore": Experiment(
+        name="augmentation-hardcore", paper="Table 2, Fig. 9",
+        description="the DAC-AIRL pipeline on BipedalWalker-v3 at the augmentation scales 5k->100k, 30k->150k, "
+                    "30k->300k: DAC-AIRL vs AIRL-only as augmentation-normal, trained on normal terrain, "
+                    "every evaluation also on the hardcore terrain seeds 42, 1126, 1140, 37",
+        envs=("BipedalWalker-v3",), algos=((PIPELINE_ALGO, "ppo"),),
+        budgets=_augmentation_budgets(AUGMENTATIONS_HARDCORE, ((500, 10_000), (1_000, 5_000), (1_000, 10_000))),
+        eval_hardcore=True,
+        metric="average hardcore return after 600k steps of the DAC-AIRL and AIRL-only records per n -> m "
+               "(record 'final_hardcore_eval'.mean, averaged over run seeds)",
+        paper_claim="DAC-AIRL beats AIRL-only at every scale (-52.5 vs -60.0 on average), most at 30k->300k; "
+                    "under domain shift the augmented size matters more than the ratio m / n",
+        paper_reference=TABLE2,
     ),
     "alpha-sweep": Experiment(
         name="alpha-sweep", paper="Fig. 10",
@@ -565,6 +817,48 @@ def make_record(spec: RunSpec, run_dir: str | os.PathLike, out_dir: str | os.Pat
     })
 
 
+def make_pipeline_records(spec: PipelineSpec, run_dir: str | os.PathLike,
+                          out_dir: str | os.PathLike | None = None) -> list[dict[str, Any]]:
+    """The records of a finished pipeline folder, one per compared arm (``PIPELINE_ARMS``, in that order).
+
+    Each has a training run's record fields, from the arm's run folder (config, steps, wall time, curve
+    of its metrics.csv, policy) and from the pipeline's final evaluation (evaluation.json: ``final_eval``
+    on normal terrain, ``final_hardcore_eval`` on the hardcore seeds), plus the arm's identity from
+    ``PipelineSpec.arms()`` (``augmented_size``, ``data``, ``data_size``, ``pipeline_run_id``, ...).
+    """
+    from .io import provenance
+    from .pipeline import marker_path
+
+    run_dir = Path(run_dir)
+    if not marker_path(run_dir, STAGES[-1]).exists():
+        raise ValueError(f"{run_dir} is not a finished pipeline (no marker of its last stage {STAGES[-1]!r})")
+    evaluation = {a["name"]: a for a in json.loads((run_dir / "evaluation.json").read_text())["arms"]}
+    stage_wall = json.loads((run_dir / "results.json").read_text())["stage_wall_time_s"]
+    prov = provenance()
+    rel = (lambda p: os.path.relpath(p, out_dir)) if out_dir is not None else str
+    records = []
+    for arm in spec.arms():
+        arm_dir = run_dir / arm["algo"]
+        result = json.loads((arm_dir / "result.json").read_text())
+        config = json.loads((arm_dir / "config.json").read_text())
+        ev = evaluation[ALGO_NAMES[arm["algo"]]]
+        records.append(_finite({
+            "record_version": RECORD_VERSION, **arm, "complete": True,
+            "algorithm": config.get("algorithm"), "learner_config": config.get("learner"), "run": config.get("run"),
+            "expert": {**(config.get("expert") or {}), "dataset": rel(run_dir / arm["data"])},
+            "commit": prov["commit"], "versions": prov["versions"], "machine": prov["machine"],
+            "train_commit": (result.get("provenance") or {}).get("commit"), "time_utc": prov["time_utc"],
+            "steps": result["steps"], "wall_time_s": result["wall_time_s"], "stage_wall_time_s": stage_wall,
+            "final_eval": ev["normal"], "final_hardcore_eval": ev["hardcore"],
+            "best_eval_mean": result.get("best_eval_mean"),
+            "curve": _curve(arm_dir / "metrics.csv"),
+            "run_dir": rel(arm_dir), "pipeline_dir": rel(run_dir),
+            "policy": rel(arm_dir / "policy.pt"),
+            "reward_g": rel(arm_dir / "reward_g.pt") if (arm_dir / "reward_g.pt").exists() else None,
+        }))
+    return records
+
+
 # ------------------------------------------------------------------------------------------------
 # Expert data and one run
 # ------------------------------------------------------------------------------------------------
@@ -610,13 +904,15 @@ def _finished(spec: RunSpec, run_dir: Path) -> bool:
     return config.get("run", {}).get("total_steps") == spec.steps and result.get("steps", 0) >= spec.steps
 
 
-def run_one(spec: RunSpec, out_dir: str | os.PathLike, progress: bool = False) -> dict[str, Any]:
-    """Train ``spec`` in ``out_dir/runs/<run_id>/`` (resuming its checkpoint) and return its record.
+def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False) -> list[dict[str, Any]]:
+    """Train ``spec`` in ``out_dir/runs/<run_id>/`` (resuming) and return its records, in ``record_ids`` order.
 
-    The unit of work of a sweep: a process-pool worker calls it, and so would a Ray task. It
-    collects the expert dataset into ``out_dir/data/`` if it is not there, and it does not write
-    ``records.jsonl`` (the caller appends the returned record). A run folder that is already
-    finished is not trained again. On an error, the traceback is also written to
+    The unit of work of a sweep: a process-pool worker calls it, and so would a Ray task. A
+    ``RunSpec`` collects its expert dataset into ``out_dir/data/`` if it is not there, trains from its
+    checkpoint and yields one record; a ``PipelineSpec`` runs (or resumes at its first unfinished stage)
+    the DAC-AIRL pipeline in that folder, whose expert stage collects its own data, and yields one
+    record per arm. It does not write ``records.jsonl`` (the caller appends the returned records). A
+    finished folder is not trained again. On an error, the traceback is also written to
     ``run_dir/error.txt``.
     """
     import torch
@@ -625,6 +921,13 @@ def run_one(spec: RunSpec, out_dir: str | os.PathLike, progress: bool = False) -
     out_dir = Path(out_dir)
     run_dir = out_dir / "runs" / spec.run_id
     try:
+        if isinstance(spec, PipelineSpec):
+            from .pipeline import run_pipeline
+
+            # a pipeline folder must hold only what the pipeline writes: drop a failed try's traceback first
+            (run_dir / "error.txt").unlink(missing_ok=True)
+            run_pipeline(spec.config, run_dir, progress=progress)
+            return make_pipeline_records(spec, run_dir, out_dir)
         data = ensure_dataset(out_dir, spec.env_id, spec.expert_size, spec.data_seed)
         if not _finished(spec, run_dir):
             run_dir.mkdir(parents=True, exist_ok=True)
@@ -633,7 +936,7 @@ def run_one(spec: RunSpec, out_dir: str | os.PathLike, progress: bool = False) -
             trainer = spec.trainer(load_dataset(data, env_id=spec.env_id))
             trainer.train(spec.run_config(), run_dir=run_dir, resume=True, progress=progress)
         (run_dir / "error.txt").unlink(missing_ok=True)
-        return make_record(spec, run_dir, out_dir, data)
+        return [make_record(spec, run_dir, out_dir, data)]
     except Exception:
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "error.txt").write_text(traceback.format_exc())
@@ -663,11 +966,12 @@ class SweepReport:
     """What ``run_sweep`` did: the grid's records (grid order), and which runs ran, were skipped or failed."""
 
     records: list[dict[str, Any]]
-    """Records of the selected runs found in records.jsonl after the sweep, in grid order."""
+    """Records of the selected runs found in records.jsonl after the sweep, in grid order (a pipeline run's
+    arms in ``record_ids`` order)."""
     ran: list[str]
     """run_ids trained (or finished) and recorded by this call."""
     skipped: list[str]
-    """run_ids already in records.jsonl before this call."""
+    """run_ids whose records were all in records.jsonl before this call."""
     failed: dict[str, str]
     """run_id -> error of runs that raised (see their ``error.txt``)."""
     records_path: str
@@ -682,7 +986,7 @@ def _missing_message(envs: list[str]) -> str:
 
 
 def select_runs(name: str, size: str, only_env: str | Iterable[str] | None = None,
-                select: Callable[[RunSpec], bool] | None = None) -> list[RunSpec]:
+                select: Callable[[Spec], bool] | None = None) -> list[Spec]:
     """The runs of ``grid(name, size)`` on the environments ``only_env`` (all if None) that ``select`` keeps."""
     experiment = get_experiment(name)
     specs = experiment.grid(size)
@@ -701,7 +1005,7 @@ def select_runs(name: str, size: str, only_env: str | Iterable[str] | None = Non
 
 
 def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
-              only_env: str | Iterable[str] | None = None, select: Callable[[RunSpec], bool] | None = None,
+              only_env: str | Iterable[str] | None = None, select: Callable[[Spec], bool] | None = None,
               file: TextIO | None = None) -> SweepReport:
     """``sweep``, returning a ``SweepReport`` (records, and which runs ran, were skipped or failed).
 
@@ -726,8 +1030,8 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
     records_path = out_dir / RECORDS_FILE
     with _SweepLock(out_dir):
         done = {r["run_id"] for r in read_records(records_path)}
-        todo = [s for s in specs if s.run_id not in done]
-        skipped = [s.run_id for s in specs if s.run_id in done]
+        todo = [s for s in specs if not done.issuperset(s.record_ids)]
+        skipped = [s.run_id for s in specs if done.issuperset(s.record_ids)]
         n_workers = min(workers, len(todo)) if todo else 0
         say(f"sweep {name} ({size}): {len(specs)} runs, {len(skipped)} already recorded in {records_path}, "
             f"{len(todo)} to run on {n_workers} worker(s)")
@@ -739,16 +1043,17 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
             threads = torch.get_num_threads()
             torch.set_num_threads(1)  # collection runs here, beside the workers: one thread, restored after
             try:
-                for key in dict.fromkeys((s.env_id, s.expert_size, s.data_seed) for s in todo):
+                for key in dict.fromkeys((s.env_id, s.expert_size, s.data_seed) for s in todo
+                                         if isinstance(s, RunSpec)):
                     path = dataset_path(out_dir, *key)
                     if not path.exists():
                         say(f"collecting {key[1]} expert transitions on {key[0]} -> {path}")
                     ensure_dataset(out_dir, *key, progress=progress)
             finally:
                 torch.set_num_threads(threads)
-            ran, failed = _run_pool(todo, out_dir, n_workers, records_path, say)
+            ran, failed = _run_pool(todo, out_dir, n_workers, records_path, done, say)
     by_id = {r["run_id"]: r for r in read_records(records_path)}
-    report = SweepReport([by_id[s.run_id] for s in specs if s.run_id in by_id], ran, skipped, failed,
+    report = SweepReport([by_id[i] for s in specs for i in s.record_ids if i in by_id], ran, skipped, failed,
                          str(records_path))
     if failed:
         first = next(iter(failed.items()))
@@ -757,7 +1062,7 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
     return report
 
 
-def _run_pool(todo: list[RunSpec], out_dir: Path, n_workers: int, records_path: Path,
+def _run_pool(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Path, recorded: set[str],
               say: Callable[[str], None]) -> tuple[list[str], dict[str, str]]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -771,15 +1076,18 @@ def _run_pool(todo: list[RunSpec], out_dir: Path, n_workers: int, records_path: 
         for k, future in enumerate(as_completed(futures), 1):
             spec = futures[future]
             try:
-                record = future.result()
+                records = future.result()
             except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others' records
                 failed[spec.run_id] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
                 say(f"[{k}/{len(todo)}] FAILED {spec.run_id}: {failed[spec.run_id]}")
                 continue
-            append_record(records_path, record)
+            for record in records:
+                if record["run_id"] not in recorded:  # a crash may have left some of a pipeline's records
+                    append_record(records_path, record)
             ran.append(spec.run_id)
-            say(f"[{k}/{len(todo)}] {spec.run_id}: {_describe(record)} "
-                f"({time.perf_counter() - t0:.0f} s into the sweep)")
+            described = (_describe(records[0]) if len(records) == 1 else
+                         "; ".join(f"{ALGO_NAMES[r['algo']]} {_describe(r)}" for r in records))
+            say(f"[{k}/{len(todo)}] {spec.run_id}: {described} ({time.perf_counter() - t0:.0f} s into the sweep)")
     return ran, failed
 
 
@@ -794,7 +1102,7 @@ def _describe(record: dict[str, Any]) -> str:
 
 
 def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
-          only_env: str | Iterable[str] | None = None, select: Callable[[RunSpec], bool] | None = None,
+          only_env: str | Iterable[str] | None = None, select: Callable[[Spec], bool] | None = None,
           file: TextIO | None = None) -> list[dict[str, Any]]:
     """Run the grid of experiment ``name`` at ``size`` into ``out_dir``; returns the grid's records.
 
@@ -808,7 +1116,8 @@ def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, pr
     | only_env | only the runs on this environment (or these) |
     | select   | only the runs for which ``select(spec)`` is true |
 
-    Runs already in ``records.jsonl`` are skipped; the others train with ``resume=True``. The grid's
+    Runs already in ``records.jsonl`` are skipped; the others train with ``resume=True`` (a pipeline
+    resumes at its first unfinished stage). The grid's
     environments must each have a shipped expert, or nothing runs (``FileNotFoundError`` naming the
     ``expert train`` command). If some runs fail, the rest are recorded and ``SweepError`` is raised.
     Returns the records of the selected runs (from this call and earlier ones), in grid order.
@@ -843,6 +1152,8 @@ class _SweepLock:
             self.fd = None
 
 
-__all__ = ["SIZES", "EXPERIMENTS", "TABLE1", "Budget", "Experiment", "RunSpec", "SweepError", "SweepReport",
-           "get_experiment", "grid", "select_runs", "sweep", "run_sweep", "run_one", "read_records",
-           "append_record", "make_record", "dataset_path", "ensure_dataset", "missing_experts"]
+__all__ = ["SIZES", "EXPERIMENTS", "TABLE1", "TABLE2", "ALGO_NAMES", "PIPELINE_ALGO", "PIPELINE_ARMS",
+           "AUGMENTATIONS_NORMAL", "AUGMENTATIONS_HARDCORE", "Budget", "PipelineBudget", "Experiment", "RunSpec",
+           "PipelineSpec", "Spec", "SweepError", "SweepReport", "augmentation_label", "get_experiment", "grid",
+           "select_runs", "spec_from_dict", "sweep", "run_sweep", "run_one", "read_records", "append_record",
+           "make_record", "make_pipeline_records", "dataset_path", "ensure_dataset", "missing_experts"]

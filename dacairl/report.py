@@ -143,6 +143,12 @@ def results_section() -> str:
             lines.append(f"| dacairl {r['algo'].upper()} ({r['learner']}) | {r['seed']} | {at(0.9 * expert)} | {at(280)} "
                          f"| {_fmt((r.get('final_eval') or {}).get('mean'))} |")
         parts.append("\n".join(lines))
+    hardcore = load_results("augmentation-hardcore", "paper")
+    if hardcore:
+        parts.append(table2_block(hardcore))
+    normal = load_results("augmentation-normal", "paper")
+    if normal:
+        parts.append(fig8_block(normal, expert))
     sanity = load_results("sanity", "paper")
     if sanity:
         lines = ["**Fig. 2 (sanity)**: 50k expert transitions; target 90% of the shipped expert.", "",
@@ -155,6 +161,100 @@ def results_section() -> str:
     if not parts:
         return "No published results yet: `python -m dacairl sweep ...` then `python -m dacairl results publish SWEEP`."
     return "\n\n".join(parts)
+
+
+def _pipeline_rows(records: list[dict]) -> dict[tuple[int, int], dict[str, dict]]:
+    """``final_table`` rows of DAC-AIRL pipeline records: (n, m) -> arm algo -> row."""
+    from .results import final_table
+
+    out: dict[tuple[int, int], dict[str, dict]] = {}
+    for row in final_table(records):
+        if row["augmentation"] is not None:
+            out.setdefault(row["augmentation"], {})[row["algo"]] = row
+    return out
+
+
+def _of(records: list[dict], pair: tuple[int, int]) -> list[dict]:
+    """The records of the pipelines of (n, m) ``pair``."""
+    from .results import augmentation_of
+
+    return [r for r in records if augmentation_of(r) == pair]
+
+
+def _pipeline_status(records: list[dict]) -> str:
+    """Run status of the pipelines of one n -> m: how many seeds, how many finished (every arm's record
+    complete), and for each other seed its latest arm and the steps it reached."""
+    from .experiments import ALGO_NAMES, PIPELINE_ARMS
+
+    by_seed: dict[int, dict[str, dict]] = {}
+    for r in records:
+        by_seed.setdefault(r["seed"], {})[r["algo"]] = r
+    n = len(by_seed)
+    running = []
+    for seed, arms in sorted(by_seed.items()):
+        if all(arms.get(a, {}).get("complete", False) for a in PIPELINE_ARMS):
+            continue
+        latest = arms[max(arms, key=PIPELINE_ARMS.index)]
+        running.append(f"seed {seed} {ALGO_NAMES[latest['algo']]} at {latest['steps'] // 1000}k of "
+                       f"{latest['target_steps'] // 1000}k")
+    text = f"{n} seed{'s' if n != 1 else ''}"
+    return text + (f", {n - len(running)} finished; " + ", ".join(running) if running else ", finished")
+
+
+def table2_block(records: list[dict]) -> str:
+    """The README's Table 2 block: the paper's DAC-AIRL and AIRL-only hardcore averages per n -> m beside
+    this project's (and its DAC arm's), from ``augmentation-hardcore`` records."""
+    from .experiments import AUGMENTATIONS_HARDCORE, EXPERIMENTS, augmentation_label
+
+    ref = EXPERIMENTS["augmentation-hardcore"].paper_reference
+    rows = _pipeline_rows(records)
+    lines = ["**Table 2 (augmentation, domain shift)**: BipedalWalker-v3, trained on normal terrain; DAC-AIRL = "
+             "AIRL on n expert transitions augmented to m by DAC's rollouts, AIRL-only = AIRL on the n alone, the "
+             "same steps; average return on the hardcore terrain seeds 42, 1126, 1140, 37 (the paper after 600k "
+             "steps). A run still training shows its latest evaluation.", "",
+             "| n -> m | paper DAC-AIRL | paper AIRL-only | dacairl DAC-AIRL | dacairl AIRL-only | dacairl DAC | runs |",
+             "|---|---|---|---|---|---|---|"]
+    ours: dict[str, list] = {"dac-airl": [], "airl-only": []}
+    # the paper's scales first (also those not run yet), then any other scale the records hold
+    for pair in list(AUGMENTATIONS_HARDCORE) + sorted(set(rows) - set(AUGMENTATIONS_HARDCORE)):
+        label, arms = augmentation_label(*pair), rows.get(pair, {})
+        mean = {algo: arms[algo]["hardcore_mean"] if algo in arms else None
+                for algo in ("dac-airl", "airl-only", "dac")}
+        if pair in AUGMENTATIONS_HARDCORE:
+            for algo in ours:
+                ours[algo].append(mean[algo])
+        cells = [ref["per_augmentation"][algo].get(label) for algo in ("dac-airl", "airl-only")] + list(mean.values())
+        status = _pipeline_status(_of(records, pair)) if arms else "not run"
+        lines.append(f"| {label.replace('->', ' -> ')} | " + " | ".join(map(_fmt, cells)) + f" | {status} |")
+    avg = {a: None if None in v else sum(v) / len(v) for a, v in ours.items()}
+    lines.append(f"| average | {ref['average']['dac-airl']:.1f} | {ref['average']['airl-only']:.1f} | "
+                 f"{_fmt(avg['dac-airl'])} | {_fmt(avg['airl-only'])} | | |")
+    return "\n".join(lines)
+
+
+def fig8_block(records: list[dict], expert: float) -> str:
+    """The README's Fig. 8 block: final normal-terrain return of DAC, DAC-AIRL and AIRL-only per n -> m, and
+    per seed when DAC-AIRL and AIRL-only first reached 90% of the expert, from ``augmentation-normal`` records."""
+    from .experiments import augmentation_label
+    from .results import steps_to
+
+    def reached(algo: str, pair: tuple[int, int]) -> str:
+        recs = sorted((r for r in _of(records, pair) if r["algo"] == algo), key=lambda r: r["seed"])
+        return ", ".join(f"{v:,}" if (v := steps_to(r, 0.9 * expert)) is not None else f"not within {r['steps']:,}"
+                         for r in recs) or "-"
+
+    rows = _pipeline_rows(records)
+    lines = [f"**Fig. 8 (augmentation, normal terrain)**: BipedalWalker-v3, DAC, DAC-AIRL and AIRL-only (as in "
+             f"Table 2) at the augmentation scales of Fig. 8 (the paper shows curves only): final normal-terrain "
+             f"return, and per seed the first evaluation at or above 90% of the expert ({0.9 * expert:.1f}).", "",
+             "| n -> m | DAC | DAC-AIRL | AIRL-only | DAC-AIRL steps to 90% | AIRL-only steps to 90% | runs |",
+             "|---|---|---|---|---|---|---|"]
+    for pair in sorted(rows):
+        arms = rows[pair]
+        cells = [_fmt(arms[a]["normal_mean"]) if a in arms else "-" for a in ("dac", "dac-airl", "airl-only")]
+        cells += [reached("dac-airl", pair), reached("airl-only", pair), _pipeline_status(_of(records, pair))]
+        lines.append(f"| {augmentation_label(*pair).replace('->', ' -> ')} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 SECTIONS = {"experts": experts_section, "speed": speed_section, "imitation-speed": imitation_speed_section,

@@ -10,8 +10,11 @@ run folders with checkpoints and replay buffers) and one small record per finish
 also publishes runs that are **still training** as *progress records*: ``"complete": false``, the
 steps reached so far, the learning curve so far and the last evaluation, read from the run's
 ``metrics.csv``. So a long paper-scale run can be shown honestly while it goes on ("seed 0, 350k of
-600k steps"), and it is replaced by its full record once it finishes. Nothing in a record is typed
-by hand: every field comes from the run folder or the sweep's ``records.jsonl``.
+600k steps"), and it is replaced by its full record once it finishes. A DAC-AIRL pipeline run (the
+augmentation experiments) has one record per arm, ``<run_id>/dac``, ``<run_id>/dac-airl`` and
+``<run_id>/airl-only``; while it runs, each arm that has evaluated so far gets a progress record.
+Nothing in a record is typed by hand: every field comes from the run folder or the sweep's
+``records.jsonl``.
 
 Reading::
 
@@ -33,7 +36,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from .experiments import RunSpec, _curve, _finite, read_records
+from .experiments import (ALGO_NAMES, PIPELINE_ARMS, PipelineSpec, Spec, _curve, _finite, augmentation_label,
+                          read_records)
 from .io import atomic_write_bytes, provenance
 
 RESULTS_DIR = Path(__file__).resolve().parent.parent / "assets" / "results"
@@ -51,8 +55,9 @@ def load_results(experiment: str, size: str, results_dir: str | os.PathLike | No
     return [r for r in records if r.get("complete", True) or not complete_only]
 
 
-def spec_for(run_id: str) -> RunSpec | None:
-    """The ``RunSpec`` of any current experiment grid whose ``run_id`` is ``run_id`` (None: none is)."""
+def spec_for(run_id: str) -> Spec | None:
+    """The spec (``RunSpec`` or ``PipelineSpec``) of any current experiment grid whose ``run_id`` is ``run_id``
+    (None: none is)."""
     from .experiments import EXPERIMENTS, SIZES
 
     for experiment in EXPERIMENTS.values():
@@ -65,32 +70,41 @@ def spec_for(run_id: str) -> RunSpec | None:
     return None
 
 
-def progress_record(run_dir: str | os.PathLike) -> dict[str, Any] | None:
-    """A record of a run that is still training (None if it has no evaluation yet).
+def progress_records(run_dir: str | os.PathLike) -> list[dict[str, Any]]:
+    """Records of a run that is still training: one for a training run, one per arm that has evaluated so
+    far for a pipeline run ([] if nothing has evaluated yet).
 
-    Its spec is the grid run whose ``run_id`` is the folder's name (None for a folder of a preset that
-    has changed since), and the rest comes from ``metrics.csv``: the curve so far, the steps reached, and the last evaluation as ``final_eval`` / ``final_hardcore_eval``
-    (mean only: per-episode returns exist only in a finished run's record).
+    The spec is the grid run whose ``run_id`` is the folder's name ([] for a folder of a preset that has
+    changed since); a pipeline arm's run folder is ``run_dir/<arm>``. The rest comes from ``metrics.csv``:
+    the curve so far, the steps reached, and the last evaluation as ``final_eval`` /
+    ``final_hardcore_eval`` (mean only: per-episode returns exist only in a finished run's record).
     """
     run_dir = Path(run_dir)
     spec = spec_for(run_dir.name)
-    if spec is None:
-        return None
-    curve = _curve(run_dir / "metrics.csv")
-    if not curve["step"]:
-        return None
-    last = {k: v[-1] for k, v in curve.items()}
-    hardcore = last.get("eval/hardcore_return_mean")
+    if isinstance(spec, PipelineSpec):
+        arms = [(arm, run_dir / arm["algo"]) for arm in spec.arms()]
+    elif spec is not None:
+        arms = [({"run_id": spec.run_id, "experiment": spec.experiment, "size": spec.size, "algo": spec.algo,
+                  "learner": spec.learner, "env_id": spec.env_id, "seed": spec.seed, "expert_size": spec.expert_size,
+                  "spec": spec.to_dict(), "target_steps": spec.steps}, run_dir)]
+    else:
+        return []
     prov = provenance()
-    return _finite({
-        "run_id": spec.run_id, "complete": False,
-        "experiment": spec.experiment, "size": spec.size, "algo": spec.algo, "learner": spec.learner,
-        "env_id": spec.env_id, "seed": spec.seed, "expert_size": spec.expert_size, "spec": spec.to_dict(),
-        "steps": int(last["step"]), "target_steps": spec.steps, "wall_time_s": last.get("time/wall_s"),
-        "final_eval": {"mean": last["eval/return_mean"], "std": last.get("eval/return_std")},
-        "final_hardcore_eval": None if hardcore is None or hardcore != hardcore else {"mean": hardcore},
-        "curve": curve, "commit": prov["commit"], "machine": prov["machine"], "time_utc": prov["time_utc"],
-    })
+    out = []
+    for identity, folder in arms:
+        curve = _curve(folder / "metrics.csv")
+        if not curve["step"]:
+            continue
+        last = {k: v[-1] for k, v in curve.items()}
+        hardcore = last.get("eval/hardcore_return_mean")
+        out.append(_finite({
+            **identity, "complete": False,
+            "steps": int(last["step"]), "wall_time_s": last.get("time/wall_s"),
+            "final_eval": {"mean": last["eval/return_mean"], "std": last.get("eval/return_std")},
+            "final_hardcore_eval": None if hardcore is None or hardcore != hardcore else {"mean": hardcore},
+            "curve": curve, "commit": prov["commit"], "machine": prov["machine"], "time_utc": prov["time_utc"],
+        }))
+    return out
 
 
 def publish(sweep_dir: str | os.PathLike, results_dir: str | os.PathLike | None = None,
@@ -114,10 +128,7 @@ def publish(sweep_dir: str | os.PathLike, results_dir: str | os.PathLike | None 
     finished = {r["run_id"] for r in new}
     if include_progress and (sweep_dir / "runs").is_dir():
         for run_dir in sorted((sweep_dir / "runs").iterdir()):
-            if run_dir.name not in finished:
-                rec = progress_record(run_dir)
-                if rec is not None:
-                    new.append(rec)
+            new += [rec for rec in progress_records(run_dir) if rec["run_id"] not in finished]
     by_file: dict[Path, list[dict[str, Any]]] = {}
     for rec in new:
         by_file.setdefault(results_path(rec["experiment"], rec["size"], results_dir), []).append(rec)
@@ -139,12 +150,12 @@ def publish(sweep_dir: str | os.PathLike, results_dir: str | os.PathLike | None 
 
 
 def _ship_policies(run_dir: Path, run_id: str, dest: Path) -> dict[str, str]:
-    """Copy a finished run's policy.pt (and reward_g.pt) to ``dest``; names relative to the results folder."""
+    """Copy a finished run's policy.pt (and reward_g.pt) to ``dest``; names relative to the results folder.
+    ``run_dir`` is ``runs/<run_id>``: a pipeline arm's ``runs/<pipeline run_id>/<arm>`` is its run folder."""
     shipped = {}
     for name, suffix in (("policy.pt", ".pt"), ("reward_g.pt", ".reward_g.pt")):
         src = run_dir / name
-        if src.exists():
-            dest.mkdir(parents=True, exist_ok=True)
+        if src.exists():  # a pipeline arm's run_id "<pipeline>/<arm>" puts its files in a folder per pipeline
             atomic_write_bytes(dest / f"{run_id}{suffix}", src.read_bytes())
             shipped[name.removesuffix(".pt")] = f"policies/{run_id}{suffix}"
     return shipped
@@ -187,19 +198,36 @@ def alpha_of(record: dict[str, Any]) -> float | None:
     return float(((record.get("algorithm") or {}).get("alpha")))
 
 
+def augmentation_of(record: dict[str, Any]) -> tuple[int, int] | None:
+    """(n, m) of a DAC-AIRL pipeline arm's record (None for the other experiments' records)."""
+    if record.get("augmented_size") is None:
+        return None
+    return int(record["expert_size"]), int(record["augmented_size"])
+
+
 def arm_of(record: dict[str, Any]) -> str:
-    """A readable name of the record's arm: 'DAC (td3)', 'AIRL (ppo)', 'mixed alpha=0.25 (sac)'."""
+    """A readable name of the record's arm: 'DAC (td3)', 'AIRL (ppo)', 'mixed alpha=0.25 (sac)', and for
+    the arms of a DAC-AIRL pipeline its n -> m: 'DAC-AIRL 5k->100k (ppo)', 'AIRL-only 5k->100k (ppo)'."""
     alpha = alpha_of(record)
-    name = record["algo"].upper() if alpha is None else f"mixed alpha={alpha:g}"
+    name = ALGO_NAMES.get(record["algo"], record["algo"].upper()) if alpha is None else f"mixed alpha={alpha:g}"
+    aug = augmentation_of(record)
+    if aug is not None:
+        name += f" {augmentation_label(*aug)}"
     return f"{name} ({record.get('learner', '')})"
 
 
+def _arm_order(algo: str, aug: tuple[int, int] | None) -> tuple:
+    """Sort key within an environment: by n -> m, then the pipeline's arm order; otherwise by algorithm."""
+    return (aug or (0, 0), PIPELINE_ARMS.index(algo) if aug is not None else 0, algo)
+
+
 def final_table(records: list[dict[str, Any]], threshold: float | None = None) -> list[dict[str, Any]]:
-    """One row per (env, algorithm, learner, alpha): seeds, steps, and the final returns averaged over seeds.
+    """One row per (env, algorithm, learner, alpha, n -> m): seeds, steps, and the final returns averaged over seeds.
 
     | column | meaning |
     |---|---|
-    | arm | readable name of the row's algorithm (and alpha, for DAC-regulated AIRL) |
+    | arm | readable name of the row's algorithm (and alpha, for DAC-regulated AIRL; n -> m, for a pipeline's arms) |
+    | augmentation | (n, m) of a DAC-AIRL pipeline's arm (None for the other experiments) |
     | seeds | run seeds that went into the row (finished and unfinished) |
     | complete | how many of them finished their budget |
     | steps | steps reached (min over the row's runs) and the budget |
@@ -210,9 +238,10 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     """
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in records:
-        groups.setdefault((r["env_id"], r["algo"], r.get("learner", ""), alpha_of(r)), []).append(r)
+        groups.setdefault((r["env_id"], r["algo"], r.get("learner", ""), alpha_of(r), augmentation_of(r)),
+                          []).append(r)
     rows = []
-    for (env_id, algo, learner, alpha), recs in groups.items():
+    for (env_id, algo, learner, alpha, aug), recs in groups.items():
         recs = sorted(recs, key=lambda r: r["seed"])
         per_seed: dict[str, list[float]] = {}
         for r in recs:
@@ -220,7 +249,8 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
             for terrain_seed, ret in zip(hc.get("seeds") or [], hc.get("returns") or []):
                 per_seed.setdefault(str(terrain_seed), []).append(ret)
         rows.append({
-            "env_id": env_id, "algo": algo, "learner": learner, "alpha": alpha, "arm": arm_of(recs[0]),
+            "env_id": env_id, "algo": algo, "learner": learner, "alpha": alpha, "augmentation": aug,
+            "arm": arm_of(recs[0]),
             "seeds": [r["seed"] for r in recs],
             "complete": sum(bool(r.get("complete", True)) for r in recs),
             "steps": min(r["steps"] for r in recs),
@@ -230,13 +260,15 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
             "hardcore_per_seed": {k: float(np.mean(v)) for k, v in per_seed.items()},
             "steps_to_threshold": None if threshold is None else {r["seed"]: steps_to(r, threshold) for r in recs},
         })
-    return sorted(rows, key=lambda row: (row["env_id"], row["algo"], row["alpha"] or 0.0))
+    return sorted(rows, key=lambda row: (row["env_id"], *_arm_order(row["algo"], row["augmentation"]),
+                                         row["alpha"] or 0.0))
 
 
 def curves(records: list[dict[str, Any]], key: str = "eval/return_mean") -> dict[str, dict[str, list]]:
     """``{"<algo> seed <s>": {"step": [...], key: [...]}}``, ready for ``plots.learning_curve``."""
     out = {}
-    for r in sorted(records, key=lambda r: (r["algo"], alpha_of(r) or 0.0, r["seed"])):
+    for r in sorted(records, key=lambda r: (*_arm_order(r["algo"], augmentation_of(r)), alpha_of(r) or 0.0,
+                                            r["seed"])):
         name = f"{arm_of(r)} seed {r['seed']}"
         if not r.get("complete", True):
             name += f" [{r['steps'] // 1000}k of {r['target_steps'] // 1000}k, running]"

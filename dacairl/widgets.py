@@ -21,6 +21,7 @@ import threading
 import time
 import traceback
 from dataclasses import fields, is_dataclass, replace
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 import ipywidgets as widgets
@@ -29,6 +30,7 @@ from .envs import SUPPORTED_ENVS
 
 if TYPE_CHECKING:
     from .data import TransitionDataset
+    from .pipeline import PipelineConfig
 
 
 def field_doc(cls: type, name: str) -> str:
@@ -192,23 +194,26 @@ class TrainingPanel(Panel):
     The action passes ``panel.callback`` as the training function's ``callback(step, metrics)``; each
     metrics row is appended to ``history``, moves ``progress`` (set its ``max`` to the step budget) and
     redraws ``figure`` (at most once a second, and on every evaluation). Stop makes the next callback
-    raise ``StopTraining``; the run then ends and the panel says where it stopped. Run is disabled while
-    a run is in progress and starts a fresh run afterwards. ``join(timeout)`` waits for the run.
+    (or ``check_stop``) raise ``StopTraining``; the run then ends and the panel says where it stopped.
+    Run is disabled while a run is in progress and starts a fresh run afterwards. ``join(timeout)``
+    waits for the run. ``buttons`` are shown after the progress bar.
     """
 
     def __init__(self, controls: dict[str, widgets.Widget], action: Callable[[dict, TrainingPanel], str],
-                 title: str | None = None):
+                 title: str | None = None, buttons: Sequence[widgets.Widget] = ()):
         self.stop_button = widgets.Button(description="Stop", icon="stop", disabled=True)
         self.stop_button.on_click(lambda _button: self.stop())
         self.progress = widgets.IntProgress(value=0, min=0, max=1, description="progress")
         self.figure = widgets.Image(format="png", layout=widgets.Layout(max_width="800px"))
-        super().__init__(controls, action, title=title, buttons=[self.stop_button, self.progress],
+        super().__init__(controls, action, title=title, buttons=[self.stop_button, self.progress, *buttons],
                          body=[self.figure])
         self.history: list[dict[str, Any]] = []
         self.thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._drawn_at = 0.0
         self.plot_title = ""
+        #: What is training, for the status line (e.g. a workflow's stage); "" for a single run.
+        self.phase = ""
 
     @property
     def running(self) -> bool:
@@ -231,6 +236,7 @@ class TrainingPanel(Panel):
         self.error = None
         self._stop.clear()
         self.history = []
+        self.phase = ""
         self.progress.value = 0
         self.stop_button.disabled = False
         self.thread = threading.Thread(target=self._run, args=(self.values(),), daemon=True)
@@ -251,7 +257,8 @@ class TrainingPanel(Panel):
         self.history.append({"step": step, **metrics})
         self.progress.value = min(step, self.progress.max)
         self.check_stop()
-        self.status.value = f"running: step {step:,} of {self.progress.max:,}"
+        what = f"running {self.phase}" if self.phase else "running"
+        self.status.value = f"{what}: step {step:,} of {self.progress.max:,}"
         if "eval/return_mean" in metrics or time.monotonic() - self._drawn_at >= 1.0:
             self.draw()
 
@@ -328,25 +335,58 @@ def with_fields(config: Any, values: Mapping[str, Any]) -> Any:
     return replace(config, **changes)
 
 
-def training_panel(env_id: str = "InvertedPendulum-v5", algos: Sequence[str] = ("dac", "airl", "mixed"), *,
+#: The dropdown entry of ``training_panel`` that runs the DAC-AIRL workflow (``dacairl.pipeline``): its key
+#: in ``algos``, and its label.
+WORKFLOW = "dac-airl"
+WORKFLOW_LABEL = "DAC-AIRL workflow"
+
+
+def _grid(step: int, maximum: int, *values: int) -> dict[str, int]:
+    """``min``, ``max`` and ``step`` of an IntSlider: steps of ``step`` up to ``maximum``, wide enough for
+    ``values`` (a value outside a slider's range would be clamped without a word)."""
+    return {"min": min(step, *values), "max": max(maximum, *values), "step": step}
+
+
+def _stage_text(stage: str, c: PipelineConfig) -> str:
+    """What workflow stage ``stage`` does with the settings ``c``: the panel's line and curve title."""
+    return {
+        "expert": f"collect n = {c.expert_size:,} transitions of the shipped expert",
+        "dac": f"DAC on the {c.expert_size:,} expert transitions, {c.dac_steps:,} steps",
+        "augment": f"add {c.augmented_size - c.expert_size:,} transitions of the DAC policy: "
+                   f"m = {c.augmented_size:,}",
+        "dac-airl": f"AIRL on the {c.augmented_size:,} augmented transitions, {c.airl_steps:,} steps",
+        "airl-only": f"AIRL on the {c.expert_size:,} expert transitions alone, {c.airl_steps:,} steps",
+        "evaluate": f"evaluate expert, DAC, DAC-AIRL and AIRL-only "
+                    f"({c.eval_episodes} episode{'s' if c.eval_episodes > 1 else ''} each)",
+        "report": "the comparison table and figure",
+    }[stage]
+
+
+def training_panel(env_id: str = "InvertedPendulum-v5",
+                   algos: Sequence[str] = ("dac", "airl", "mixed", WORKFLOW), *,
                    expert: TransitionDataset | str | os.PathLike | None = None, expert_size: int = 5_000,
                    max_expert_size: int = 50_000, steps: int = 20_000, max_steps: int = 200_000,
                    seed: int = 0, evals: int = 10, eval_episodes: int = 5, eval_hardcore: bool = False,
-                   settings: Mapping[str, Any] | None = None, data_seed: int = 0) -> TrainingPanel:
-    """Train DAC, AIRL or DAC-regulated AIRL on ``env_id`` and watch the learning curve live.
+                   settings: Mapping[str, Any] | None = None, data_seed: int = 0,
+                   workflow: PipelineConfig | None = None, max_augmented_size: int = 100_000,
+                   out_dir: str | os.PathLike | None = None) -> TrainingPanel:
+    """Train DAC, AIRL or DAC-regulated AIRL on ``env_id``, or run the DAC-AIRL workflow; watch it live.
 
     | argument      | meaning |
     |---|---|
     | env_id        | environment to train and evaluate on (normal terrain) |
-    | algos         | the dropdown's algorithms, keys of ``ALGORITHMS`` ("mixed" needs ``dacairl.mixed``) |
+    | algos         | dropdown entries: ``ALGORITHMS`` keys ("mixed": ``dacairl.mixed``), "dac-airl" |
     | expert        | ``TransitionDataset`` or file to train on; None: the shipped expert's rollouts (below) |
     | expert_size   | initial value of the expert-size slider (``max_expert_size`` its maximum) |
-    | steps         | initial value of the env-steps slider (``max_steps`` its maximum) |
+    | steps         | initial value of the env-steps slider (``max_steps`` its maximum, also of AIRL steps) |
     | seed          | initial run seed |
     | evals         | evaluations per run (every ``steps // evals`` env steps), ``eval_episodes`` each |
     | eval_hardcore | also evaluate on the paper's hardcore seeds (BipedalWalker-v3) and plot it |
     | settings      | config fields set by name at any depth of the config, e.g. ``{"hidden": (32, 32)}`` |
-    | data_seed     | seed of the expert rollouts collected when ``expert`` is None |
+    | data_seed     | seed of the expert rollouts collected when ``expert`` is None (and of the workflow's) |
+    | workflow      | ``PipelineConfig``: the workflow's initial n, m, DAC, AIRL steps and other settings |
+    | max_augmented_size | maximum of the augmented-size slider |
+    | out_dir       | where each workflow Run makes its new folder; None: a new temporary folder |
 
     Without ``expert``, Run collects ``expert size`` transitions of the shipped expert (kept for the
     next run of that size). ``settings["learning_starts"]`` defaults to ``python -m dacairl train``'s
@@ -357,49 +397,114 @@ def training_panel(env_id: str = "InvertedPendulum-v5", algos: Sequence[str] = (
     ``alpha * L_DAC + (1 - alpha) * L_AIRL``) is enabled for "mixed" only; if ``dacairl.mixed`` cannot be
     imported, choosing it and pressing Run says so in the output area. After a run, ``panel.result``
     is the ``TrainResult`` and ``panel.trainer`` the trainer (also after Stop: its learner holds the
-    policy as it was). There is no augmented-size slider: the augmented set belongs to the DAC-AIRL
-    workflow (``dacairl.pipeline.run_pipeline``: DAC, augmentation, two AIRL runs, in an output
-    folder), which this panel of single runs does not drive.
+    policy as it was).
+
+    The workflow entry ("dac-airl", in the default ``algos``; ``training_panel(algos=("dac-airl",))``
+    for it alone) runs ``dacairl.pipeline.run_pipeline``: expert data (n) -> DAC -> augmented set (m >
+    n) -> AIRL on it, and AIRL-only on the n with the same AIRL steps -> evaluation -> table. Its
+    settings are ``workflow`` (None: ``dacairl.demo.DEMO_WORKFLOW``, a minute or two on
+    InvertedPendulum-v5) with the sliders' n, m, DAC steps and AIRL steps, the seed, ``data_seed`` and
+    ``eval_episodes``. Its sliders, enabled for it only, are the augmented size m and the AIRL steps;
+    expert size is n and steps are DAC's. The expert-size and steps sliders keep one value per mode:
+    choosing the workflow shows its values (initially ``workflow``'s), going back the single run's. Each
+    Run starts afresh in a new folder (``panel.out_dir``); the stages bar counts finished stages, the
+    progress bar and the live curve follow the stage that trains, and at the end the output area shows
+    the comparison table and figure; ``panel.result`` is then the ``PipelineResult`` (``panel.trainer``
+    None). Stop ends the workflow at the next metrics row or the next stage, whichever is first. The
+    workflow collects its own expert data (``expert`` and ``settings`` are for single runs), evaluates
+    with ``eval_episodes`` every ``max(DAC steps, AIRL steps) // evals`` steps, and on BipedalWalker-v3
+    also on the hardcore seeds.
     """
     from .adversarial import AdversarialConfig
     from .cli import TRAIN_LEARNING_STARTS
     from .learners import RunConfig
 
     for name in algos:
-        if name not in ALGORITHMS:
-            raise ValueError(f"unknown algorithm {name!r}; valid: {', '.join(ALGORITHMS)}")
+        if name not in ALGORITHMS and name != WORKFLOW:
+            raise ValueError(f"unknown algorithm {name!r}; valid: {', '.join([*ALGORITHMS, WORKFLOW])}")
     configs = {}  # the config classes that load now ("mixed" may not exist yet: Run then says so)
     for name in algos:
-        try:
-            configs[name] = load_algorithm(name)[1]
-        except RuntimeError:
-            pass
-    settings = {"learning_starts": TRAIN_LEARNING_STARTS, **(settings or {})}
-    unknown = set(settings) - set().union(*(field_names(c()) for c in configs.values()))
+        if name != WORKFLOW:
+            try:
+                configs[name] = load_algorithm(name)[1]
+            except RuntimeError:
+                pass
+    if settings and all(a == WORKFLOW for a in algos):
+        raise ValueError(f"settings set fields of single runs' configs and {algos} has none; the workflow's "
+                         f"settings are workflow=PipelineConfig(...)")
+    unknown = set(settings or {}) - set().union(*(field_names(c()) for c in configs.values()))
     if unknown:
         raise ValueError(f"settings {sorted(unknown)} name no field of the {'/'.join(configs)} configs")
+    settings = {"learning_starts": TRAIN_LEARNING_STARTS, **(settings or {})}
 
     wide = {"description_width": "initial"}
-    algo_w = widgets.Dropdown(options=[(ALGORITHMS[a][1], a) for a in algos], value=algos[0],
+    labels = {**{a: label for a, (_, label) in ALGORITHMS.items()}, WORKFLOW: WORKFLOW_LABEL}
+    algo_w = widgets.Dropdown(options=[(labels[a], a) for a in algos], value=algos[0],
                               description="algorithm", style=wide)
     alpha_doc, alpha_default = "weight of DAC's actor loss: alpha L_DAC + (1 - alpha) L_AIRL", 0.5
     if "mixed" in configs:
         alpha_doc = field_doc(configs["mixed"], "alpha") or alpha_doc
         alpha_default = float(configs["mixed"]().alpha)
     alpha_w = widgets.FloatSlider(value=alpha_default, min=0.0, max=1.0, step=0.05, description="alpha",
-                                  tooltip=alpha_doc, continuous_update=False,
-                                  disabled=algo_w.value != "mixed")
-    algo_w.observe(lambda change: setattr(alpha_w, "disabled", change["new"] != "mixed"), names="value")
-    size_step = max(1, max_expert_size // 100)
-    size_w = widgets.IntSlider(value=expert_size, min=size_step, max=max_expert_size, step=size_step,
-                               description="expert size", continuous_update=False, style=wide,
-                               tooltip=field_doc(AdversarialConfig, "expert_size"))
-    steps_step = max(1, max_steps // 100)
-    steps_w = widgets.IntSlider(value=steps, min=steps_step, max=max_steps, step=steps_step,
-                                description="steps", continuous_update=False,
-                                tooltip=field_doc(RunConfig, "total_steps"))
+                                  tooltip=alpha_doc, continuous_update=False)
+    base, sizes, budgets = None, [expert_size], [steps]  # base: the workflow's settings, if offered
+    if WORKFLOW in algos:
+        from .demo import DEMO_WORKFLOW
+        from .pipeline import STAGES, PipelineConfig
+
+        base = workflow if workflow is not None else DEMO_WORKFLOW
+        sizes, budgets = sizes + [base.expert_size], budgets + [base.dac_steps, base.airl_steps]
+    size_w = widgets.IntSlider(**_grid(max(1, max_expert_size // 500), max_expert_size, *sizes),
+                               continuous_update=False, style=wide)
+    steps_w = widgets.IntSlider(**_grid(max(1, max_steps // 400), max_steps, *budgets),
+                                continuous_update=False, style=wide)
     seed_w = widgets.IntText(value=seed, description="seed", tooltip=field_doc(RunConfig, "seed"),
                              layout=widgets.Layout(width="160px"))
+    controls = {"algo": algo_w, "alpha": alpha_w, "expert_size": size_w, "steps": steps_w}
+    buttons: list[widgets.Widget] = []
+    # Per mode ("run": a single run, "workflow"): the values of the shared sliders, their labels and tooltips.
+    values_of = {"run": {"expert_size": expert_size, "steps": steps}}
+    meaning = {"run": {"expert_size": ("expert size", field_doc(AdversarialConfig, "expert_size")),
+                       "steps": ("steps", field_doc(RunConfig, "total_steps"))}}
+    if base is not None:
+        values_of["workflow"] = {"expert_size": base.expert_size, "steps": base.dac_steps}
+        meaning["workflow"] = {"expert_size": ("expert size n", field_doc(PipelineConfig, "expert_size")),
+                               "steps": ("DAC steps", field_doc(PipelineConfig, "dac_steps"))}
+        controls["augmented_size"] = widgets.IntSlider(
+            value=base.augmented_size, **_grid(max(1, max_augmented_size // 500), max_augmented_size,
+                                               base.augmented_size),
+            description="augmented size m", continuous_update=False, style=wide,
+            tooltip=field_doc(PipelineConfig, "augmented_size"))
+        controls["airl_steps"] = widgets.IntSlider(
+            value=base.airl_steps, min=steps_w.min, max=steps_w.max, step=steps_w.step,
+            description="AIRL steps", continuous_update=False, style=wide,
+            tooltip=field_doc(PipelineConfig, "airl_steps"))
+        stages_w = widgets.IntProgress(value=0, min=0, max=len(STAGES), description="stages")
+        buttons.append(stages_w)
+    controls["seed"] = seed_w
+
+    def mode(algo: str) -> str:
+        return "workflow" if algo == WORKFLOW else "run"
+
+    def show(algo: str) -> None:
+        """Enable the sliders ``algo`` uses; give the shared ones the values and meaning of its mode."""
+        alpha_w.disabled = algo != "mixed"
+        m = mode(algo)
+        for name, w in (("expert_size", size_w), ("steps", steps_w)):
+            w.description, w.tooltip = meaning[m][name]
+            w.value = values_of[m][name]
+        if base is not None:
+            for name in ("augmented_size", "airl_steps"):
+                controls[name].disabled = m != "workflow"
+            stages_w.layout.display = None if m == "workflow" else "none"
+
+    def on_algo(change: dict) -> None:
+        old = mode(change["old"])
+        values_of[old] = {"expert_size": size_w.value, "steps": steps_w.value}
+        show(change["new"])
+
+    show(algo_w.value)
+    algo_w.observe(on_algo, names="value")
 
     datasets: dict[int, Any] = {}
 
@@ -420,6 +525,8 @@ def training_panel(env_id: str = "InvertedPendulum-v5", algos: Sequence[str] = (
 
     def train(values: dict, panel: TrainingPanel) -> str:
         algo, n = values["algo"], values["expert_size"]
+        if algo == WORKFLOW:
+            return run_workflow(values, panel)
         trainer_cls, config_cls = load_algorithm(algo)
         chosen = {**settings, "expert_size": n}
         if algo == "mixed":
@@ -441,8 +548,69 @@ def training_panel(env_id: str = "InvertedPendulum-v5", algos: Sequence[str] = (
         result = panel.result
         return f"done: {result.steps:,} steps, {result.wall_time_s:.0f} s, final evaluation {final:.1f}"
 
-    panel = TrainingPanel({"algo": algo_w, "alpha": alpha_w, "expert_size": size_w, "steps": steps_w,
-                           "seed": seed_w}, train, title=f"Train an imitation learner on {env_id}")
-    panel.result = panel.trainer = None
-    return panel
+    def run_workflow(values: dict, panel: TrainingPanel) -> str:
+        import base64
+        import tempfile
 
+        from .pipeline import run_pipeline
+
+        panel.result = panel.trainer = panel.out_dir = None
+        stages_w.value = 0
+        budget = {"dac": values["steps"], "dac-airl": values["airl_steps"], "airl-only": values["airl_steps"]}
+        config = replace(base, env_id=env_id, expert_size=values["expert_size"],
+                         augmented_size=values["augmented_size"], dac_steps=values["steps"],
+                         airl_steps=values["airl_steps"], seed=values["seed"], data_seed=data_seed,
+                         eval_episodes=eval_episodes, eval_every=max(1, max(budget.values()) // evals))
+        if out_dir is None:  # made after the config's checks (m > n, ...): a refused Run leaves no folder
+            folder = tempfile.mkdtemp(prefix="dacairl-workflow-")
+        else:
+            os.makedirs(out_dir, exist_ok=True)
+            name = f"n{config.expert_size}-m{config.augmented_size}-seed{config.seed}-"
+            folder = tempfile.mkdtemp(prefix=name, dir=out_dir)
+        panel.out_dir = folder
+        panel.output.append_stdout(f"DAC-AIRL workflow on {env_id} in {folder}\n")
+
+        def on_row(_stage: str, step: int, metrics: dict[str, Any]) -> None:
+            panel.callback(step, metrics)
+
+        t0 = time.monotonic()
+        for k, stage in enumerate(STAGES, 1):
+            panel.phase = f"[{k}/{len(STAGES)}] {stage}"
+            try:
+                panel.check_stop()  # Stop pressed during a stage without metrics rows
+            except StopTraining:
+                return f"stopped before stage {stage} ({k - 1} of {len(STAGES)} done)"
+            text = _stage_text(stage, config)
+            panel.progress.value, panel.progress.max = 0, budget.get(stage, 1)
+            if stage in budget:  # a training stage: the curve is its own
+                panel.history = []
+                panel.plot_title = f"{panel.phase}: {text}, seed {config.seed}"
+                panel.draw()
+            panel.status.value = f"running {panel.phase}: {text}"
+            started = time.monotonic()
+            try:
+                result = run_pipeline(config, folder, until=stage, progress=False, callback=on_row)
+            except StopTraining:
+                last = panel.history[-1]["step"] if panel.history else 0
+                return f"stopped in stage {stage} at step {last:,}"
+            panel.progress.value = panel.progress.max
+            stages_w.value = k
+            panel.output.append_stdout(f"{panel.phase}: {text} ({time.monotonic() - started:.0f} s)\n")
+        panel.result = result
+        panel.output.append_stdout(f"\n{result.results['table']}\n")
+        png = (Path(folder) / "comparison.png").read_bytes()
+        panel.output.outputs += ({"output_type": "display_data", "metadata": {},
+                                  "data": {"image/png": base64.b64encode(png).decode("ascii"),
+                                           "text/plain": f"<comparison figure: {folder}/comparison.png>"}},)
+        rows = {r["method"]: r["normal_mean"] for r in result.results["rows"]}
+        return (f"done: {time.monotonic() - t0:.0f} s; return DAC-AIRL {rows['DAC-AIRL']:.1f}, AIRL-only "
+                f"{rows['AIRL-only']:.1f}, DAC {rows['DAC']:.1f}, expert {rows['expert']:.1f}")
+
+    if all(a == WORKFLOW for a in algos):
+        title = f"Run the DAC-AIRL workflow on {env_id}"
+    else:
+        title = f"Train an imitation learner on {env_id}" + (
+            " or run the DAC-AIRL workflow" if WORKFLOW in algos else "")
+    panel = TrainingPanel(controls, train, title=title, buttons=buttons)
+    panel.result = panel.trainer = panel.out_dir = None
+    return panel

@@ -24,7 +24,10 @@ RUN = RunConfig(env_id=ENV, total_steps=3 * N_STEPS, eval_every=0, eval_episodes
 
 
 def tiny(learner="ppo", **kw) -> AIRLConfig:
-    kw = {"disc_batch_size": 64, "disc_updates_per_round": UPDATES if learner == "ppo" else 1, **kw}
+    # absorbing=False: most tests pin Fu et al.'s f (h(s') dropped at a termination); the absorbing
+    # variant, the PPO default, has its own tests below.
+    kw = {"disc_batch_size": 64, "disc_updates_per_round": UPDATES if learner == "ppo" else 1,
+          "absorbing": False, **kw}
     return AIRLConfig(
         learner=learner,
         ppo=PPOConfig(n_steps=N_STEPS, n_epochs=2, minibatch_size=64, hidden=(16, 16), ent_coef=0.0),
@@ -281,3 +284,62 @@ def test_airl_learns_inverted_pendulum(expert):
     result = AIRL(expert, config).train(run, progress=False)
     first = result.history[0]["charts/episodic_return"]
     assert result.final_eval["mean"] > max(100.0, 3 * first)
+
+
+# ---- absorbing states (the PPO default) ---------------------------------------------------------------
+
+
+def test_absorbing_is_the_ppo_default_and_refused_with_sac():
+    assert AIRLConfig().absorbing is True
+    assert AIRLConfig(learner="sac").absorbing is False
+    with pytest.raises(ValueError, match="PPO"):
+        AIRLConfig(learner="sac", absorbing=True)
+
+
+def test_absorbing_prepare_wraps_terminations_and_self_loops(falling):
+    airl = ready(falling, absorbing=True)
+    e = airl.expert_transitions()
+    n_term = int(falling.terminated.sum())
+    assert n_term > 0 and len(e.obs) == len(falling) + n_term
+    assert e.absorbing[-n_term:].eq(1).all() and e.absorbing[:-n_term].eq(0).all()
+    prep = airl.prepare(e)
+    s_a = torch.cat([torch.zeros(4), torch.ones(1)])
+    assert prep.obs.shape[1] == 5 and prep.terminated.eq(0).all()
+    term = torch.as_tensor(falling.terminated).nonzero().squeeze(-1)
+    torch.testing.assert_close(prep.next_obs[term], s_a.expand(len(term), 5))       # a fall leads to s_a
+    torch.testing.assert_close(prep.obs[-n_term:], s_a.expand(n_term, 5))           # s_a -> s_a
+    torch.testing.assert_close(prep.next_obs[-n_term:], s_a.expand(n_term, 5))
+    assert prep.actions[-n_term:].eq(0).all() and prep.log_prob[-n_term:].eq(0).all()
+    ordinary = (~torch.as_tensor(falling.terminated)).nonzero().squeeze(-1)
+    torch.testing.assert_close(prep.obs[ordinary, :4], airl.learner.obs_rms.normalize(e.obs[ordinary]))
+    assert prep.obs[ordinary, 4].eq(0).all() and prep.next_obs[ordinary, 4].eq(0).all()
+
+
+def test_absorbing_termination_earns_the_absorbing_states_discounted_future(expert):
+    airl = ready(expert, absorbing=True)
+    T, obs = 3, torch.randn(3, 1, 4)
+    terminated = torch.tensor([[0.0], [0.0], [1.0]])
+    rollout = Rollout(obs=obs, obs_norm=obs, actions=torch.randn(T, 1, 1), log_probs=torch.zeros(T, 1),
+                      values=torch.zeros(T, 1), rewards=torch.zeros(T, 1), terminated=terminated,
+                      truncated=torch.zeros(T, 1), next_obs=torch.randn(T, 1, 4), next_values=torch.zeros(T, 1))
+    r = airl.rollout_reward(rollout)
+    disc, gamma = airl.disc, airl.learner.config.gamma
+    s_a = torch.cat([torch.zeros(4), torch.ones(1)])[None]
+    with torch.no_grad():
+        r_abs = (disc.g(s_a) + (gamma - 1.0) * disc.h(s_a)).squeeze()
+        step = airl.disc.reward(airl.prepare(DiscBatch(obs[:, 0], rollout.actions[:, 0], rollout.next_obs[:, 0],
+                                                       terminated[:, 0])))
+    torch.testing.assert_close(r[:, 0], step + terminated[:, 0] * gamma * r_abs / (1 - gamma))
+    torch.testing.assert_close(airl.absorbing_reward(), r_abs)
+
+
+def test_absorbing_reward_file_reads_raw_observations(expert, tmp_path):
+    airl = AIRL(expert, tiny(absorbing=True))
+    airl.train(RUN, run_dir=tmp_path, progress=False)
+    reward = load_reward(tmp_path / "reward_g.pt")
+    assert reward.absorbing and reward.obs_dim == 4
+    obs = expert.obs[:10]
+    x = airl.learner.normalize(torch.as_tensor(obs))
+    with torch.no_grad():
+        want = airl.disc.g(torch.cat([x, torch.zeros(10, 1)], dim=1)).squeeze(-1).numpy()
+    np.testing.assert_allclose(reward(obs), want, rtol=1e-5, atol=1e-6)

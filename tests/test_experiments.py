@@ -1,6 +1,8 @@
 """Tests of ``dacairl.experiments`` and ``python -m dacairl experiments|sweep``: the presets' grids and
-run ids, the records file, and one real quick sweep of the sanity experiment on InvertedPendulum-v5
-(two runs of seconds each, one spawned worker)."""
+run ids, the records file, one real quick sweep of the sanity experiment on InvertedPendulum-v5
+(two runs of seconds each, one spawned worker), and one real sweep of a tiny augmentation-hardcore
+pipeline (one DAC-AIRL pipeline on BipedalWalker-v3, about 15 s) with its per-arm records, publishing
+and the README's Table 2 block."""
 
 from __future__ import annotations
 
@@ -16,15 +18,24 @@ import torch
 
 from cli_helpers import cli
 from dacairl import experiments as ex
-from dacairl.experiments import (EXPERIMENTS, SIZES, RunSpec, SweepError, append_record, get_experiment, grid,
-                                 make_record, read_records, run_one, run_sweep, sweep)
+from dacairl.experiments import (EXPERIMENTS, PIPELINE_ARMS, SIZES, PipelineBudget, PipelineSpec, RunSpec, SweepError,
+                                 append_record, get_experiment, grid, make_record, read_records, run_one, run_sweep,
+                                 spec_from_dict, sweep)
+from dacairl.pipeline import PAPER_TABLE2, STAGE_OUTPUTS, STAGES, marker_path
 
 IP = "InvertedPendulum-v5"
 BIPEDAL = ("sample-efficiency", "domain-shift")
+AUGMENTATION = ("augmentation-normal", "augmentation-hardcore")
 RUN_COUNTS = {"sanity": {"quick": 4, "lab": 4, "paper": 16},
               "sample-efficiency": {"quick": 2, "lab": 2, "paper": 8},
               "domain-shift": {"quick": 2, "lab": 2, "paper": 8},
+              "augmentation-normal": {"quick": 3, "lab": 3, "paper": 12},
+              "augmentation-hardcore": {"quick": 3, "lab": 3, "paper": 12},
               "alpha-sweep": {"quick": 5, "lab": 5, "paper": 20}}
+#: Run ids of the commit before the augmentation experiments: adding them must not change any other run's id.
+OLD_RUN_IDS = {("domain-shift", "paper", 0): "domain-shift_paper_dac-td3_BipedalWalker-v3_x30k_t600k_s0_03df2506",
+               ("sanity", "quick", 0): "sanity_quick_dac-td3_InvertedPendulum-v5_x1k_t2k_s0_1e20ac98",
+               ("alpha-sweep", "quick", 1): "alpha-sweep_quick_mixed-sac_BipedalWalker-v3_a0.25_x2k_t2k_s0_84fcc049"}
 RECORD_KEYS = {"run_id", "experiment", "size", "algo", "learner", "env_id", "seed", "expert_size", "spec",
                "algorithm", "commit", "versions", "machine", "steps", "wall_time_s", "final_eval",
                "final_hardcore_eval", "curve", "run_dir", "policy"}
@@ -42,7 +53,8 @@ def one_line_error(code, err, *needles):
 
 
 def test_experiments_and_run_counts():
-    assert list(EXPERIMENTS) == ["sanity", "sample-efficiency", "domain-shift", "alpha-sweep"]
+    assert list(EXPERIMENTS) == ["sanity", "sample-efficiency", "domain-shift", "augmentation-normal",
+                                 "augmentation-hardcore", "alpha-sweep"]
     for name, counts in RUN_COUNTS.items():
         assert EXPERIMENTS[name].run_counts() == counts
         assert {s: len(grid(name, s)) for s in SIZES} == counts
@@ -59,14 +71,19 @@ def test_run_ids_are_unique_stable_and_readable():
             specs = grid(name, size)
             assert [s.run_id for s in specs] == [s.run_id for s in grid(name, size)]
             for s in specs:
-                back = RunSpec.from_dict(json.loads(json.dumps(s.to_dict())))
-                assert back == s and back.run_id == s.run_id
+                back = spec_from_dict(json.loads(json.dumps(s.to_dict())))
+                assert back == s and back.run_id == s.run_id and type(back) is type(s)
                 assert re.fullmatch(r"[A-Za-z0-9_.-]+", s.run_id)
                 assert s.run_id.startswith(f"{name}_{size}_{s.algo}-{s.learner}_{s.env_id}_")
                 assert s.run_id.endswith(f"_s{s.seed}_{s.digest[:8]}")
     spec = grid("sanity", "quick")[0]
     assert replace(spec, steps=spec.steps + 1).run_id != spec.run_id
     assert replace(spec, overrides=spec.overrides[:-1]).run_id != spec.run_id
+
+
+def test_other_experiments_keep_their_run_ids():
+    for (name, size, i), run_id in OLD_RUN_IDS.items():
+        assert grid(name, size)[i].run_id == run_id
 
 
 def test_paper_size_has_the_papers_budgets():
@@ -87,9 +104,16 @@ def test_paper_size_has_the_papers_budgets():
 def test_quick_and_lab_are_small():
     for name in EXPERIMENTS:
         for s in grid(name, "quick"):
-            assert s.steps <= 5_000 and s.seed == 0 and s.expert_size <= 5_000 and s.hidden == (32, 32)
+            if isinstance(s, PipelineSpec):
+                c = s.config
+                assert max(c.dac_steps, c.airl_steps) <= 5_000 and c.augmented_size <= 10_000
+                assert c.dac_hidden == c.airl_hidden == c.dac_disc_hidden == c.airl_disc_hidden == (32, 32)
+            else:
+                assert s.steps <= 5_000 and s.hidden == (32, 32)
+            assert s.seed == 0 and s.expert_size <= 5_000
         lab = grid(name, "lab")
-        assert {s.seed for s in lab} <= {0, 1} and max(s.steps for s in lab) <= 100_000
+        steps = [max(s.config.dac_steps, s.config.airl_steps) if isinstance(s, PipelineSpec) else s.steps for s in lab]
+        assert {s.seed for s in lab} <= {0, 1} and max(steps) <= 100_000
 
 
 def test_specs_build_the_train_commands_configs():
@@ -167,6 +191,65 @@ def test_alpha_sweep_spec_builds_a_mixed_trainer(tmp_path):
     spec = replace(grid("alpha-sweep", "quick")[1], env_id=IP, eval_hardcore=False)
     trainer = spec.trainer(collect_expert_dataset(IP, 200, progress=False))
     assert isinstance(trainer, Mixed) and trainer.config.alpha == 0.25 and trainer.config.disc_batch_size == 64
+
+
+def test_augmentation_grids():
+    pairs = {"augmentation-normal": [(5_000, 25_000), (30_000, 300_000), (200_000, 1_000_000)],
+             "augmentation-hardcore": list(PAPER_TABLE2)}
+    assert pairs["augmentation-hardcore"] == [(5_000, 100_000), (30_000, 150_000), (30_000, 300_000)]
+    for name in AUGMENTATION:
+        assert EXPERIMENTS[name].paper == {"augmentation-normal": "Fig. 8",
+                                           "augmentation-hardcore": "Table 2, Fig. 9"}[name]
+        for size in SIZES:
+            specs = grid(name, size)
+            assert all(isinstance(s, PipelineSpec) and s.algo == "dac-airl" and s.learner == "ppo" for s in specs)
+            assert all(s.config.dac_learner == "td3" and s.env_id == "BipedalWalker-v3" for s in specs)
+            assert all(s.config.eval_every > 0 and s.config.threads == 1 for s in specs)  # curves, progress
+            seeds = sorted({s.seed for s in specs})
+            ours = [(s.expert_size, s.augmented_size) for s in specs if s.seed == seeds[0]]
+            assert len(ours) == 3 and len(specs) == 3 * len(seeds)
+            if size == "quick":  # stand-ins at the paper's ratios m / n
+                assert [m / n for n, m in ours] == [m / n for n, m in pairs[name]]
+            else:
+                assert ours == pairs[name]
+        paper = grid(name, "paper")
+        assert {(s.config.dac_steps, s.config.airl_steps) for s in paper} == {(600_000, 600_000)}
+        assert {s.seed for s in paper} == {0, 1, 2, 3} and {s.config.learning_starts for s in paper} == {10_000}
+        assert {s.config.eval_episodes for s in paper} == {10}
+    # the run id shows n, m, the AIRL steps and the seed; every setting is in its hash
+    spec = grid("augmentation-hardcore", "paper")[0]
+    assert re.fullmatch(r"augmentation-hardcore_paper_dac-airl-ppo_BipedalWalker-v3_x5k_m100k_t600k_s0_[0-9a-f]{8}",
+                        spec.run_id)
+    assert spec.record_ids == tuple(f"{spec.run_id}/{a}" for a in ("dac", "dac-airl", "airl-only")) == tuple(
+        f"{spec.run_id}/{a}" for a in PIPELINE_ARMS)
+    changed = PipelineSpec(spec.experiment, spec.size, replace(spec.config, dac_steps=500_000))
+    assert changed.run_id != spec.run_id and changed.run_id.endswith(f"_s0_{changed.digest[:8]}")
+    assert PipelineSpec("augmentation-normal", "paper", spec.config).run_id != spec.run_id
+    assert spec_from_dict(spec.to_dict()) == spec and isinstance(spec_from_dict(spec.to_dict()), PipelineSpec)
+    with pytest.raises(ValueError, match="not PipelineSpec fields"):
+        PipelineSpec.from_dict({**spec.to_dict(), "seed": 1})
+    with pytest.raises(ValueError, match="unknown size"):
+        PipelineSpec(spec.experiment, "huge", spec.config)
+    arms = spec.arms()
+    assert [a["run_id"] for a in arms] == list(spec.record_ids)
+    assert [(a["algo"], a["learner"], a["data_size"], a["target_steps"]) for a in arms] == [
+        ("dac", "td3", 5_000, 600_000), ("dac-airl", "ppo", 100_000, 600_000), ("airl-only", "ppo", 5_000, 600_000)]
+    assert {(a["expert_size"], a["augmented_size"], a["pipeline_run_id"]) for a in arms} == {(5_000, 100_000, spec.run_id)}
+
+
+def test_table2_reference_is_the_papers():
+    ref = EXPERIMENTS["augmentation-hardcore"].paper_reference
+    assert ref["source"] == "Table 2" and ref["augmentations"] == ["5k->100k", "30k->150k", "30k->300k"]
+    assert ref["per_augmentation"]["dac-airl"] == {"5k->100k": -59.84, "30k->150k": -52.74, "30k->300k": -45.14}
+    assert ref["per_augmentation"]["airl-only"] == {"5k->100k": -62.07, "30k->150k": -60.58, "30k->300k": -57.26}
+    assert ref["average"] == {"dac-airl": -52.5, "airl-only": -60.0}
+    assert EXPERIMENTS["augmentation-normal"].paper_reference is None  # Fig. 8: curves only
+
+
+def test_a_pipeline_budget_runs_only_dac_airl():
+    exp = replace(EXPERIMENTS["augmentation-hardcore"], algos=(("dac", "td3"),))
+    with pytest.raises(ValueError, match="PipelineBudget runs 'dac-airl', not 'dac'"):
+        exp.grid("quick")
 
 
 # ---- records file ---------------------------------------------------------------------------------
@@ -266,7 +349,7 @@ def test_finished_run_folder_is_recorded_without_training(swept, tmp_path):
     spec = RunSpec.from_dict(records[0]["spec"])
     policy = copy / records[0]["policy"]
     mtime = policy.stat().st_mtime_ns
-    record = run_one(spec, copy)
+    (record,) = run_one(spec, copy)
     assert policy.stat().st_mtime_ns == mtime  # not trained again
     assert record["final_eval"] == records[0]["final_eval"] and record["curve"] == records[0]["curve"]
 
@@ -309,8 +392,12 @@ def test_cli_experiments(tmp_path):
         assert listed[name]["runs"] == counts
     assert listed["domain-shift"]["paper"] == "Table 1, Fig. 7"
     assert listed["domain-shift"]["paper_reference"]["average"] == {"dac": -77.2, "airl": -56.6}
+    assert listed["augmentation-hardcore"]["budgets"]["paper"]["BipedalWalker-v3"]["augmentations"] == [
+        "5k->100k", "30k->150k", "30k->300k"]
     code, out, _ = cli(["experiments"])
     assert code == 0 and "sanity (Fig. 2)" in out and "paper 16" in out and "-77.2" in out
+    assert "augmentation-normal (Fig. 8)" in out and "augmentation-hardcore (Table 2, Fig. 9)" in out
+    assert "paper (Table 2): DAC-AIRL -52.5, AIRL-only -60.0" in out
 
 
 @pytest.mark.parametrize("argv, needles", [
@@ -335,3 +422,175 @@ def test_cli_sweep_json_on_a_finished_sweep(swept):
     assert "2 already recorded" in err
     code, stdout, _ = cli(["sweep", "sanity", "--env", IP, "--algo", "dac", "--out", out])
     assert code == 0 and "1 runs, 1 already recorded" in stdout and "0 runs recorded, 1 skipped" in stdout
+
+
+# ---- a real sweep of a tiny augmentation-hardcore pipeline --------------------------------------------
+
+BW = "BipedalWalker-v3"
+#: One DAC-AIRL pipeline of about 15 s: 300 expert transitions augmented to 1,500, 800 steps of DAC and of
+#: each AIRL run, evaluated at 400 and 800 steps.
+TINY_PIPELINE = PipelineBudget(augmentations=((300, 1_500),), steps=800, seeds=(0,), eval_every=400, eval_episodes=1,
+                               settings={**ex._QUICK_PIPELINE, "learning_starts": 200, "ppo_n_steps": 256,
+                                         "checkpoint_every": 400})
+
+
+def tiny_experiment():
+    """augmentation-hardcore with the tiny pipeline as its quick grid."""
+    real = EXPERIMENTS["augmentation-hardcore"]
+    return replace(real, budgets={**real.budgets, "quick": {BW: TINY_PIPELINE}})
+
+
+@pytest.fixture
+def tiny(monkeypatch):
+    """The tiny augmentation-hardcore grid in EXPERIMENTS for one test (the CLI, spec_for and publish read it)."""
+    monkeypatch.setitem(EXPERIMENTS, "augmentation-hardcore", tiny_experiment())
+    (spec,) = grid("augmentation-hardcore", "quick")
+    return spec
+
+
+@pytest.fixture(scope="module")
+def aug_swept(tmp_path_factory):
+    """``sweep("augmentation-hardcore", "quick")`` of the tiny grid: one pipeline, one spawned worker."""
+    torch.set_num_threads(1)
+    out = tmp_path_factory.mktemp("aug-sweep")
+    log = io.StringIO()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(EXPERIMENTS, "augmentation-hardcore", tiny_experiment())
+        (spec,) = grid("augmentation-hardcore", "quick")
+        records = sweep("augmentation-hardcore", "quick", out, workers=1, file=log)
+    return out, spec, records, log.getvalue()
+
+
+def test_pipeline_sweep_writes_one_record_per_arm(aug_swept):
+    out, spec, records, log = aug_swept
+    assert [r["run_id"] for r in records] == list(spec.record_ids)
+    assert sorted(r["run_id"] for r in read_records(out / "records.jsonl")) == sorted(spec.record_ids)
+    assert spec.run_id in log and "DAC-AIRL" in log  # one progress line for the pipeline, naming each arm
+    folder = out / "runs" / spec.run_id
+    assert (folder / "results.json").exists() and not (folder / "error.txt").exists()
+    assert not (out / "data").exists()  # the pipeline collected its expert data itself: folder/expert.npz
+    for r, arm in zip(records, spec.arms()):
+        assert RECORD_KEYS <= set(r) and {k: r[k] for k in arm} == arm
+        assert (r["experiment"], r["size"], r["env_id"], r["seed"], r["expert_size"], r["augmented_size"]) == (
+            "augmentation-hardcore", "quick", BW, 0, 300, 1_500)
+        assert r["complete"] is True and r["pipeline_run_id"] == spec.run_id
+        assert spec_from_dict(r["spec"]) == spec
+        assert r["algorithm"]["name"] == ("dac" if r["algo"] == "dac" else "airl")
+        assert r["algorithm"]["learner"] == r["learner"] == ("td3" if r["algo"] == "dac" else "ppo")
+        assert r["expert"]["dataset"] == f"runs/{spec.run_id}/{r['data']}"
+        assert r["expert"]["size"] == r["data_size"] == (1_500 if r["algo"] == "dac-airl" else 300)
+        assert r["steps"] >= r["target_steps"] == 800 and r["wall_time_s"] > 0
+        assert r["run_dir"] == f"runs/{r['run_id']}" and (out / r["policy"]).exists()
+        assert (r["reward_g"] is None) == (r["algo"] == "dac")
+        assert set(r["stage_wall_time_s"]) == set(STAGES[:-1])
+        assert r["machine"]["torch_threads"] == 1 and r["commit"] and "torch" in r["versions"]
+        # final evaluations: the pipeline's evaluation.json, per episode, on both terrains
+        assert r["final_eval"]["hardcore"] is False and len(r["final_eval"]["returns"]) == 1
+        assert {"mean", "std", "returns", "seeds", "lengths"} <= set(r["final_eval"])
+        assert r["final_hardcore_eval"]["hardcore"] is True
+        assert r["final_hardcore_eval"]["seeds"] == [42, 1126, 1140, 37]
+        assert len(r["final_hardcore_eval"]["returns"]) == 4
+        assert len(r["curve"]["step"]) == 2 and r["curve"]["step"][-1] == r["steps"]
+        assert len(r["curve"]["eval/hardcore_return_mean"]) == 2
+    evaluation = json.loads((folder / "evaluation.json").read_text())["arms"]
+    assert [a["normal"]["returns"] for a in evaluation[1:]] == [r["final_eval"]["returns"] for r in records]
+
+
+def test_pipeline_sweep_rerun_skips_and_completes_a_partial_record_set(aug_swept, tiny, tmp_path):
+    out, spec, records, _ = aug_swept
+    before = (out / "records.jsonl").read_bytes()
+    report = run_sweep("augmentation-hardcore", "quick", out, progress=False)
+    assert report.ran == [] and report.skipped == [spec.run_id] and report.records == records
+    assert (out / "records.jsonl").read_bytes() == before
+    # a crash after the first arm's record was appended: the rerun appends only the two missing ones
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (copy / "records.jsonl").write_bytes(before.splitlines(keepends=True)[0])
+    report = run_sweep("augmentation-hardcore", "quick", copy, progress=False)
+    assert report.ran == [spec.run_id] and report.skipped == []
+    lines = (copy / "records.jsonl").read_text().splitlines()
+    assert len(lines) == 3 and sorted(json.loads(x)["run_id"] for x in lines) == sorted(spec.record_ids)
+    assert [r["final_eval"] for r in report.records] == [r["final_eval"] for r in records]
+
+
+def test_interrupted_pipeline_resumes_at_its_first_unfinished_stage(aug_swept, tmp_path):
+    """Killed during the evaluation: run_one continues there (no training again) and gives the same records."""
+    out, spec, records, _ = aug_swept
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    folder = copy / "runs" / spec.run_id
+    for stage in ("evaluate", "report"):
+        marker_path(folder, stage).unlink()
+        for rel in STAGE_OUTPUTS[stage]:
+            (folder / rel).unlink()
+    policy = folder / "dac-airl" / "policy.pt"
+    mtime = policy.stat().st_mtime_ns
+    again = run_one(spec, copy)
+    assert policy.stat().st_mtime_ns == mtime
+    assert [r["run_id"] for r in again] == list(spec.record_ids)
+    assert [(r["final_eval"], r["final_hardcore_eval"], r["curve"]) for r in again] == [
+        (r["final_eval"], r["final_hardcore_eval"], r["curve"]) for r in records]
+
+
+def test_a_failed_try_does_not_block_the_pipeline_folder(tmp_path, monkeypatch):
+    """A try that failed before the pipeline wrote anything left only error.txt in the folder: the next try
+    opens it all the same (here it stops after stage expert, so run_one refuses to make records of it)."""
+    from dacairl import pipeline
+
+    (spec,) = tiny_experiment().grid("quick")
+    folder = tmp_path / "runs" / spec.run_id
+    folder.mkdir(parents=True)
+    (folder / "error.txt").write_text("Traceback (most recent call last): ...")
+    real = pipeline.run_pipeline
+    monkeypatch.setattr(pipeline, "run_pipeline", lambda config, out, **kw: real(config, out, until="expert", **kw))
+    with pytest.raises(ValueError, match="not a finished pipeline"):
+        run_one(spec, tmp_path)
+    assert (folder / "pipeline.json").exists() and (folder / "expert.npz").exists()
+    assert "not a finished pipeline" in (folder / "error.txt").read_text()
+
+
+def test_pipeline_sweep_publishes_and_reports(aug_swept, tiny, tmp_path):
+    from dacairl import report
+    from dacairl.results import final_table, load_results, publish
+
+    out, spec, records, _ = aug_swept
+    results = tmp_path / "results"
+    assert publish(out, results) == {str(results / "augmentation-hardcore-quick.jsonl"): 3}
+    published = load_results("augmentation-hardcore", "quick", results)
+    assert sorted(r["run_id"] for r in published) == sorted(spec.record_ids)
+    for r in published:
+        assert r["complete"] is True
+        assert (results / r["shipped"]["policy"]).read_bytes() == (out / r["policy"]).read_bytes()
+        assert r["shipped"]["policy"] == f"policies/{spec.run_id}/{r['algo']}.pt"
+        assert ("reward_g" in r["shipped"]) == (r["algo"] != "dac")
+    rows = final_table(published)
+    assert [row["arm"] for row in rows] == ["DAC 300->1500 (td3)", "DAC-AIRL 300->1500 (ppo)",
+                                            "AIRL-only 300->1500 (ppo)"]
+    by_algo = {r["algo"]: r for r in records}
+    for row in rows:
+        assert row["augmentation"] == (300, 1_500) and row["seeds"] == [0] and row["complete"] == 1
+        assert row["hardcore_mean"] == pytest.approx(by_algo[row["algo"]]["final_hardcore_eval"]["mean"])
+        assert set(row["hardcore_per_seed"]) == {"42", "1126", "1140", "37"}
+    block = report.table2_block(published)
+    fmt = {a: f"{by_algo[a]['final_hardcore_eval']['mean']:.1f}" for a in PIPELINE_ARMS}
+    assert (f"| 300 -> 1500 | - | - | {fmt['dac-airl']} | {fmt['airl-only']} | {fmt['dac']} | 1 seed, finished |"
+            in block)
+    assert "| 5k -> 100k | -59.8 | -62.1 | - | - | - | not run |" in block
+    assert "| average | -52.5 | -60.0 | - | - | | |" in block  # the paper's scales are not all run
+    # Fig. 8's block reads the same kind of records (normal-terrain finals per n -> m)
+    fig8 = report.fig8_block(published, expert=300.0)
+    normal = {a: f"{by_algo[a]['final_eval']['mean']:.1f}" for a in PIPELINE_ARMS}
+    assert f"| 300 -> 1500 | {normal['dac']} | {normal['dac-airl']} | {normal['airl-only']} | not within 1,024 | " \
+           f"not within 1,024 | 1 seed, finished |" in fig8
+
+
+def test_cli_sweep_of_an_augmentation_experiment(aug_swept, tiny):
+    out, spec, _, _ = aug_swept
+    code, stdout, err = cli(["sweep", "augmentation-hardcore", "--size", "quick", "--out", out, "--json"])
+    assert code == 0, err
+    assert json.loads(stdout.strip()) == {"experiment": "augmentation-hardcore", "size": "quick", "runs": 1,
+                                          "done": 0, "skipped": 1, "records": str(out / "records.jsonl")}
+    code, stdout, _ = cli(["sweep", "augmentation-hardcore", "--algo", "dac-airl", "--out", out])
+    assert code == 0 and "1 runs, 1 already recorded" in stdout
+    code, _, err = cli(["sweep", "augmentation-hardcore", "--algo", "dac", "--out", out])
+    one_line_error(code, err, "leaves no run of 'augmentation-hardcore'")

@@ -41,3 +41,52 @@ def test_results_section_reads_the_published_records(monkeypatch, tmp_path):
     assert "| dacairl DAC (td3) | -50.0 | -55.0 | -65.0 | -70.0 | -60.0 | 301.2 | 1 seed, finished |" in text
     assert "| paper AIRL | -50.9 | -56.7 | -57.3 | -58.5 | -56.6 |" in text
     assert "| dacairl DAC (td3) | 0 | 20,000 | 20,000 | 301.2 |" in text
+
+
+def _arm(arm, complete, steps, final, hardcore, curve):
+    return {**arm, "complete": complete, "steps": steps, "final_eval": {"mean": final},
+            "final_hardcore_eval": {"mean": hardcore}, "curve": {"step": curve[0], "eval/return_mean": curve[1]}}
+
+
+def test_results_section_shows_the_augmentation_experiments(monkeypatch, tmp_path):
+    """Table 2 beside the paper's (one scale finished, one running, one not run) and Fig. 8's normal-terrain finals."""
+    from dacairl import results
+    from dacairl.experiments import append_record, grid
+
+    monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
+    assert "Table 2" not in report.results_section() and "Fig. 8" not in report.results_section()
+    hard = grid("augmentation-hardcore", "paper")
+    finished, running = hard[0].arms(), hard[1].arms()  # seed 0 of 5k -> 100k and of 30k -> 150k
+    for arm, hc in zip(finished, (-80.0, -50.0, -61.0)):
+        append_record(tmp_path / "augmentation-hardcore-paper.jsonl",
+                      _arm(arm, True, 600_000, 100.0, hc, ([10_000], [100.0])))
+    append_record(tmp_path / "augmentation-hardcore-paper.jsonl",
+                  _arm(running[0], False, 600_000, 90.0, -70.0, ([600_000], [90.0])))
+    append_record(tmp_path / "augmentation-hardcore-paper.jsonl",
+                  _arm(running[1], False, 250_000, 80.0, -66.0, ([250_000], [80.0])))
+    normal = grid("augmentation-normal", "paper")[1]  # 30k -> 300k, seed 0
+    for arm, final in zip(normal.arms(), (250.0, 285.0, 200.0)):
+        curve = ([100_000, 600_000], [280.0, final]) if arm["algo"] == "dac-airl" else ([600_000], [final])
+        append_record(tmp_path / "augmentation-normal-paper.jsonl", _arm(arm, True, 600_000, final, -60.0, curve))
+    text = report.results_section()
+    assert "| 5k -> 100k | -59.8 | -62.1 | -50.0 | -61.0 | -80.0 | 1 seed, finished |" in text
+    assert "| 30k -> 150k | -52.7 | -60.6 | -66.0 | - | -70.0 | 1 seed, 0 finished; seed 0 DAC-AIRL at 250k of 600k |" \
+        in text
+    assert "| 30k -> 300k | -45.1 | -57.3 | - | - | - | not run |" in text
+    assert "| average | -52.5 | -60.0 | - | - | | |" in text
+    card = json.loads((report.ASSETS / "experts" / "BipedalWalker-v3.json").read_text())
+    assert f"first evaluation at or above 90% of the expert ({0.9 * card['evaluation']['return_mean']:.1f})" in text
+    assert "| 30k -> 300k | 250.0 | 285.0 | 200.0 | 100,000 | not within 600,000 | 1 seed, finished |" in text
+    assert text.index("Table 2") < text.index("Fig. 8")
+
+
+def test_table2_average_over_the_papers_scales(monkeypatch, tmp_path):
+    from dacairl.experiments import grid
+
+    records = [_arm(arm, True, 600_000, 0.0, hc, ([600_000], [0.0]))
+               for spec, (dac_airl, airl_only) in zip(grid("augmentation-hardcore", "paper")[:3],
+                                                      ((-50.0, -60.0), (-40.0, -62.0), (-30.0, -64.0)))
+               for arm, hc in zip(spec.arms(), (-90.0, dac_airl, airl_only))]
+    block = report.table2_block(records)
+    assert "| average | -52.5 | -60.0 | -40.0 | -62.0 | | |" in block
+    assert block.count("1 seed, finished") == 3

@@ -9,7 +9,8 @@ import pytest
 
 from cli_helpers import cli
 from dacairl.experiments import append_record, grid, read_records
-from dacairl.results import final_table, load_results, progress_record, publish, shipped_policy, spec_for, steps_to
+from dacairl.results import (arm_of, augmentation_of, curves, final_table, load_results, progress_records, publish,
+                             shipped_policy, spec_for, steps_to)
 
 
 def _record(spec, steps, final, hardcore=None, curve=None):
@@ -41,14 +42,14 @@ def test_progress_record_reads_the_curve_so_far(tmp_path, specs):
     run_dir = tmp_path / specs[0].run_id
     _write_metrics(run_dir, [{"step": 500, "time/wall_s": 3.0},
                              {"step": 1000, "eval/return_mean": 12.5, "eval/return_std": 1.5, "time/wall_s": 6.0}])
-    rec = progress_record(run_dir)
+    (rec,) = progress_records(run_dir)
     assert rec["complete"] is False and rec["steps"] == 1000 and rec["target_steps"] == specs[0].steps
     assert rec["final_eval"] == {"mean": 12.5, "std": 1.5}
     assert rec["curve"]["step"] == [1000] and rec["curve"]["eval/return_mean"] == [12.5]
     assert rec["final_hardcore_eval"] is None
     empty = tmp_path / specs[1].run_id
     _write_metrics(empty, [{"step": 500}])
-    assert progress_record(empty) is None  # no evaluation yet: nothing to show
+    assert progress_records(empty) == []  # no evaluation yet: nothing to show
 
 
 def test_publish_merges_finished_and_running_runs(tmp_path, specs):
@@ -127,3 +128,100 @@ def test_final_table_keeps_each_alpha_of_the_mixed_algorithm_apart():
     assert [row["alpha"] for row in rows] == [0.0, 0.25, 0.5, 0.75, 1.0]
     assert [row["arm"] for row in rows][1] == "mixed alpha=0.25 (sac)"
     assert [row["normal_mean"] for row in rows] == [0.0, 1.0, 2.0, 3.0, 4.0]
+
+
+# ---- DAC-AIRL pipeline runs (augmentation experiments): one record per arm -------------------------------
+
+
+@pytest.fixture
+def pipeline_spec():
+    return grid("augmentation-hardcore", "quick")[0]  # 500 -> 10k
+
+
+def _arm_record(arm, final, hardcore, complete=True, steps=None):
+    """A record of one pipeline arm as make_pipeline_records / progress_records write it (the fields read here)."""
+    steps = arm["target_steps"] if steps is None else steps
+    return {**arm, "complete": complete, "steps": steps, "wall_time_s": 1.0, "final_eval": {"mean": final},
+            "final_hardcore_eval": {"mean": hardcore, "seeds": [42, 1126, 1140, 37], "returns": [hardcore] * 4},
+            "curve": {"step": [steps], "eval/return_mean": [final]}}
+
+
+def test_spec_for_finds_pipeline_runs(pipeline_spec):
+    assert spec_for(pipeline_spec.run_id) == pipeline_spec
+    assert spec_for(pipeline_spec.record_ids[0]) is None  # an arm's record id is not a run folder name
+
+
+def test_progress_records_of_a_running_pipeline(tmp_path, pipeline_spec):
+    """DAC has finished training, DAC-AIRL is half way, AIRL-only has not started: two progress records."""
+    folder = tmp_path / pipeline_spec.run_id
+    _write_metrics(folder / "dac", [{"step": 1000, "eval/return_mean": -110.0, "time/wall_s": 5.0},
+                                    {"step": 2000, "eval/return_mean": -100.0, "eval/return_std": 2.0}])
+    _write_metrics(folder / "dac-airl", [{"step": 512, "time/wall_s": 1.0},
+                                         {"step": 1024, "eval/return_mean": -90.0, "time/wall_s": 2.0}])
+    dac, dac_airl = progress_records(folder)
+    arms = pipeline_spec.arms()
+    assert {k: dac[k] for k in arms[0]} == arms[0] and {k: dac_airl[k] for k in arms[1]} == arms[1]
+    assert dac["run_id"] == f"{pipeline_spec.run_id}/dac" and dac_airl["run_id"] == f"{pipeline_spec.run_id}/dac-airl"
+    assert dac["complete"] is False and dac_airl["complete"] is False  # trained is not yet evaluated
+    assert (dac["steps"], dac["target_steps"], dac["final_eval"]) == (2000, 2000, {"mean": -100.0, "std": 2.0})
+    assert (dac_airl["steps"], dac_airl["target_steps"], dac_airl["wall_time_s"]) == (1024, 2000, 2.0)
+    assert (dac_airl["expert_size"], dac_airl["augmented_size"], dac_airl["data_size"]) == (500, 10_000, 10_000)
+    assert dac_airl["curve"]["step"] == [1024]
+
+
+def test_publish_a_pipeline_never_replaces_finished_arms_with_progress(tmp_path, pipeline_spec):
+    sweep, results = tmp_path / "sweep", tmp_path / "results"
+    folder = sweep / "runs" / pipeline_spec.run_id
+    arms = pipeline_spec.arms()
+    _write_metrics(folder / "dac", [{"step": 2000, "eval/return_mean": -100.0}])
+    _write_metrics(folder / "dac-airl", [{"step": 1024, "eval/return_mean": -90.0}])
+    (folder / "dac-airl" / "policy.pt").write_bytes(b"not shipped: the run is not finished")
+    assert publish(sweep, results) == {str(results / "augmentation-hardcore-quick.jsonl"): 2}
+    recs = load_results("augmentation-hardcore", "quick", results)
+    assert {r["run_id"]: r["complete"] for r in recs} == {arms[0]["run_id"]: False, arms[1]["run_id"]: False}
+    assert not (results / "policies").exists()
+    # the pipeline finishes: the sweep records its three arms, which replace the progress records
+    for arm, (final, hard) in zip(arms, [(-100.0, -120.0), (-20.0, -60.0), (-40.0, -70.0)]):
+        append_record(sweep / "records.jsonl", _arm_record(arm, final, hard))
+        (sweep / "runs" / arm["run_id"]).mkdir(exist_ok=True)
+        (sweep / "runs" / arm["run_id"] / "policy.pt").write_bytes(arm["algo"].encode())
+    publish(sweep, results)
+    recs = {r["run_id"]: r for r in load_results("augmentation-hardcore", "quick", results)}
+    assert set(recs) == set(pipeline_spec.record_ids) and all(r["complete"] for r in recs.values())
+    for arm in arms:
+        shipped = recs[arm["run_id"]]["shipped"]["policy"]
+        assert shipped == f"policies/{pipeline_spec.run_id}/{arm['algo']}.pt"
+        assert (results / shipped).read_bytes() == arm["algo"].encode()
+    # an older, unfinished copy of the same pipeline elsewhere does not replace them
+    other = tmp_path / "other"
+    _write_metrics(other / "runs" / pipeline_spec.run_id / "dac", [{"step": 1000, "eval/return_mean": -1.0}])
+    publish(other, results)
+    assert all(r["complete"] for r in load_results("augmentation-hardcore", "quick", results))
+
+
+def test_final_table_and_curves_keep_each_augmentation_scale_apart():
+    specs = grid("augmentation-hardcore", "paper")
+    by_pair = {}
+    for s in specs:
+        by_pair.setdefault((s.expert_size, s.augmented_size), []).append(s)
+    recs = []
+    for i, (pair, pair_specs) in enumerate(sorted(by_pair.items())):
+        for s in pair_specs[:2]:  # seeds 0 and 1
+            recs += [_arm_record(arm, 10.0 * i + s.seed, -50.0 - i - s.seed) for arm in s.arms()]
+    rows = final_table(recs)
+    assert [row["arm"] for row in rows] == [f"{name} {label} ({learner})" for label in ("5k->100k", "30k->150k", "30k->300k")
+                                            for name, learner in (("DAC", "td3"), ("DAC-AIRL", "ppo"),
+                                                                  ("AIRL-only", "ppo"))]
+    for row in rows:
+        i = [(5_000, 100_000), (30_000, 150_000), (30_000, 300_000)].index(row["augmentation"])
+        assert row["seeds"] == [0, 1] and row["complete"] == 2 and row["target_steps"] == 600_000
+        assert row["normal_mean"] == pytest.approx(10.0 * i + 0.5)
+        assert row["hardcore_mean"] == pytest.approx(-50.5 - i)
+    assert augmentation_of(recs[0]) == (5_000, 100_000) and arm_of(recs[1]) == "DAC-AIRL 5k->100k (ppo)"
+    names = list(curves(recs))
+    assert names[:2] == ["DAC 5k->100k (td3) seed 0", "DAC 5k->100k (td3) seed 1"] and len(names) == len(recs)
+    # records of the other experiments have no n -> m: their names and grouping are unchanged
+    (spec,) = [s for s in grid("domain-shift", "quick") if s.algo == "airl"]
+    other = dict(_record(spec, spec.steps, 1.0), complete=True)
+    assert augmentation_of(other) is None and arm_of(other) == "AIRL (ppo)"
+    assert final_table([other])[0]["augmentation"] is None
