@@ -57,27 +57,37 @@ class RunningMeanStd:
     def __init__(self, shape: int | Sequence[int], epsilon: float = 1e-8, clip: float = 10.0):
         self.shape = (shape,) if isinstance(shape, int) else tuple(shape)
         self.epsilon, self.clip = epsilon, clip
-        self.mean = torch.zeros(self.shape, dtype=torch.float64)
-        self.var = torch.ones(self.shape, dtype=torch.float64)
+        # NumPy float64 arrays: the rollout updates once per env step with one row, and a dozen tiny
+        # NumPy operations cost a tenth of the same ones as torch tensors.
+        self._mean = np.zeros(self.shape)
+        self._var = np.ones(self.shape)
         self.count = 0
         self._refresh()
 
+    @property
+    def mean(self) -> torch.Tensor:
+        return torch.from_numpy(self._mean.copy())
+
+    @property
+    def var(self) -> torch.Tensor:
+        return torch.from_numpy(self._var.copy())
+
     def _refresh(self) -> None:
-        self.mean_f32 = self.mean.float()
-        self.std_f32 = torch.sqrt(self.var + self.epsilon).float()
+        self.mean_f32 = torch.from_numpy(self._mean.astype(np.float32))
+        self.std_f32 = torch.from_numpy(np.sqrt(self._var + self.epsilon).astype(np.float32))
 
     def update(self, x: torch.Tensor | np.ndarray) -> None:
         """Merge a batch ``(..., *shape)`` into the statistics (population variance)."""
-        x = torch.as_tensor(x, dtype=torch.float64).reshape(-1, *self.shape)
+        x = (x.numpy() if isinstance(x, torch.Tensor) else np.asarray(x)).astype(np.float64).reshape(-1, *self.shape)
         n = x.shape[0]
         if n == 0:
             return
-        batch_mean, batch_var = x.mean(0), x.var(0, correction=0)
+        batch_mean, batch_var = x.mean(0), x.var(0)
         total = self.count + n
-        delta = batch_mean - self.mean
-        m2 = self.var * self.count + batch_var * n + delta.pow(2) * (self.count * n / total)
-        self.mean = self.mean + delta * (n / total)
-        self.var = m2 / total
+        delta = batch_mean - self._mean
+        m2 = self._var * self.count + batch_var * n + delta * delta * (self.count * n / total)
+        self._mean = self._mean + delta * (n / total)
+        self._var = m2 / total
         self.count = total
         self._refresh()
 
@@ -86,10 +96,12 @@ class RunningMeanStd:
         return torch.clamp((x - self.mean_f32) / self.std_f32, -self.clip, self.clip)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"mean": self.mean.clone(), "var": self.var.clone(), "count": self.count}
+        return {"mean": self.mean, "var": self.var, "count": self.count}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.mean, self.var, self.count = state["mean"].clone(), state["var"].clone(), int(state["count"])
+        self._mean = state["mean"].numpy().astype(np.float64)
+        self._var = state["var"].numpy().astype(np.float64)
+        self.count = int(state["count"])
         self._refresh()
 
 
