@@ -4,6 +4,7 @@
 | ours                                          | peer (``../shared/peers/peer_bench.py``) | target |
 |---|---|---|
 | DAC = TD3 + one discriminator step per env step | stable-baselines3 TD3 (``sb3-td3``), no discriminator | >= 1.5x |
+| (context) the project's TD3 alone, same loop     | stable-baselines3 TD3                                | - |
 | AIRL = PPO + AIRL discriminator                 | ``imitation`` 1.0.1 AIRL (``imitation-airl``)           | >= 2x   |
 
 Same settings on both sides, the peers' settings:
@@ -63,6 +64,24 @@ wall = marks[end] - marks[warmup]
 print(json.dumps({{"env_steps_per_s": (end - warmup) / wall, "timed_env_steps": end - warmup, "timed_wall_s": wall}}))
 """
 
+_TD3 = _PRELUDE + """
+from dacairl.envs import env_info, make_env
+from dacairl.learners.offpolicy import seed_everything, train_off_policy
+from dacairl.learners.replay import ReplayBuffer
+from dacairl.learners.td3 import TD3, TD3Config
+seed_everything({seed})
+info = env_info("BipedalWalker-v3"); env = make_env("BipedalWalker-v3")
+cfg = TD3Config(hidden=(256, 256), batch_size=256, learning_starts=1000, compile={compile})
+agent = TD3(info.obs_dim, info.act_dim, env.action_space.low, env.action_space.high, cfg)
+warmup, steps = 1200, {steps}
+run = RunConfig(env_id="BipedalWalker-v3", total_steps=warmup + steps, seed={seed}, eval_episodes=0,
+                log_every=200, checkpoint_every=0, threads={threads})
+train_off_policy(agent, run, ReplayBuffer(info.obs_dim, info.act_dim, cfg.buffer_size), progress=False, callback=cb)
+end = max(marks)
+wall = marks[end] - marks[warmup]
+print(json.dumps({{"env_steps_per_s": (end - warmup) / wall, "timed_env_steps": end - warmup, "timed_wall_s": wall}}))
+"""
+
 _AIRL = _PRELUDE + """
 from dacairl.airl import AIRL, AIRLConfig
 from dacairl.discriminators import AIRLDiscriminatorConfig
@@ -81,7 +100,7 @@ print(json.dumps({{"env_steps_per_s": timed / wall, "timed_env_steps": timed, "t
 
 
 def measure_ours(algo: str, steps: int, threads: int, compile: bool, seed: int) -> dict:
-    template = _DAC if algo == "dac" else _AIRL
+    template = {"dac": _DAC, "td3": _TD3, "airl": _AIRL}[algo]
     code = template.format(steps=steps, threads=threads, compile=compile, seed=seed)
     env = dict(os.environ, OMP_NUM_THREADS=str(threads))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
@@ -123,12 +142,16 @@ def main() -> None:
     if args.only:
         pairs = {args.only: pairs[args.only]}
     runs: dict[str, list[float]] = {name: [] for ours, _, peer in pairs.values() for name in (ours, peer)}
+    if "dac" in pairs:  # context for the DAC ratio: the project's TD3 alone, the same loop without D
+        runs["dacairl_td3"] = []
     load = []
     for rep in range(args.reps):
         for algo, (ours, cmd, peer) in pairs.items():
-            for name in (ours, peer):
+            for name in (ours, peer) + (("dacairl_td3",) if algo == "dac" else ()):
                 t0 = time.time()
-                if name == ours:
+                if name == "dacairl_td3":
+                    r = measure_ours("td3", args.steps, args.threads, args.compile, args.seed)
+                elif name == ours:
                     r = measure_ours(algo, args.steps, args.threads, args.compile, args.seed)
                 else:
                     r = measure_peer(args.peers, cmd, args.steps, args.threads, args.seed)
@@ -138,6 +161,8 @@ def main() -> None:
                       file=sys.stderr, flush=True)
     med = {k: statistics.median(v) for k, v in runs.items()}
     ratios = {f"{ours}_vs_{peer}": round(med[ours] / med[peer], 3) for ours, _, peer in pairs.values()}
+    if "dacairl_td3" in med:
+        ratios["dacairl_td3_vs_sb3_td3"] = round(med["dacairl_td3"] / med["sb3_td3"], 3)
     record = {
         "bench": "dac_airl_throughput",
         "env": ENV,

@@ -84,6 +84,9 @@ def imitation_speed_section() -> str:
         status = "met" if ratios[key] >= target else "**not met**"
         rows.append(f"| {label[0]} | {med[ours]:.1f} | {label[1]} | {med[peer]:.1f} | {ratios[key]:.2f}x | "
                     f"{target:g}x ({status}) |")
+        if ours == "dacairl_dac_td3" and "dacairl_td3" in med:
+            rows.append(f"| dacairl TD3 alone (context) | {med['dacairl_td3']:.1f} | SB3 2.9.2 TD3 | {med[peer]:.1f} | "
+                        f"{ratios['dacairl_td3_vs_sb3_td3']:.2f}x | - |")
     s = r["settings"]
     return (f"BipedalWalker-v3, {s['threads']} torch threads, median of {s['reps']} alternating runs "
             f"(`python benchmarks/dac_airl_throughput.py`, record `assets/results/dac_airl_throughput.json`; "
