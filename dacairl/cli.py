@@ -286,8 +286,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    "far) and replaced by their full record once finished. Finished runs' final "
                                    "policies are copied to assets/results/policies/.")
     rsub = p.add_subparsers(dest="results_command", metavar="ACTION", required=True)
-    q = rsub.add_parser("publish", help="merge a sweep folder's records into assets/results/")
-    q.add_argument("sweep_dir", type=Path, metavar="SWEEP", help="a sweep folder (records.jsonl, runs/)")
+    q = rsub.add_parser("publish", help="merge a sweep folder's records into assets/results/ (or ship a "
+                                        "finished pipeline folder to assets/results/pipelines/)")
+    q.add_argument("sweep_dir", type=Path, metavar="SWEEP", help="a sweep folder (records.jsonl, runs/), or a "
+                   "finished `pipeline` folder (its results.json, comparison.txt and .png are shipped)")
     q.add_argument("--no-progress-records", action="store_true", help="publish finished runs only")
     q.add_argument("--no-policies", action="store_true", help="do not copy the finished runs' policies")
     q.add_argument("--json", action="store_true", help="print one final JSON line of results")

@@ -117,9 +117,12 @@ def publish(sweep_dir: str | os.PathLike, results_dir: str | os.PathLike | None 
     and named in the record's ``shipped`` field (a few hundred kB each), so notebooks can film them.
     """
     sweep_dir = Path(sweep_dir)
+    if (sweep_dir / "pipeline.json").exists():
+        return publish_pipeline(sweep_dir, results_dir)
     records_file = sweep_dir / "records.jsonl"
     if not records_file.exists() and not (sweep_dir / "runs").is_dir():
-        raise FileNotFoundError(f"{sweep_dir} is not a sweep folder (no records.jsonl, no runs/)")
+        raise FileNotFoundError(f"{sweep_dir} is not a sweep folder (no records.jsonl, no runs/) "
+                                f"nor a pipeline folder (no pipeline.json)")
     new = [dict(r, complete=True) for r in read_records(records_file)]
     if policies:
         for r in new:
@@ -147,6 +150,39 @@ def publish(sweep_dir: str | os.PathLike, results_dir: str | os.PathLike | None 
         atomic_write_bytes(path, text.encode())
         written[str(path)] = len(ordered)
     return written
+
+
+#: What a finished one-off pipeline folder (``python -m dacairl pipeline``) ships: its table, figure, results.
+PIPELINE_FILES = ("results.json", "comparison.txt", "comparison.png")
+
+
+def publish_pipeline(pipeline_dir: str | os.PathLike, results_dir: str | os.PathLike | None = None) -> dict[str, int]:
+    """Ship a finished one-off pipeline run (not part of a sweep grid) to ``assets/results/pipelines/<name>/``.
+
+    Its ``results.json`` (table, settings, wall times, provenance), ``comparison.txt`` and
+    ``comparison.png`` are copied; an unfinished pipeline is refused (its stages say where it is).
+    """
+    from .pipeline import STAGES, done_stages
+
+    pipeline_dir = Path(pipeline_dir)
+    done = done_stages(pipeline_dir)
+    if not done or done[-1] != STAGES[-1]:
+        raise FileNotFoundError(f"{pipeline_dir} is an unfinished pipeline (stages done: {', '.join(done) or 'none'}); "
+                                f"rerun its `python -m dacairl pipeline` command to finish it")
+    dest = Path(results_dir or RESULTS_DIR) / "pipelines" / pipeline_dir.name
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in PIPELINE_FILES:
+        atomic_write_bytes(dest / name, (pipeline_dir / name).read_bytes())
+    return {str(dest): len(PIPELINE_FILES)}
+
+
+def load_pipeline_results(results_dir: str | os.PathLike | None = None) -> dict[str, dict[str, Any]]:
+    """``{name: results.json}`` of the shipped one-off pipeline runs (``publish_pipeline``)."""
+    root = Path(results_dir or RESULTS_DIR) / "pipelines"
+    if not root.is_dir():
+        return {}
+    return {d.name: json.loads((d / "results.json").read_text()) for d in sorted(root.iterdir())
+            if (d / "results.json").exists()}
 
 
 def _ship_policies(run_dir: Path, run_id: str, dest: Path) -> dict[str, str]:

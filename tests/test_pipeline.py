@@ -325,3 +325,16 @@ def test_bipedalwalker_is_compared_on_the_paper_hardcore_seeds(tmp_path):
     assert all(r["hardcore_mean"] is not None for r in result.results["rows"])
     assert "hardcore (seeds 42,1126,1140,37)" in result.results["table"]
     assert result.results["paper_reference"] is None  # only 5k->100k, 30k->150k, 30k->300k are in Table 2
+
+
+def test_results_publish_ships_a_finished_pipeline_and_refuses_an_unfinished_one(reference, started, tmp_path):
+    from dacairl.results import load_pipeline_results, publish
+
+    out, result = reference
+    written = publish(out, tmp_path / "results")
+    dest = tmp_path / "results" / "pipelines" / out.name
+    assert written == {str(dest): 3}
+    assert (dest / "comparison.txt").read_text() == (out / "comparison.txt").read_text()
+    assert load_pipeline_results(tmp_path / "results")[out.name] == result.results
+    with pytest.raises(FileNotFoundError, match="unfinished pipeline"):
+        publish(started, tmp_path / "results")
