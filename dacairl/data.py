@@ -325,9 +325,11 @@ def load_dataset(path: str | os.PathLike, env_id: str | None = None) -> Transiti
             raise ValueError("it holds a single array, not an .npz archive")
         with npz:
             contents = {name: npz[name] for name in npz.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError,
+            RuntimeError) as exc:
         # Random bytes make np.load refuse to unpickle (ValueError); a cut-off archive has no zip
-        # directory (BadZipFile) or ends inside a member (EOFError, zlib.error).
+        # directory (BadZipFile) or ends inside a member (EOFError, zlib.error); corrupt zip header
+        # flags ask zipfile for features it lacks or a password (NotImplementedError, RuntimeError).
         raise ValueError(
             f"{path} is not a readable dataset file (.npz): {type(exc).__name__}: {exc}"
         ) from None

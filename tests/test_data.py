@@ -259,7 +259,7 @@ def test_load_corrupted_bytes_always_give_a_clear_error(ds, tmp_path):
     rng = np.random.default_rng(0)
     path = tmp_path / "bad.npz"
     errors = 0
-    for _ in range(40):  # overwrite a random stretch of the file with random bytes
+    for _ in range(400):  # overwrite a random stretch of the file with random bytes
         start, n = int(rng.integers(len(good) - 32)), int(rng.integers(1, 32))
         path.write_bytes(good[:start] + rng.bytes(n) + good[start + n:])
         try:
@@ -269,7 +269,7 @@ def test_load_corrupted_bytes_always_give_a_clear_error(ds, tmp_path):
             errors += 1
         else:  # bytes the zip format does not check (e.g. timestamps): the data must be intact
             assert_same_arrays(back, small)
-    assert errors >= 30
+    assert errors >= 300
 
 
 def test_load_single_npy_array(tmp_path):
