@@ -119,10 +119,11 @@ def results_section() -> str:
     card = json.loads((ASSETS / "experts" / "BipedalWalker-v3.json").read_text())
     expert = card["evaluation"]["return_mean"]
     if ds:
-        rows = final_table(ds, threshold=0.9 * expert)
+        rows = final_table(ds)  # finished and running runs in separate rows
         lines = ["**Table 1 (domain shift)**: BipedalWalker-v3, trained on normal terrain (30k expert transitions), "
-                 "return on the hardcore terrain seeds; the paper after 600k steps. A run still training shows its "
-                 "latest evaluation (per-seed columns need a finished run).", "",
+                 "return on the hardcore terrain seeds; the paper after 600k steps. Finished and running runs are "
+                 "separate rows; a running run shows its latest evaluation (per-seed columns need a finished run).",
+                 "",
                  "| | " + " | ".join(f"seed {s}" for s in HARDCORE_SEEDS) + " | average | normal terrain | runs |",
                  "|---|" + "---|" * (len(HARDCORE_SEEDS) + 3)]
         for algo in ("dac", "airl"):

@@ -258,14 +258,16 @@ def _arm_order(algo: str, aug: tuple[int, int] | None) -> tuple:
 
 
 def final_table(records: list[dict[str, Any]], threshold: float | None = None) -> list[dict[str, Any]]:
-    """One row per (env, algorithm, learner, alpha, n -> m): seeds, steps, and the final returns averaged over seeds.
+    """One row per (env, algorithm, learner, alpha, n -> m, finished or not): seeds, steps, and the final
+    returns averaged over seeds. Finished and running runs never share a row (an average over both would
+    mix budgets); a row of finished runs comes first.
 
     | column | meaning |
     |---|---|
     | arm | readable name of the row's algorithm (and alpha, for DAC-regulated AIRL; n -> m, for a pipeline's arms) |
     | augmentation | (n, m) of a DAC-AIRL pipeline's arm (None for the other experiments) |
-    | seeds | run seeds that went into the row (finished and unfinished) |
-    | complete | how many of them finished their budget |
+    | seeds | run seeds that went into the row |
+    | complete | how many of them finished their budget (all of them, or none) |
     | steps | steps reached (min over the row's runs) and the budget |
     | normal_mean | mean over seeds of each run's last normal-terrain evaluation mean |
     | hardcore_mean | the same on the hardcore seeds (None if not evaluated) |
@@ -274,10 +276,10 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     """
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in records:
-        groups.setdefault((r["env_id"], r["algo"], r.get("learner", ""), alpha_of(r), augmentation_of(r)),
-                          []).append(r)
+        groups.setdefault((r["env_id"], r["algo"], r.get("learner", ""), alpha_of(r), augmentation_of(r),
+                           bool(r.get("complete", True))), []).append(r)
     rows = []
-    for (env_id, algo, learner, alpha, aug), recs in groups.items():
+    for (env_id, algo, learner, alpha, aug, _), recs in groups.items():
         recs = sorted(recs, key=lambda r: r["seed"])
         per_seed: dict[str, list[float]] = {}
         for r in recs:
@@ -297,7 +299,7 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
             "steps_to_threshold": None if threshold is None else {r["seed"]: steps_to(r, threshold) for r in recs},
         })
     return sorted(rows, key=lambda row: (row["env_id"], *_arm_order(row["algo"], row["augmentation"]),
-                                         row["alpha"] or 0.0))
+                                         row["alpha"] or 0.0, row["complete"] == 0))
 
 
 def curves(records: list[dict[str, Any]], key: str = "eval/return_mean") -> dict[str, dict[str, list]]:

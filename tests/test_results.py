@@ -92,19 +92,23 @@ def test_publish_refuses_a_folder_that_is_not_a_sweep(tmp_path):
 
 
 def test_final_table_averages_over_seeds_and_keeps_hardcore_seeds(specs):
-    a, b = specs[0], specs[0].__class__.from_dict({**specs[0].to_dict(), "seed": 1})
+    a, b, c = (specs[0].__class__.from_dict({**specs[0].to_dict(), "seed": s}) for s in (0, 1, 2))
     recs = [
         dict(_record(a, 2000, 100.0, {"mean": -50.0, "seeds": [42, 37], "returns": [-40.0, -60.0]},
                      {"step": [1000, 2000], "eval/return_mean": [50.0, 100.0]}), complete=True),
-        dict(_record(b, 1000, 300.0, {"mean": -10.0}, {"step": [1000], "eval/return_mean": [300.0]}),
+        dict(_record(b, 2000, 200.0, {"mean": -30.0, "seeds": [42, 37], "returns": [-20.0, -40.0]},
+                     {"step": [1000, 2000], "eval/return_mean": [95.0, 200.0]}), complete=True),
+        dict(_record(c, 1000, 300.0, {"mean": -10.0}, {"step": [1000], "eval/return_mean": [300.0]}),
              complete=False, target_steps=2000),
     ]
-    (row,) = final_table(recs, threshold=90.0)
-    assert row["seeds"] == [0, 1] and row["complete"] == 1
-    assert row["steps"] == 1000 and row["target_steps"] == 2000
-    assert row["normal_mean"] == pytest.approx(200.0) and row["hardcore_mean"] == pytest.approx(-30.0)
-    assert row["hardcore_per_seed"] == {"42": -40.0, "37": -60.0}
-    assert row["steps_to_threshold"] == {0: 2000, 1: 1000}
+    finished, running = final_table(recs, threshold=90.0)  # a running run never shares a row
+    assert finished["seeds"] == [0, 1] and finished["complete"] == 2
+    assert finished["steps"] == 2000 and finished["target_steps"] == 2000
+    assert finished["normal_mean"] == pytest.approx(150.0) and finished["hardcore_mean"] == pytest.approx(-40.0)
+    assert finished["hardcore_per_seed"] == {"42": -30.0, "37": -50.0}
+    assert finished["steps_to_threshold"] == {0: 2000, 1: 1000}
+    assert running["seeds"] == [2] and running["complete"] == 0 and running["steps"] == 1000
+    assert running["normal_mean"] == pytest.approx(300.0) and running["hardcore_per_seed"] == {}
     assert steps_to(recs[0], 1e9) is None
 
 
