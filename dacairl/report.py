@@ -162,6 +162,19 @@ def results_section() -> str:
             lines.append(f"| {row['env_id']} | {row['algo'].upper()} ({row['learner']}) | {_fmt(row['normal_mean'])} | "
                          f"{100 * row['normal_mean'] / exp_ret:.0f}% | {_status(row)} |")
         parts.append("\n".join(lines))
+    from .results import RESULTS_DIR, load_pipeline_results
+
+    for name, res in load_pipeline_results().items():
+        c = res["config"]
+        table = (RESULTS_DIR / "pipelines" / name / "comparison.txt").read_text().rstrip()
+        parts.append(f"**A one-off DAC-AIRL pipeline run** (`assets/results/pipelines/{name}/`, below the paper's "
+                     f"budgets): {c['env_id']}, {c['expert_size']:,} -> {c['augmented_size']:,} transitions, DAC "
+                     f"{c['dac_steps']:,} steps, each AIRL {c['airl_steps']:,} steps, seed {c['seed']}; made with "
+                     f"`python -m dacairl pipeline --env {c['env_id']} --expert-size {c['expert_size']} "
+                     f"--augmented-size {c['augmented_size']} --dac-steps {c['dac_steps']} --airl-steps "
+                     f"{c['airl_steps']} --eval-every {c['eval_every']} --seed {c['seed']} --out DIR`, then "
+                     f"`python -m dacairl results publish DIR`. Final policies; the last column reads the "
+                     f"training-time evaluations:\n\n```\n{table}\n```")
     if not parts:
         return "No published results yet: `python -m dacairl sweep ...` then `python -m dacairl results publish SWEEP`."
     return "\n\n".join(parts)
