@@ -17,6 +17,7 @@ from dacairl.discriminators import (
     DACDiscriminatorConfig,
     DiscBatch,
     gradient_penalty,
+    mlp_input_gradient,
 )
 from dacairl.learners.replay import Batch
 
@@ -120,6 +121,32 @@ def test_gradient_penalty_function_and_shape_check():
         gradient_penalty(lambda x: x @ w, x_e, x_p[:4], torch.rand(5))
     with pytest.raises(ValueError, match="pairs"):
         _dac().loss(_batch(n=6), _batch(n=4))
+
+
+@pytest.mark.parametrize("activation", [torch.nn.Tanh, torch.nn.ReLU])
+def test_mlp_input_gradient_equals_double_backward(activation):
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(5, 8), activation(), torch.nn.Linear(8, 6), activation(),
+                              torch.nn.Linear(6, 1))
+    x = torch.randn(7, 5, requires_grad=True)
+    (expected,) = torch.autograd.grad(net(x).sum(), x, create_graph=True)
+    got = mlp_input_gradient(net, x.detach())
+    torch.testing.assert_close(got, expected)
+    # ... and so are the weight gradients of a penalty built on it.
+    penalty = lambda g: (g.norm(dim=-1) - 1).pow(2).mean()  # noqa: E731
+    params = list(net.parameters())  # the output bias has no effect on the input gradient: zeros
+    want = torch.autograd.grad(penalty(expected), params, allow_unused=True, materialize_grads=True)
+    have = torch.autograd.grad(penalty(got), params, allow_unused=True, materialize_grads=True)
+    for a, b in zip(have, want):
+        torch.testing.assert_close(a, b)
+
+
+def test_mlp_input_gradient_rejects_other_shapes():
+    with pytest.raises(ValueError, match="one output"):
+        mlp_input_gradient(torch.nn.Sequential(torch.nn.Linear(3, 2)), torch.randn(4, 3))
+    with pytest.raises(ValueError, match="tanh and ReLU"):
+        mlp_input_gradient(torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.GELU(), torch.nn.Linear(4, 1)),
+                           torch.randn(4, 3))
 
 
 # ---- AIRL ----------------------------------------------------------------------------------------
