@@ -269,3 +269,26 @@ def test_same_seed_is_deterministic(tmp_path):
     a3, _, _ = train(tmp_path / "c", seed=1)
     p3 = safe_torch_load(tmp_path / "c" / "policy.pt")["state_dict"]
     assert not all(torch.equal(p1[k], p3[k]) for k in p1)
+
+
+def test_a_stop_from_the_callback_closes_the_env(monkeypatch):
+    import dacairl.learners.offpolicy as offpolicy
+
+    closed, make_env = [], offpolicy.make_env
+
+    def spying_make_env(*args, **kwargs):
+        env = make_env(*args, **kwargs)
+        close = env.close
+        env.close = lambda: (closed.append(True), close())[1]
+        return env
+
+    class Stop(Exception):
+        pass
+
+    def stop(step, row):
+        raise Stop
+
+    monkeypatch.setattr(offpolicy, "make_env", spying_make_env)
+    with pytest.raises(Stop):
+        train(run=replace(RUN, eval_episodes=0), callback=stop)
+    assert closed == [True]

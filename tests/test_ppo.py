@@ -326,3 +326,20 @@ def test_ppo_learns_inverted_pendulum():
     run = RunConfig(env_id=ENV, total_steps=8192, eval_every=0, eval_episodes=5)
     res = train_ppo(agent, run, progress=False)
     assert res.final_eval["mean"] > max(100.0, 3 * before)
+
+
+def test_a_stop_from_the_callback_closes_the_envs(monkeypatch):
+    import dacairl.learners.ppo as ppo
+
+    closed, collector_close = [], ppo.RolloutCollector.close
+    monkeypatch.setattr(ppo.RolloutCollector, "close", lambda self: (closed.append(True), collector_close(self))[1])
+
+    class Stop(Exception):
+        pass
+
+    def stop(step, row):
+        raise Stop
+
+    with pytest.raises(Stop):
+        train_ppo(make_agent(n_steps=256), tiny_run(total_steps=512, eval_episodes=0), progress=False, callback=stop)
+    assert closed == [True]

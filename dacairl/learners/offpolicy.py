@@ -246,80 +246,80 @@ def train_off_policy(
         o = np.asarray(o, dtype=np.float32)
         return np.append(o, np.float32(0.0)) if absorbing else o
 
-    while step < run.total_steps:
-        # ---- act and step the environment ---------------------------------------------------
-        if step < cfg.learning_starts:
-            action = np_rng.uniform(low, high).astype(np.float32)
-        else:
-            action = agent.act(torch.from_numpy(to_input(obs)).unsqueeze(0))[0].numpy()
-        next_obs, reward, terminated, truncated, _ = env.step(action)
-        ep_return += float(reward)
-        ep_len += 1
-        if absorbing:
-            # A true termination leads to the absorbing state, which loops to itself with the
-            # zero action; truncation is an ordinary transition. Nothing is masked afterwards.
-            if terminated:
-                buffer.add(to_input(obs), action, float(reward), absorbing_obs, False)
-                buffer.add(absorbing_obs, np.zeros_like(action), 0.0, absorbing_obs, False)
+    # A stop from outside (Ctrl-C, the widget's Stop button) still closes the env and the progress bar.
+    with env, bar:
+        while step < run.total_steps:
+            # ---- act and step the environment ---------------------------------------------------
+            if step < cfg.learning_starts:
+                action = np_rng.uniform(low, high).astype(np.float32)
             else:
-                buffer.add(to_input(obs), action, float(reward), to_input(next_obs), False)
-        else:
-            buffer.add(obs, action, float(reward), next_obs, bool(terminated))
-        obs = next_obs
-        step += 1
-        episode_ended = bool(terminated or truncated)
-        if episode_ended:
-            window_returns.append(ep_return)
-            window_lengths.append(ep_len)
-            episodes += 1
-            obs, _ = env.reset(seed=train_reset_seed(run.seed, episodes))
-            ep_return, ep_len = 0.0, 0
+                action = agent.act(torch.from_numpy(to_input(obs)).unsqueeze(0))[0].numpy()
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            ep_return += float(reward)
+            ep_len += 1
+            if absorbing:
+                # A true termination leads to the absorbing state, which loops to itself with the
+                # zero action; truncation is an ordinary transition. Nothing is masked afterwards.
+                if terminated:
+                    buffer.add(to_input(obs), action, float(reward), absorbing_obs, False)
+                    buffer.add(absorbing_obs, np.zeros_like(action), 0.0, absorbing_obs, False)
+                else:
+                    buffer.add(to_input(obs), action, float(reward), to_input(next_obs), False)
+            else:
+                buffer.add(obs, action, float(reward), next_obs, bool(terminated))
+            obs = next_obs
+            step += 1
+            episode_ended = bool(terminated or truncated)
+            if episode_ended:
+                window_returns.append(ep_return)
+                window_lengths.append(ep_len)
+                episodes += 1
+                obs, _ = env.reset(seed=train_reset_seed(run.seed, episodes))
+                ep_return, ep_len = 0.0, 0
 
-        # ---- learn -----------------------------------------------------------------------------
-        if step >= cfg.learning_starts:
-            last_info = agent.update(buffer.sample(cfg.batch_size, generator))
-            if after_step is not None:
-                last_info.update(after_step(step))
+            # ---- learn -----------------------------------------------------------------------------
+            if step >= cfg.learning_starts:
+                last_info = agent.update(buffer.sample(cfg.batch_size, generator))
+                if after_step is not None:
+                    last_info.update(after_step(step))
 
-        # ---- log, evaluate, checkpoint ------------------------------------------------------
-        do_eval = run.eval_episodes > 0 and (
-            (run.eval_every and step % run.eval_every == 0) or step == run.total_steps)
-        if step % run.log_every == 0 or do_eval:
-            now = time.perf_counter()
-            row: dict[str, Any] = {k: float(v) for k, v in last_info.items()}
-            row["charts/SPS"] = (step - step_window) / max(now - t_window, 1e-9)
-            row["charts/episodes"] = episodes
-            if window_returns:
-                row["charts/episodic_return"] = float(np.mean(window_returns))
-                row["charts/episodic_length"] = float(np.mean(window_lengths))
-            t_window, step_window = now, step
-            window_returns, window_lengths = [], []
-            if do_eval:
-                eval_row, final_eval = evaluation_row(policy, run)
-                row.update(eval_row)
-                mean = eval_row["eval/return_mean"]
-                if best_mean is None or mean > best_mean:
-                    best_mean = mean
-                    if run_dir:
-                        export_policy(agent, run_dir / "policy_best.pt", run.env_id, absorbing,
-                                      {"algo": algo, "steps": step, "seed": run.seed, "eval_return_mean": mean})
-                bar.set_postfix(eval=f"{mean:.1f}")
-            row["time/wall_s"] = wall_before + now - t0
-            history.append({"step": step, **row})
-            if metrics:
-                metrics.log(step, row)
-            if callback is not None:
-                callback(step, row)
-        if run_dir and run.checkpoint_every and step % run.checkpoint_every == 0:
-            checkpoint_due = True
-        # The env's in-progress episode cannot be saved, so a due checkpoint waits for the episode to end:
-        # a resumed run then starts the next episode exactly as the uninterrupted run does.
-        if checkpoint_due and episode_ended and step < run.total_steps:
-            save_checkpoint()
-            checkpoint_due = False
-        bar.update(1)
-    bar.close()
-    env.close()
+            # ---- log, evaluate, checkpoint ------------------------------------------------------
+            do_eval = run.eval_episodes > 0 and (
+                (run.eval_every and step % run.eval_every == 0) or step == run.total_steps)
+            if step % run.log_every == 0 or do_eval:
+                now = time.perf_counter()
+                row: dict[str, Any] = {k: float(v) for k, v in last_info.items()}
+                row["charts/SPS"] = (step - step_window) / max(now - t_window, 1e-9)
+                row["charts/episodes"] = episodes
+                if window_returns:
+                    row["charts/episodic_return"] = float(np.mean(window_returns))
+                    row["charts/episodic_length"] = float(np.mean(window_lengths))
+                t_window, step_window = now, step
+                window_returns, window_lengths = [], []
+                if do_eval:
+                    eval_row, final_eval = evaluation_row(policy, run)
+                    row.update(eval_row)
+                    mean = eval_row["eval/return_mean"]
+                    if best_mean is None or mean > best_mean:
+                        best_mean = mean
+                        if run_dir:
+                            export_policy(agent, run_dir / "policy_best.pt", run.env_id, absorbing,
+                                          {"algo": algo, "steps": step, "seed": run.seed, "eval_return_mean": mean})
+                    bar.set_postfix(eval=f"{mean:.1f}")
+                row["time/wall_s"] = wall_before + now - t0
+                history.append({"step": step, **row})
+                if metrics:
+                    metrics.log(step, row)
+                if callback is not None:
+                    callback(step, row)
+            if run_dir and run.checkpoint_every and step % run.checkpoint_every == 0:
+                checkpoint_due = True
+            # The env's in-progress episode cannot be saved, so a due checkpoint waits for the episode to end:
+            # a resumed run then starts the next episode exactly as the uninterrupted run does.
+            if checkpoint_due and episode_ended and step < run.total_steps:
+                save_checkpoint()
+                checkpoint_due = False
+            bar.update(1)
     wall = wall_before + time.perf_counter() - t0
     policy_path = None
     if run_dir:

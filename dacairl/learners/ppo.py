@@ -25,6 +25,7 @@ metrics of an update are reduced once at its end (no ``.item()`` in the inner lo
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -496,46 +497,46 @@ def train_ppo(
     bar = tqdm(total=run.total_steps, initial=step, disable=not progress, desc=f"{algo} {run.env_id}",
                unit="step", dynamic_ncols=True)
     batch = cfg.n_steps * cfg.n_envs
-    while step < run.total_steps:
-        rollout = collector.collect(agent, cfg.n_steps, generator)
-        prev, step = step, step + batch
-        row: dict[str, Any] = {}
-        if after_rollout is not None:
-            row.update(after_rollout(rollout))
-        row.update(agent.update(rollout, generator))
-        row = {k: float(v) for k, v in row.items()}
+    # A stop from outside (Ctrl-C, the widget's Stop button) still closes the envs and the progress bar.
+    with contextlib.closing(collector), bar:
+        while step < run.total_steps:
+            rollout = collector.collect(agent, cfg.n_steps, generator)
+            prev, step = step, step + batch
+            row: dict[str, Any] = {}
+            if after_rollout is not None:
+                row.update(after_rollout(rollout))
+            row.update(agent.update(rollout, generator))
+            row = {k: float(v) for k, v in row.items()}
 
-        # ---- log, evaluate, checkpoint ------------------------------------------------------
-        now = time.perf_counter()
-        row["charts/SPS"] = (step - step_window) / max(now - t_window, 1e-9)
-        t_window, step_window = now, step
-        finished, collector.finished = collector.finished, []
-        episodes += len(finished)
-        resets = collector.resets
-        row["charts/episodes"] = episodes
-        if finished:
-            row["charts/episodic_return"] = float(np.mean([r for r, _ in finished]))
-            row["charts/episodic_length"] = float(np.mean([n for _, n in finished]))
-        if run.eval_episodes > 0 and (_crossed(prev, step, run.eval_every) or step >= run.total_steps):
-            eval_row, final_eval = evaluation_row(policy, run)
-            row.update(eval_row)
-            mean = eval_row["eval/return_mean"]
-            if run_dir and (best_mean is None or mean > best_mean):
-                export_ppo_policy(agent, run_dir / "policy_best.pt", run.env_id, {
-                    "algo": algo, "steps": step, "seed": run.seed, "eval_return_mean": mean})
-            best_mean = mean if best_mean is None else max(best_mean, mean)
-            bar.set_postfix(eval=f"{mean:.1f}")
-        row["time/wall_s"] = wall_before + time.perf_counter() - t0
-        history.append({"step": step, **row})
-        if metrics:
-            metrics.log(step, row)
-        if callback is not None:
-            callback(step, row)
-        if run_dir and _crossed(prev, step, run.checkpoint_every) and step < run.total_steps:
-            save_checkpoint()
-        bar.update(batch)
-    bar.close()
-    collector.close()
+            # ---- log, evaluate, checkpoint ------------------------------------------------------
+            now = time.perf_counter()
+            row["charts/SPS"] = (step - step_window) / max(now - t_window, 1e-9)
+            t_window, step_window = now, step
+            finished, collector.finished = collector.finished, []
+            episodes += len(finished)
+            resets = collector.resets
+            row["charts/episodes"] = episodes
+            if finished:
+                row["charts/episodic_return"] = float(np.mean([r for r, _ in finished]))
+                row["charts/episodic_length"] = float(np.mean([n for _, n in finished]))
+            if run.eval_episodes > 0 and (_crossed(prev, step, run.eval_every) or step >= run.total_steps):
+                eval_row, final_eval = evaluation_row(policy, run)
+                row.update(eval_row)
+                mean = eval_row["eval/return_mean"]
+                if run_dir and (best_mean is None or mean > best_mean):
+                    export_ppo_policy(agent, run_dir / "policy_best.pt", run.env_id, {
+                        "algo": algo, "steps": step, "seed": run.seed, "eval_return_mean": mean})
+                best_mean = mean if best_mean is None else max(best_mean, mean)
+                bar.set_postfix(eval=f"{mean:.1f}")
+            row["time/wall_s"] = wall_before + time.perf_counter() - t0
+            history.append({"step": step, **row})
+            if metrics:
+                metrics.log(step, row)
+            if callback is not None:
+                callback(step, row)
+            if run_dir and _crossed(prev, step, run.checkpoint_every) and step < run.total_steps:
+                save_checkpoint()
+            bar.update(batch)
     wall = wall_before + time.perf_counter() - t0
     policy_path = None
     if run_dir:

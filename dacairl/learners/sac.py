@@ -63,7 +63,8 @@ class SACConfig:
     learning_starts: int = 10_000
     """Uniform-random actions and no updates for this many initial env steps."""
     compile: bool = False
-    """torch.compile the loss functions: ~1.35x more updates/s on a CPU after ~30 s of compiling."""
+    """torch.compile the loss functions (a compile pause of ~30 s; ``benchmarks/sac_throughput.py`` measured
+    no gain over eager on a 2-core CPU: the 256x256 matrix products, not Python, dominate)."""
 
 
 class SAC:

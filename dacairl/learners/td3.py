@@ -67,7 +67,7 @@ class TD3Config:
     learning_starts: int = 10_000
     """Uniform-random actions and no updates for this many initial env steps."""
     compile: bool = False
-    """torch.compile the loss functions (faster per update after a compile pause of tens of seconds)."""
+    """torch.compile the loss functions (a compile pause of tens of seconds; measure before relying on a gain)."""
 
 
 class TD3:
