@@ -85,9 +85,9 @@ def mlp_input_gradient(net: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
 
     The chain rule written out, ``W_1^T (act'(z_1) * W_2^T (act'(z_2) * ... w_out))``, as ordinary
     differentiable tensor operations: the gradient penalty then needs one backward pass, not
-    autograd's double backward (which builds a second graph): a DAC discriminator step measured ~10% faster. Equal to
-    ``torch.autograd.grad(net(x).sum(), x, create_graph=True)`` (tested), including its derivative
-    with respect to the weights.
+    autograd's double backward, which builds a second graph (a DAC discriminator step measured ~10%
+    faster, alternating runs). Equal to ``torch.autograd.grad(net(x).sum(), x, create_graph=True)``
+    (tested), including its derivative with respect to the weights.
     """
     modules = list(net)
     linears = [m for m in modules if isinstance(m, nn.Linear)]
