@@ -6,7 +6,8 @@ gradient step per env step, learning starts at 1000 steps, 2 torch threads. Each
 ``--steps`` env steps after a warm-up of ``learning_starts + 200`` steps (so lazy initialisation and
 ``torch.compile`` are outside the window). The runs alternate (ours, SB3, ours, SB3, ...) so a change
 in machine load hits both; the medians and their ratio go to stdout as one final JSON line and to
-``assets/results/sac_throughput.json``.
+``assets/results/sac_throughput.json``, with a profile of one of our updates (the share of matrix
+products and of Adam), which says how much of a step is left to optimise.
 
 SB3 runs in its own virtual environment, built by ``../shared/peers/setup.sh DIR`` (only
 ``DIR/venv-sb3`` is needed); pass ``--peers DIR``. stable-baselines3 is a benchmark-only dependency.
@@ -55,6 +56,55 @@ print(json.dumps({{"env_steps_per_s": {steps} / wall, "timed_env_steps": {steps}
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+_PROFILE = """
+import json, time, torch
+from torch.profiler import profile
+from dacairl.envs import env_info, make_env
+from dacairl.learners.offpolicy import seed_everything
+from dacairl.learners.replay import ReplayBuffer
+from dacairl.learners.sac import SAC, SACConfig
+torch.set_num_threads({threads})
+seed_everything({seed})
+info = env_info("BipedalWalker-v3"); env = make_env("BipedalWalker-v3")
+agent = SAC(info.obs_dim, info.act_dim, env.action_space.low, env.action_space.high, SACConfig())
+buffer = ReplayBuffer(info.obs_dim, info.act_dim, 10_000)
+obs, _ = env.reset(seed={seed})
+for _ in range(5_000):
+    action = env.action_space.sample()
+    next_obs, reward, terminated, truncated, _ = env.step(action)
+    buffer.add(obs, action, float(reward), next_obs, bool(terminated))
+    obs = next_obs if not (terminated or truncated) else env.reset()[0]
+g = torch.Generator().manual_seed({seed})
+for _ in range(100):
+    agent.update(buffer.sample(256, g))
+t0 = time.perf_counter()
+for _ in range({updates}):
+    agent.update(buffer.sample(256, g))
+update_ms = (time.perf_counter() - t0) / {updates} * 1e3
+with profile() as prof:
+    for _ in range({updates}):
+        agent.update(buffer.sample(256, g))
+self_us = {{}}
+for e in prof.key_averages():
+    self_us[e.key] = self_us.get(e.key, 0.0) + e.self_cpu_time_total
+total = sum(self_us.values())
+matmul = sum(v for k, v in self_us.items() if k in ("aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm"))
+optim = sum(v for k, v in self_us.items() if "Adam" in k or k == "aten::_fused_adam_")
+print(json.dumps({{"updates": {updates}, "update_ms": update_ms, "matmul_fraction": matmul / total,
+                  "optimizer_fraction": optim / total}}))
+"""
+
+
+def profile_ours(threads: int, seed: int, updates: int = 200) -> dict:
+    """Time one SAC update (no env step) and split it with torch.profiler: matrix products, Adam, the rest.
+
+    The fractions are of the profiled self CPU time; ``update_ms`` comes from an unprofiled timing.
+    """
+    code = _PROFILE.format(threads=threads, seed=seed, updates=updates)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def measure_sb3(peers: Path, steps: int, threads: int, seed: int) -> dict:
     python = peers / "venv-sb3" / "bin" / "python"
     if not python.exists():
@@ -91,6 +141,7 @@ def main() -> None:
             print(f"rep {rep}: {name:22s} {r['env_steps_per_s']:7.1f} env-steps/s ({time.time() - t0:.0f} s)",
                   file=sys.stderr, flush=True)
     med = {k: statistics.median(v) for k, v in runs.items()}
+    update_profile = profile_ours(args.threads, args.seed)
     record = {
         "bench": "sac_throughput",
         "env": "BipedalWalker-v3",
@@ -101,6 +152,9 @@ def main() -> None:
         "ratio_compiled_vs_sb3": round(med["dacairl_sac_compiled"] / med["sb3_sac"], 3),
         "ratio_eager_vs_sb3": round(med["dacairl_sac_eager"] / med["sb3_sac"], 3),
         "loadavg_1min_after_each": load,
+        # Where one update's time goes, and what a 2x ratio would leave for a whole env step.
+        "update_profile": update_profile,
+        "env_step_ms_at_2x_sb3": round(1e3 / (2 * med["sb3_sac"]), 2),
         "provenance": provenance(command=" ".join(sys.argv)),
     }
     atomic_write_json(args.out, record)

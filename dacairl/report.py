@@ -65,7 +65,19 @@ def speed_section() -> str:
         f"| dacairl SAC (`compile=True`) | {med['dacairl_sac_compiled']:.1f} | {r['ratio_compiled_vs_sb3']:.2f}x |\n"
         f"| dacairl SAC (eager) | {med['dacairl_sac_eager']:.1f} | {r['ratio_eager_vs_sb3']:.2f}x |\n"
         f"| stable-baselines3 2.9.2 SAC | {med['sb3_sac']:.1f} | 1.00x |"
+        + _update_profile_line(r)
     )
+
+
+def _update_profile_line(r: dict) -> str:
+    """Where one of our SAC updates spends its time, beside the budget a 2x ratio would leave."""
+    prof = r.get("update_profile")
+    if not prof:
+        return ""
+    return (f"\n\nOne update alone (no env step; `update_profile` in the record, torch.profiler over "
+            f"{prof['updates']} updates) takes {prof['update_ms']:.1f} ms: matrix products "
+            f"{prof['matmul_fraction']:.0%} of it, Adam {prof['optimizer_fraction']:.0%}. At 2x SB3 a whole env step "
+            f"(env, action, update) would have {r['env_step_ms_at_2x_sb3']:.1f} ms.")
 
 
 def imitation_speed_section() -> str:

@@ -26,6 +26,20 @@ def test_render_requires_markers():
         report.render("no markers here")
 
 
+def test_speed_section_shows_the_update_profile_when_recorded(monkeypatch, tmp_path):
+    record = json.loads((report.ASSETS / "results" / "sac_throughput.json").read_text())
+    record.pop("update_profile", None)
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "sac_throughput.json").write_text(json.dumps(record))
+    monkeypatch.setattr(report, "ASSETS", tmp_path)
+    assert "One update alone" not in report.speed_section()
+    record.update(update_profile={"updates": 200, "update_ms": 7.25, "matmul_fraction": 0.481,
+                                  "optimizer_fraction": 0.14}, env_step_ms_at_2x_sb3=6.42)
+    (tmp_path / "results" / "sac_throughput.json").write_text(json.dumps(record))
+    text = report.speed_section()
+    assert "takes 7.2 ms: matrix products 48% of it, Adam 14%" in text and "would have 6.4 ms" in text
+
+
 def test_results_section_reads_the_published_records(monkeypatch, tmp_path):
     from dacairl import results
     from dacairl.experiments import append_record, grid
