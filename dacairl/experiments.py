@@ -102,8 +102,10 @@ ALGO_NAMES: dict[str, str] = {"dac": "DAC", "airl": "AIRL", "mixed": "mixed", "d
 RECORD_VERSION = 1
 RECORDS_FILE = "records.jsonl"
 #: Columns of a run's metrics.csv that make up a record's learning curve (rows with an evaluation).
+#: ``charts/episodic_return`` is the training episodes' return (the exploring policy) beside the
+#: deterministic evaluation: for PPO the two can differ by hundreds.
 CURVE_COLUMNS: tuple[str, ...] = ("eval/return_mean", "eval/return_std", "eval/hardcore_return_mean",
-                                  "time/wall_s")
+                                  "charts/episodic_return", "time/wall_s")
 
 Override = tuple[str, Any]
 

@@ -123,7 +123,7 @@ def _status(row: dict) -> str:
 def results_section() -> str:
     from .envs import HARDCORE_SEEDS
     from .experiments import EXPERIMENTS
-    from .results import final_table, load_results
+    from .results import LAST_EVALS, final_table, load_results
 
     parts = []
     ds = load_results("domain-shift", "paper")
@@ -136,17 +136,22 @@ def results_section() -> str:
                  "return on the hardcore terrain seeds; the paper after 600k steps. Finished and running runs are "
                  "separate rows; a running run shows its latest evaluation (per-seed columns need a finished run).",
                  "",
-                 "| | " + " | ".join(f"seed {s}" for s in HARDCORE_SEEDS) + " | average | normal terrain | runs |",
-                 "|---|" + "---|" * (len(HARDCORE_SEEDS) + 3)]
+                 f"The last two columns average each run's last {LAST_EVALS} evaluations (10k steps apart), a steadier "
+                 "estimate than the final one of a policy that changes every update.",
+                 "",
+                 "| | " + " | ".join(f"seed {s}" for s in HARDCORE_SEEDS)
+                 + f" | average | normal terrain | hardcore, last {LAST_EVALS} | normal, last {LAST_EVALS} | runs |",
+                 "|---|" + "---|" * (len(HARDCORE_SEEDS) + 5)]
         for algo in ("dac", "airl"):
             paper = ref["per_seed"][algo]
             lines.append(f"| paper {algo.upper()} | " + " | ".join(f"{paper[str(s)]:.1f}" for s in HARDCORE_SEEDS)
-                         + f" | {ref['average'][algo]:.1f} | | |")
+                         + f" | {ref['average'][algo]:.1f} | | | | |")
             for row in (r for r in rows if r["algo"] == algo):
                 per = row["hardcore_per_seed"]
                 lines.append(f"| dacairl {algo.upper()} ({row['learner']}) | "
                              + " | ".join(_fmt(per.get(str(s))) for s in HARDCORE_SEEDS)
-                             + f" | {_fmt(row['hardcore_mean'])} | {_fmt(row['normal_mean'])} | {_status(row)} |")
+                             + f" | {_fmt(row['hardcore_mean'])} | {_fmt(row['normal_mean'])} | "
+                             f"{_fmt(row['hardcore_last'])} | {_fmt(row['normal_last'])} | {_status(row)} |")
         lines += ["", f"**Fig. 6 (sample efficiency)**, the same runs on normal terrain: first evaluation at or above "
                       f"90% of the expert ({0.9 * expert:.1f}) and at or above 280 (the issue's target for DAC):", "",
                   "| | seed | steps to 90% of expert | steps to 280 | latest return |", "|---|---|---|---|---|"]

@@ -210,6 +210,17 @@ def shipped_policy(record: dict[str, Any], results_dir: str | os.PathLike | None
 # ------------------------------------------------------------------------------------------------
 
 
+#: How many of a run's last evaluations ``final_table``'s ``*_last`` columns average: the final evaluation
+#: of a policy that still changes every update (PPO's especially) is one noisy sample of it.
+LAST_EVALS = 5
+
+
+def _last_evals(record: dict[str, Any], key: str) -> float | None:
+    """Mean of ``key`` over the record's last ``LAST_EVALS`` evaluations (None: not evaluated)."""
+    values = [v for v in (record.get("curve") or {}).get(key, [])[-LAST_EVALS:] if v is not None]
+    return float(np.mean(values)) if values else None
+
+
 def _mean(values: Iterable[float | None]) -> float | None:
     xs = [v for v in values if v is not None and math.isfinite(v)]
     return float(np.mean(xs)) if xs else None
@@ -272,6 +283,7 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     | normal_mean | mean over seeds of each run's last normal-terrain evaluation mean |
     | hardcore_mean | the same on the hardcore seeds (None if not evaluated) |
     | hardcore_per_seed | terrain seed -> mean over runs (finished runs only, which keep each episode) |
+    | normal_last, hardcore_last | mean over seeds of each run's mean over its last ``LAST_EVALS`` evaluations |
     | steps_to_threshold | per run seed: first step with eval mean >= ``threshold`` (if given) |
     """
     groups: dict[tuple, list[dict[str, Any]]] = {}
@@ -296,6 +308,8 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
             "normal_mean": _mean((r.get("final_eval") or {}).get("mean") for r in recs),
             "hardcore_mean": _mean((r.get("final_hardcore_eval") or {}).get("mean") for r in recs),
             "hardcore_per_seed": {k: float(np.mean(v)) for k, v in per_seed.items()},
+            "normal_last": _mean(_last_evals(r, "eval/return_mean") for r in recs),
+            "hardcore_last": _mean(_last_evals(r, "eval/hardcore_return_mean") for r in recs),
             "steps_to_threshold": None if threshold is None else {r["seed"]: steps_to(r, threshold) for r in recs},
         })
     return sorted(rows, key=lambda row: (row["env_id"], *_arm_order(row["algo"], row["augmentation"]),

@@ -52,7 +52,8 @@ def test_results_section_reads_the_published_records(monkeypatch, tmp_path):
         "final_hardcore_eval": {"mean": -60.0, "seeds": [42, 1126, 1140, 37], "returns": [-50.0, -55.0, -65.0, -70.0]}})
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     text = report.results_section()
-    assert "| dacairl DAC (td3) | -50.0 | -55.0 | -65.0 | -70.0 | -60.0 | 301.2 | 1 seed, finished |" in text
+    # the last two: no hardcore curve, the mean of the normal curve's (at most 5) evaluations
+    assert "| dacairl DAC (td3) | -50.0 | -55.0 | -65.0 | -70.0 | -60.0 | 301.2 | - | 195.0 | 1 seed, finished |" in text
     assert "| paper AIRL | -50.9 | -56.7 | -57.3 | -58.5 | -56.6 |" in text
     assert "| dacairl DAC (td3) | 0 | 20,000 | 20,000 | 301.2 |" in text
 

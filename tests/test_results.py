@@ -112,6 +112,20 @@ def test_final_table_averages_over_seeds_and_keeps_hardcore_seeds(specs):
     assert steps_to(recs[0], 1e9) is None
 
 
+def test_final_table_last_columns_average_the_last_evaluations(specs):
+    a, b = (specs[0].__class__.from_dict({**specs[0].to_dict(), "seed": s}) for s in (0, 1))
+    steps = list(range(1000, 8000, 1000))
+    curve_a = {"step": steps, "eval/return_mean": [0.0, 0, 10, 20, 30, 40, -50],  # last 5: mean 10
+               "eval/hardcore_return_mean": [0.0, 0, -1, -2, -3, -4, -5]}        # last 5: mean -3
+    curve_b = {"step": steps[:2], "eval/return_mean": [4.0, 6.0]}                 # fewer than 5: mean 5
+    recs = [dict(_record(a, 7000, -50.0, {"mean": -5.0}, curve_a), complete=True),
+            dict(_record(b, 7000, 6.0, None, curve_b), complete=True)]
+    (row,) = final_table(recs)
+    assert row["normal_mean"] == pytest.approx(-22.0)  # the final evaluations: (-50 + 6) / 2
+    assert row["normal_last"] == pytest.approx(7.5)    # (10 + 5) / 2
+    assert row["hardcore_last"] == pytest.approx(-3.0)  # only run a has hardcore evaluations
+
+
 def test_shipped_policy_loads_the_copied_policy(tmp_path, specs, small_policy_file):
     sweep, results = tmp_path / "sweep", tmp_path / "results"
     run_dir = sweep / "runs" / specs[0].run_id
