@@ -170,6 +170,11 @@ def results_section() -> str:
     normal = load_results("augmentation-normal", "paper")
     if normal:
         parts.append(fig8_block(normal, expert))
+    for size in ("paper", "lab"):  # the lab sweep stands in (and says so) until the paper-size one exists
+        alpha = load_results("alpha-sweep", size)
+        if alpha:
+            parts.append(fig10_block(alpha, size))
+            break
     sanity = load_results("sanity", "paper")
     if sanity:
         lines = ["**Fig. 2 (sanity)**: 50k expert transitions; target 90% of the shipped expert.", "",
@@ -288,6 +293,27 @@ def fig8_block(records: list[dict], expert: float) -> str:
         cells = [_fmt(arms[a]["normal_mean"]) if a in arms else "-" for a in ("dac", "dac-airl", "airl-only")]
         cells += [reached("dac-airl", pair), reached("airl-only", pair), _pipeline_status(_of(records, pair))]
         lines.append(f"| {augmentation_label(*pair).replace('->', ' -> ')} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def fig10_block(records: list[dict], size: str) -> str:
+    """The README's Fig. 10 block: DAC-regulated AIRL's hardcore and normal returns per alpha, from
+    ``alpha-sweep`` records of one size (the budget is named: lab runs are far shorter than the paper's)."""
+    from .results import LAST_EVALS, final_table
+
+    rows = [row for row in final_table(records) if row["algo"] == "mixed"]
+    budget = max(row["target_steps"] for row in rows)
+    lines = [f"**Fig. 10 (alpha sweep)**: DAC-regulated AIRL (SAC learner), policy loss alpha L_DAC + (1 - alpha) "
+             f"L_AIRL, BipedalWalker-v3 trained on normal terrain (30k expert transitions), `--size {size}`: "
+             f"{budget // 1000}k steps per run"
+             + (" (the paper: 600k; a reduced-budget stand-in)" if size != "paper" else "")
+             + f". The paper: after a large early fluctuation the hardcore return settles near -40. 'Last "
+             f"{LAST_EVALS}' averages each run's last {LAST_EVALS} evaluations.", "",
+             f"| alpha | hardcore | hardcore, last {LAST_EVALS} | normal terrain | normal, last {LAST_EVALS} | runs |",
+             "|---|---|---|---|---|---|"]
+    for row in rows:
+        lines.append(f"| {row['alpha']:g} | {_fmt(row['hardcore_mean'])} | {_fmt(row['hardcore_last'])} | "
+                     f"{_fmt(row['normal_mean'])} | {_fmt(row['normal_last'])} | {_status(row)} |")
     return "\n".join(lines)
 
 

@@ -105,3 +105,25 @@ def test_table2_average_over_the_papers_scales(monkeypatch, tmp_path):
     block = report.table2_block(records)
     assert "| average | -52.5 | -60.0 | -40.0 | -62.0 | | |" in block
     assert block.count("1 seed, finished") == 3
+
+
+def test_results_section_shows_the_alpha_sweep_and_its_budget(monkeypatch, tmp_path):
+    from dacairl import results
+    from dacairl.experiments import grid
+
+    lines = []
+    for spec in grid("alpha-sweep", "lab")[:2]:  # alpha 0 finished, alpha 0.25 running
+        done = spec.algorithm_config().alpha == 0.0
+        lines.append(json.dumps({
+            "run_id": spec.run_id, "experiment": spec.experiment, "size": "lab", "algo": "mixed", "learner": "sac",
+            "env_id": spec.env_id, "seed": 0, "spec": spec.to_dict(), "steps": 50_000 if done else 20_000,
+            "complete": done, "target_steps": 50_000, "final_eval": {"mean": 250.0 if done else 10.0},
+            "final_hardcore_eval": {"mean": -80.0 if done else -100.0},
+            "curve": {"step": [10_000, 20_000], "eval/return_mean": [200.0, 300.0],
+                      "eval/hardcore_return_mean": [-90.0, -70.0]}}))
+    (tmp_path / "alpha-sweep-lab.jsonl").write_text("\n".join(lines) + "\n")
+    monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
+    text = report.results_section()
+    assert "**Fig. 10 (alpha sweep)**" in text and "50k steps per run (the paper: 600k; a reduced-budget stand-in)" in text
+    assert "| 0 | -80.0 | -80.0 | 250.0 | 250.0 | 1 seed, finished |" in text
+    assert "| 0.25 | -100.0 | -80.0 | 10.0 | 250.0 | 1 seed, 0 finished; at 20k of 50k steps |" in text
