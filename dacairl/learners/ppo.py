@@ -345,6 +345,17 @@ class RolloutCollector:
         self.ep_lengths = np.zeros(len(envs), dtype=int)
         self.finished: list[tuple[float, int]] = []  # (return, length) since the caller last cleared it
 
+    def restart(self) -> None:
+        """A fresh episode in every env, as a new collector starts: the episodes in progress are cut.
+
+        The cut is a time-limit truncation in effect: the last step of the rollout before it was already
+        bootstrapped with V(s'). ``train_ppo`` restarts at every checkpoint, because a resumed run (whose
+        collector is new) cannot restore the envs' physics; so it continues exactly as the uninterrupted run.
+        """
+        self.obs = np.stack([self._reset(env) for env in self.envs]).astype(np.float32)
+        self.ep_returns[:] = 0.0
+        self.ep_lengths[:] = 0
+
     def _reset(self, env: gym.Env) -> np.ndarray:
         obs, _ = env.reset(seed=train_reset_seed(self.seed, self.resets))
         self.resets += 1
@@ -447,8 +458,9 @@ def train_ppo(
     | extra_state   | ``(get, set)`` of additional state to checkpoint (e.g. the discriminator) |
 
     Evaluation and checkpoints happen at the first rollout boundary at or after each multiple of
-    ``eval_every`` / ``checkpoint_every``. A resumed run restores networks, optimiser, normaliser and
-    random streams, then starts fresh episodes (env states are not checkpointed).
+    ``eval_every`` / ``checkpoint_every``. Env states cannot be checkpointed, so every env starts a fresh
+    episode at each checkpoint (``RolloutCollector.restart``); a resumed run restores networks, optimiser,
+    normaliser and random streams and then continues exactly as the uninterrupted run (tested).
     """
     if run.total_steps < 1:
         raise ValueError(f"total_steps must be >= 1, got {run.total_steps}")
@@ -534,8 +546,10 @@ def train_ppo(
                 metrics.log(step, row)
             if callback is not None:
                 callback(step, row)
-            if run_dir and _crossed(prev, step, run.checkpoint_every) and step < run.total_steps:
+            if _crossed(prev, step, run.checkpoint_every) and step < run.total_steps:
                 save_checkpoint()
+                # Also without a run folder, so that writing checkpoints never changes what is learned.
+                collector.restart()
             bar.update(batch)
     wall = wall_before + time.perf_counter() - t0
     policy_path = None
