@@ -315,14 +315,3 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     return sorted(rows, key=lambda row: (row["env_id"], *_arm_order(row["algo"], row["augmentation"]),
                                          row["alpha"] or 0.0, row["complete"] == 0))
 
-
-def curves(records: list[dict[str, Any]], key: str = "eval/return_mean") -> dict[str, dict[str, list]]:
-    """``{"<algo> seed <s>": {"step": [...], key: [...]}}``, ready for ``plots.learning_curve``."""
-    out = {}
-    for r in sorted(records, key=lambda r: (*_arm_order(r["algo"], augmentation_of(r)), alpha_of(r) or 0.0,
-                                            r["seed"])):
-        name = f"{arm_of(r)} seed {r['seed']}"
-        if not r.get("complete", True):
-            name += f" [{r['steps'] // 1000}k of {r['target_steps'] // 1000}k, running]"
-        out[name] = {"step": r["curve"]["step"], key: r["curve"].get(key, [])}
-    return out

@@ -9,7 +9,7 @@ import pytest
 
 from cli_helpers import cli
 from dacairl.experiments import append_record, grid, read_records
-from dacairl.results import (arm_of, augmentation_of, curves, final_table, load_results, progress_records, publish,
+from dacairl.results import (arm_of, augmentation_of, final_table, load_results, progress_records, publish,
                              shipped_policy, spec_for, steps_to)
 
 
@@ -217,7 +217,7 @@ def test_publish_a_pipeline_never_replaces_finished_arms_with_progress(tmp_path,
     assert all(r["complete"] for r in load_results("augmentation-hardcore", "quick", results))
 
 
-def test_final_table_and_curves_keep_each_augmentation_scale_apart():
+def test_final_table_keeps_each_augmentation_scale_apart():
     specs = grid("augmentation-hardcore", "paper")
     by_pair = {}
     for s in specs:
@@ -236,8 +236,6 @@ def test_final_table_and_curves_keep_each_augmentation_scale_apart():
         assert row["normal_mean"] == pytest.approx(10.0 * i + 0.5)
         assert row["hardcore_mean"] == pytest.approx(-50.5 - i)
     assert augmentation_of(recs[0]) == (5_000, 100_000) and arm_of(recs[1]) == "DAC-AIRL 5k->100k (ppo)"
-    names = list(curves(recs))
-    assert names[:2] == ["DAC 5k->100k (td3) seed 0", "DAC 5k->100k (td3) seed 1"] and len(names) == len(recs)
     # records of the other experiments have no n -> m: their names and grouping are unchanged
     (spec,) = [s for s in grid("domain-shift", "quick") if s.algo == "airl"]
     other = dict(_record(spec, spec.steps, 1.0), complete=True)
