@@ -69,6 +69,16 @@ def _nonnegative(text: str) -> int:
     return value
 
 
+def _unit_interval(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 <= value <= 1.0:  # also refuses nan
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
+    return value
+
+
 def _hidden(text: str) -> tuple[int, ...]:
     try:
         sizes = tuple(int(x) for x in text.split(","))
@@ -276,6 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "experiments)")
     p.add_argument("--seed", type=_nonnegative, action="append", default=None, dest="seeds", metavar="SEED",
                    help="only the runs with this run seed (repeatable), e.g. one seed per machine")
+    p.add_argument("--alpha", type=_unit_interval, action="append", default=None, dest="alphas", metavar="A",
+                   help="only the DAC-regulated AIRL runs with this alpha (repeatable; alpha-sweep), e.g. "
+                        "one alpha per core")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
     p.add_argument("--no-progress", action="store_true", help="no line per finished run")
 
@@ -560,7 +573,8 @@ def cmd_sweep(args) -> dict:
     get_experiment(args.experiment)  # an unknown name fails before anything else
     def select(spec) -> bool:
         return ((args.algo is None or spec.algo in args.algo)
-                and (args.seeds is None or spec.seed in args.seeds))
+                and (args.seeds is None or spec.seed in args.seeds)
+                and (args.alphas is None or (spec.algo == "mixed" and spec.algorithm_config().alpha in args.alphas)))
 
     try:
         report = run_sweep(args.experiment, args.size, args.out, workers=args.workers,

@@ -405,11 +405,26 @@ def test_cli_experiments(tmp_path):
     (["sweep", "sanity", "--size", "huge"], ["unknown size 'huge'", "quick, lab, paper"]),
     (["sweep", "sanity", "--workers", "0"], ["--workers", "must be > 0"]),
     (["sweep", "sanity", "--env", "BipedalWalker-v3"], ["no environment BipedalWalker-v3"]),
+    (["sweep", "alpha-sweep", "--alpha", "1.5"], ["--alpha", "must be in [0, 1], got 1.5"]),
+    (["sweep", "alpha-sweep", "--alpha", "nan"], ["--alpha", "must be in [0, 1], got nan"]),
 ])
 def test_cli_sweep_errors(argv, needles, tmp_path):
     code, _, err = cli([*argv, "--out", tmp_path / "sweep"])
     one_line_error(code, err, *needles)
     assert not (tmp_path / "sweep").exists()
+
+
+def test_cli_sweep_alpha_selects_the_mixed_runs_of_those_alphas(monkeypatch, tmp_path):
+    chosen = {}
+
+    def fake_run_sweep(name, size, out, workers, progress, only_env, select, file):
+        chosen["alphas"] = [s.algorithm_config().alpha for s in grid(name, size) if select(s)]
+        return ex.SweepReport([], [], [], {}, str(out))
+
+    monkeypatch.setattr(ex, "run_sweep", fake_run_sweep)
+    code, _, err = cli(["sweep", "alpha-sweep", "--alpha", "0.25", "--alpha", "1", "--out", tmp_path / "s"])
+    assert code == 0, err
+    assert chosen["alphas"] == [0.25, 1.0]
 
 
 def test_cli_sweep_json_on_a_finished_sweep(swept):
