@@ -62,6 +62,14 @@ does not bootstrap there. With it the same run balances the pole (1000 from 61k 
 keeps Fu et al.'s form (h(s') dropped at a termination); SAC runs use it (absorbing states for the
 off-policy AIRL are not implemented).
 
+With SAC, a gradient penalty on f by default (``AIRLDiscriminatorConfig.grad_penalty`` None resolves to
+``SAC_GRAD_PENALTY`` = 10 with SAC, 0 with PPO). Without it AIRL on SAC diverges on BipedalWalker: the
+tanh-squashed policy gives the expert's often saturated actions a tiny density, so D separates expert from
+policy by ``log pi`` alone, its expert-side loss saturates, and the policy side drives f down without bound.
+Measured (30k expert transitions, seed 0, learning starts 1000): after 5k steps the expert logit was +166,
+the policy logit -255, the reward -241 per step; with the penalty, +2.0, -1.7 and -1.7. That keeps D
+bounded; that AIRL on SAC then *learns* BipedalWalker is not shown yet (a 30k-step run still fell).
+
 ``reward_test`` = g, the disentangled reward, is exported at the end of ``train`` as
 ``run_dir/reward_g.pt`` (with the normaliser it expects). ``load_reward`` reads it back for
 reward-transfer experiments (e.g. train a fresh policy on g on hardcore terrain).
@@ -79,7 +87,7 @@ import torch
 
 from .adversarial import AdversarialConfig, AdversarialTrainer, rollout_batch
 from .data import TransitionDataset
-from .discriminators import ACTIVATIONS, AIRLDiscriminator, AIRLDiscriminatorConfig, DiscBatch
+from .discriminators import ACTIVATIONS, AIRLDiscriminator, AIRLDiscriminatorConfig, DiscBatch, with_default_penalty
 from .io import atomic_torch_save, safe_torch_load
 from .learners.ppo import PPO, PPOConfig, Rollout, RunningMeanStd
 from .learners.sac import SACConfig
@@ -123,6 +131,7 @@ class AIRLConfig(AdversarialConfig):
         if self.absorbing and self.learner != "ppo":
             raise ValueError("AIRL's absorbing states are implemented for the PPO learner; use absorbing=False "
                              "with SAC")
+        self.disc = with_default_penalty(self.disc, self.learner)
 
 
 class AIRL(AdversarialTrainer):

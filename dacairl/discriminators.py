@@ -25,7 +25,7 @@ feature, the absorbing state is just another input, and ``terminated`` is 0 ever
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import torch
@@ -250,8 +250,21 @@ class AIRLDiscriminatorConfig:
     """Hidden activation of g and h: 'relu' or 'tanh'."""
     lr: float = 1e-3
     """Adam learning rate."""
-    grad_penalty: float = 0.0
-    """Weight of an optional gradient penalty on f over (s, a, s') interpolates (0: off, as in AIRL)."""
+    grad_penalty: float | None = None
+    """Weight of a gradient penalty on f over (s, a, s') interpolates. 0: off, as in AIRL; None: the
+    learner's default (``airl.AIRLConfig``, ``mixed.MixedConfig``): off with PPO, ``SAC_GRAD_PENALTY``
+    with SAC, where without it D diverges (see ``dacairl.airl``); a discriminator built alone reads None as 0."""
+
+
+#: The default gradient penalty of AIRL's discriminator with an off-policy SAC learner (DAC's lambda).
+SAC_GRAD_PENALTY = 10.0
+
+
+def with_default_penalty(config: AIRLDiscriminatorConfig, learner: str) -> AIRLDiscriminatorConfig:
+    """``config`` with ``grad_penalty`` None resolved for ``learner``: 0 with 'ppo', ``SAC_GRAD_PENALTY`` with 'sac'."""
+    if config.grad_penalty is not None:
+        return config
+    return replace(config, grad_penalty=SAC_GRAD_PENALTY if learner == "sac" else 0.0)
 
 
 class AIRLDiscriminator(Discriminator):
@@ -321,7 +334,7 @@ class AIRLDiscriminator(Discriminator):
         not an input the discriminator should be smooth in); ``log pi`` does not depend on the
         discriminator and is left out.
         """
-        if self.config.grad_penalty == 0:
+        if not self.config.grad_penalty:  # 0, or None outside a learner's config
             return torch.zeros(()), {}
         o, a = self.obs_dim, self.act_dim
         x_e = torch.cat([expert.obs, expert.actions, expert.next_obs], dim=-1)

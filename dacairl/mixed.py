@@ -88,7 +88,7 @@ from .adversarial import AdversarialConfig, AdversarialTrainer, index_batch
 from .airl import save_reward_g
 from .data import TransitionDataset, to_absorbing
 from .discriminators import (AIRLDiscriminator, AIRLDiscriminatorConfig, DACDiscriminator,
-                             DACDiscriminatorConfig, DiscBatch)
+                             DACDiscriminatorConfig, DiscBatch, with_default_penalty)
 from .envs import env_info
 from .learners.offpolicy import RunConfig
 from .learners.replay import Batch
@@ -118,6 +118,7 @@ class MixedConfig(AdversarialConfig):
             raise ValueError(f"alpha (the weight of DAC's loss; 1 - alpha is AIRL's) must be in [0, 1], "
                              f"got {self.alpha}")
         self.alpha = alpha
+        self.airl_disc = with_default_penalty(self.airl_disc, self.learner)
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -159,6 +159,18 @@ def test_reward_conventions_and_per_learner_defaults(expert):
     torch.testing.assert_close(exact.reward(batch), torch.log(d) - torch.log(1 - d))
 
 
+def test_gradient_penalty_default_is_per_learner():
+    from dacairl.discriminators import SAC_GRAD_PENALTY
+    from dacairl.mixed import MixedConfig
+
+    assert AIRLConfig().disc.grad_penalty == 0.0  # PPO: AIRL as published
+    assert AIRLConfig(learner="sac").disc.grad_penalty == SAC_GRAD_PENALTY == 10.0
+    assert MixedConfig().airl_disc.grad_penalty == SAC_GRAD_PENALTY  # the AIRL half of the mix runs on SAC
+    explicit = AIRLDiscriminatorConfig(grad_penalty=0.0)
+    assert AIRLConfig(learner="sac", disc=explicit).disc.grad_penalty == 0.0  # an explicit value is kept
+    assert AIRLDiscriminatorConfig().grad_penalty is None  # alone: read as off by the discriminator
+
+
 def test_sac_scores_expert_actions_with_the_squashed_density(expert):
     airl = ready(expert, learner="sac")
     assert airl.disc.gamma == airl.learner.config.gamma
