@@ -68,6 +68,11 @@ def gradient_penalty(score: Callable[[torch.Tensor], torch.Tensor], x_expert: to
     """
     x_hat = interpolate(x_expert, x_policy, eps).detach().requires_grad_(True)
     (grad,) = torch.autograd.grad(score(x_hat).sum(), x_hat, create_graph=True)
+    return unit_norm_penalty(grad)
+
+
+def unit_norm_penalty(grad: torch.Tensor) -> torch.Tensor:
+    """``mean_b (||grad_b||_2 - 1)^2``: the penalty on per-row input gradients."""
     return (grad.norm(2, dim=-1) - 1.0).pow(2).mean()
 
 
@@ -228,7 +233,7 @@ class DACDiscriminator(Discriminator):
         x_p = torch.cat([policy.obs, policy.actions], dim=-1)
         eps = torch.rand(x_e.shape[0], generator=generator)
         grad = mlp_input_gradient(self.net, interpolate(x_e, x_p, eps))
-        gp = (grad.norm(2, dim=-1) - 1.0).pow(2).mean()
+        gp = unit_norm_penalty(grad)
         return self.config.grad_penalty * gp, {"disc/grad_penalty": gp.detach()}
 
 
