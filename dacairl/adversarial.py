@@ -44,7 +44,7 @@ from typing import Any, Callable, ClassVar
 import numpy as np
 import torch
 
-from .data import TransitionDataset, load_dataset, subsample
+from .data import TransitionDataset, load_dataset, subsample, to_absorbing
 from .discriminators import DiscBatch, Discriminator
 from .envs import env_info, make_env
 from .learners.offpolicy import RunConfig, TrainResult, seed_everything, train_off_policy
@@ -115,8 +115,9 @@ class AdversarialTrainer:
     algo: ClassVar[str]
     #: The ``config.learner`` values this algorithm accepts.
     learners: ClassVar[tuple[str, ...]]
-    #: Whether the learner sees observations in the absorbing-state representation (one more feature).
-    absorbing: ClassVar[bool] = False
+    #: Whether the learner itself sees observations in the absorbing-state representation (one more
+    #: feature): DAC, AIRL with SAC. (AIRL with PPO wraps only what its discriminator reads.)
+    learner_absorbing: ClassVar[bool] = False
 
     def __init__(self, expert: TransitionDataset | str | os.PathLike, config: AdversarialConfig):
         if config.learner not in self.learners:
@@ -151,6 +152,13 @@ class AdversarialTrainer:
         """All expert transitions as float tensors, in the learner's representation (before ``prepare``)."""
         raise NotImplementedError
 
+    def wrapped_expert_transitions(self) -> DiscBatch:
+        """The expert data wrapped with absorbing states (``data.to_absorbing``); ``terminated`` is 0."""
+        wrapped = to_absorbing(self.expert)
+        obs = torch.as_tensor(wrapped.obs, dtype=torch.float32)
+        return DiscBatch(obs, torch.as_tensor(wrapped.actions, dtype=torch.float32),
+                         torch.as_tensor(wrapped.next_obs, dtype=torch.float32), torch.zeros(len(obs)))
+
     def prepare(self, batch: DiscBatch) -> DiscBatch:
         """What the discriminator reads, from a batch in the learner's representation (default: itself)."""
         return batch
@@ -179,7 +187,7 @@ class AdversarialTrainer:
         env = make_env(run.env_id)
         low, high = env.action_space.low, env.action_space.high
         env.close()
-        obs_dim = info.obs_dim + (1 if self.absorbing else 0)
+        obs_dim = info.obs_dim + (1 if self.learner_absorbing else 0)
         seed_everything(run.seed)
         self.generator.manual_seed(run.seed + DISC_SEED_OFFSET)
         self.disc_updates = 0
@@ -293,7 +301,7 @@ class AdversarialTrainer:
         if isinstance(self.learner, PPO):
             result = train_ppo(self.learner, run, after_rollout=self.after_rollout, **common)
         else:
-            result = train_off_policy(self.learner, run, self.buffer, absorbing=self.absorbing,
+            result = train_off_policy(self.learner, run, self.buffer, absorbing=self.learner_absorbing,
                                       after_step=self.after_step, **common)
         result.extra["disc_updates"] = self.disc_updates
         if run_dir is not None:

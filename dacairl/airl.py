@@ -33,9 +33,9 @@ What is easy to get wrong:
 
 Reward convention (``AIRLConfig.entropy_from_learner``). ``log D - log(1 - D) = f - log pi``, so
 AIRL's policy objective is ``E[sum_t gamma^t (f - log pi)]``: reward f plus an entropy bonus of
-weight 1. **The default, with PPO and with SAC, is the exact reward f - log pi** (DESIGN.md), with
-PPO's own entropy bonus off (``ent_coef = 0``) so entropy is not counted twice. The alternative that
-``imitation`` uses, reward f with PPO's ``ent_coef * H(pi)`` standing in for ``-log pi``
+weight 1. **With PPO the default is the exact reward f - log pi** (DESIGN.md), with PPO's own entropy
+bonus off (``ent_coef = 0``) so entropy is not counted twice. The alternative that ``imitation``
+uses, reward f with PPO's ``ent_coef * H(pi)`` standing in for ``-log pi``
 (``entropy_from_learner=True``), is kept as an option, but it is not equivalent where episodes end by
 termination. The discriminator pushes f below 0 on the policy's states and nothing is earned after a
 termination, so with reward f alone falling early is the best the policy can do: the termination
@@ -43,8 +43,16 @@ bias that DAC's absorbing states remove. As a *per-step reward*, ``-log pi`` (ab
 dimension at std 1) pays for every step alive; PPO's bonus sits in the loss and pays nothing per
 step. Measured on InvertedPendulum-v5 (2,000 expert transitions, 16k PPO steps, seed 0): reward f
 learns to fall (evaluation return 2 with ent_coef 0.01 or 0), reward f - log pi balances (return
-1000 from 10k steps). With SAC, the auto-tuned alpha then only adds entropy while the policy is below
-its target entropy.
+1000 from 10k steps).
+
+**With SAC the default is reward f** (``entropy_from_learner`` None resolves to True): SAC's soft
+Bellman backup already pays ``-temp log pi(a'|s')`` per step, at the policy's *own* next actions, which
+is the ``-log pi`` term of AIRL's objective (with SAC's tuned temperature for weight). The exact
+``f - log pi(a|s)`` would count entropy twice, and at the *replay's* actions: the critic then learns
+that actions the current policy finds unlikely are worth more, the actor follows, and the policy
+collapses. Measured on InvertedPendulum-v5 (absorbing states, 50k expert transitions, seed 0): with
+reward f - log pi the evaluation return reached 80 at 7.5k steps, then the entropy fell to -47 and the
+policy fell at once (return 2 at 15k).
 
 Terminations: absorbing states (``AIRLConfig.absorbing``, the default with PPO). The discriminator
 beats the policy, so the policy's rewards ``f - log pi`` are mostly negative, and in Fu et al.'s
@@ -112,25 +120,25 @@ class AIRLConfig(AdversarialConfig):
     """SAC settings (learner='sac')."""
     disc: AIRLDiscriminatorConfig = field(default_factory=AIRLDiscriminatorConfig)
     """Discriminator: g (state-only by default) and h networks, learning rate, optional gradient penalty."""
-    entropy_from_learner: bool = False
-    """False: reward f - log pi = log D - log(1 - D) (the default, see the module docstring); True:
-    reward f, with the learner's entropy bonus (set ppo.ent_coef > 0) supplying -log pi."""
+    entropy_from_learner: bool | None = None
+    """False: reward f - log pi = log D - log(1 - D); True: reward f, with the learner's entropy term
+    supplying -log pi (SAC's soft backup; PPO's bonus, set ppo.ent_coef > 0). None: False with PPO,
+    True with SAC (see the module docstring)."""
     disc_updates_per_round: int | None = None
     """D steps per round (PPO: per rollout; SAC: per env step); None: 16 with PPO (two passes over a
     2048-step rollout at batch 256), 1 with SAC."""
     absorbing: bool | None = None
     """A true termination leads to an absorbing state that the discriminator scores and the return
     keeps (see "Terminations" in the module docstring); False: h(s') is dropped and nothing follows
-    (Fu et al.). None: True with PPO, False with SAC (not implemented there)."""
+    (Fu et al.). None: True."""
 
     def __post_init__(self) -> None:
         if self.disc_updates_per_round is None:
             self.disc_updates_per_round = 16 if self.learner == "ppo" else 1
         if self.absorbing is None:
-            self.absorbing = self.learner == "ppo"
-        if self.absorbing and self.learner != "ppo":
-            raise ValueError("AIRL's absorbing states are implemented for the PPO learner; use absorbing=False "
-                             "with SAC")
+            self.absorbing = True
+        if self.entropy_from_learner is None:
+            self.entropy_from_learner = self.learner != "ppo"
         self.disc = with_default_penalty(self.disc, self.learner)
 
 
@@ -154,15 +162,23 @@ class AIRL(AdversarialTrainer):
     def __init__(self, expert: TransitionDataset | str | os.PathLike, config: AIRLConfig | None = None):
         super().__init__(expert, config or AIRLConfig())
 
+    @property
+    def learner_absorbing(self) -> bool:
+        """With SAC the learner acts on wrapped observations, as DAC's does; PPO reads raw ones."""
+        return bool(self.config.absorbing) and self.config.learner != "ppo"
+
     def build_discriminator(self, obs_dim: int, act_dim: int) -> AIRLDiscriminator:
-        extra = 1 if self.config.absorbing else 0  # the indicator feature of the absorbing state
+        # PPO's observations lack the absorbing indicator that its discriminator reads (see prepare)
+        extra = 1 if self.config.absorbing and not self.learner_absorbing else 0
         return AIRLDiscriminator(obs_dim + extra, act_dim, self.learner_config().gamma, self.config.disc)
 
     def expert_transitions(self) -> DiscBatch:
         """Raw expert transitions; ``terminated`` is the dataset's true termination, not ``truncated``.
 
         With absorbing states, one self-loop row (s_a, 0, s_a) per termination follows, as
-        ``data.to_absorbing`` does for DAC."""
+        ``data.to_absorbing`` does for DAC; with SAC the rows are wrapped as DAC's are."""
+        if self.learner_absorbing:
+            return self.wrapped_expert_transitions()
         ds = self.expert
         batch = DiscBatch(*(torch.as_tensor(a, dtype=torch.float32)
                             for a in (ds.obs, ds.actions, ds.next_obs, ds.terminated)))
@@ -181,6 +197,9 @@ class AIRL(AdversarialTrainer):
         log pi = 0 (the policy has no choice there)."""
         obs, next_obs = self.normalize(batch.obs), self.normalize(batch.next_obs)
         log_prob = self.learner.actor.log_prob(obs, batch.actions)
+        if self.learner_absorbing:  # already wrapped (SAC's replay, the expert data): the indicator marks loops
+            log_prob = torch.where(obs[:, -1] > 0, 0.0, log_prob)
+            return DiscBatch(obs, batch.actions, next_obs, batch.terminated, log_prob)
         if not self.config.absorbing:
             return DiscBatch(obs, batch.actions, next_obs, batch.terminated, log_prob)
         n = obs.shape[0]

@@ -38,10 +38,8 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 
-import torch
-
 from .adversarial import AdversarialConfig, AdversarialTrainer
-from .data import TransitionDataset, to_absorbing
+from .data import TransitionDataset
 from .discriminators import DACDiscriminator, DACDiscriminatorConfig, DiscBatch
 from .learners.sac import SACConfig
 from .learners.td3 import TD3Config
@@ -74,7 +72,7 @@ class DAC(AdversarialTrainer):
 
     algo = "dac"
     learners = ("td3", "sac")
-    absorbing = True
+    learner_absorbing = True
     config: DACConfig
 
     def __init__(self, expert: TransitionDataset | str | os.PathLike, config: DACConfig | None = None):
@@ -85,7 +83,4 @@ class DAC(AdversarialTrainer):
 
     def expert_transitions(self) -> DiscBatch:
         """The expert data wrapped with absorbing states; ``terminated`` is 0 everywhere after wrapping."""
-        wrapped = to_absorbing(self.expert)
-        obs = torch.as_tensor(wrapped.obs, dtype=torch.float32)
-        return DiscBatch(obs, torch.as_tensor(wrapped.actions, dtype=torch.float32),
-                         torch.as_tensor(wrapped.next_obs, dtype=torch.float32), torch.zeros(len(obs)))
+        return self.wrapped_expert_transitions()

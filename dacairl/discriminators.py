@@ -24,7 +24,6 @@ feature, the absorbing state is just another input, and ``terminated`` is 0 ever
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
@@ -56,19 +55,6 @@ class DiscBatch(NamedTuple):
     def from_batch(cls, batch: Any, log_prob: torch.Tensor | None = None) -> DiscBatch:
         """From anything with ``obs, actions, next_obs, terminated`` (e.g. a replay ``Batch``)."""
         return cls(batch.obs, batch.actions, batch.next_obs, batch.terminated, log_prob)
-
-
-def gradient_penalty(score: Callable[[torch.Tensor], torch.Tensor], x_expert: torch.Tensor,
-                     x_policy: torch.Tensor, eps: torch.Tensor) -> torch.Tensor:
-    """``mean_b (||grad_x score(x_hat_b)||_2 - 1)^2`` at ``x_hat = eps x_expert + (1 - eps) x_policy``.
-
-    ``eps`` has shape ``(B,)``: one mixing weight per pair, shared by all features of that pair. The
-    gradient is taken with ``create_graph=True`` so that the penalty itself can be differentiated
-    with respect to the discriminator's weights (without it the penalty would have no effect).
-    """
-    x_hat = interpolate(x_expert, x_policy, eps).detach().requires_grad_(True)
-    (grad,) = torch.autograd.grad(score(x_hat).sum(), x_hat, create_graph=True)
-    return unit_norm_penalty(grad)
 
 
 def unit_norm_penalty(grad: torch.Tensor) -> torch.Tensor:
@@ -341,14 +327,23 @@ class AIRLDiscriminator(Discriminator):
         """
         if not self.config.grad_penalty:  # 0, or None outside a learner's config
             return torch.zeros(()), {}
-        o, a = self.obs_dim, self.act_dim
         x_e = torch.cat([expert.obs, expert.actions, expert.next_obs], dim=-1)
         x_p = torch.cat([policy.obs, policy.actions, policy.next_obs], dim=-1)
         eps = torch.rand(x_e.shape[0], generator=generator)
-
-        def score(x: torch.Tensor) -> torch.Tensor:
-            t_hat = eps * expert.terminated + (1.0 - eps) * policy.terminated
-            return self._f(x[:, :o], x[:, o:o + a], x[:, o + a:], t_hat)
-
-        gp = gradient_penalty(score, x_e, x_p, eps)
+        t_hat = eps * expert.terminated + (1.0 - eps) * policy.terminated
+        gp = unit_norm_penalty(self.f_input_gradient(interpolate(x_e, x_p, eps), t_hat))
         return self.config.grad_penalty * gp, {"disc/grad_penalty": gp.detach()}
+
+    def f_input_gradient(self, x: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
+        """``d f / d [s, a, s']`` per row of ``x = [s, a, s']``, by the chain rule through g and h:
+        ``[dg/ds - dh/ds, dg/da, gamma (1 - terminated) dh/ds']`` (``dg/da`` = 0 for a state-only g).
+        Equal to autograd's ``create_graph`` gradient of ``f`` (tested), in one backward pass."""
+        o, a = self.obs_dim, self.act_dim
+        obs, actions, next_obs = x[:, :o], x[:, o:o + a], x[:, o + a:]
+        g_in = obs if self.config.state_only else torch.cat([obs, actions], dim=-1)
+        grad_g = mlp_input_gradient(self.g, g_in)
+        grad_h = mlp_input_gradient(self.h, torch.cat([obs, next_obs], dim=0))
+        grad_h_s, grad_h_next = grad_h[: x.shape[0]], grad_h[x.shape[0]:]
+        grad_a = torch.zeros_like(actions) if self.config.state_only else grad_g[:, o:]
+        scale = (self.gamma * (1.0 - terminated)).unsqueeze(-1)
+        return torch.cat([grad_g[:, :o] - grad_h_s, grad_a, scale * grad_h_next], dim=-1)

@@ -10,46 +10,41 @@ learner step and one step of each discriminator per env step; B = ``disc_batch_s
     for t in 1..T:
         act with pi (uniform random for learning_starts steps); store the wrapped transition in R
         sample a minibatch from R; rewards from the CURRENT discriminators:
-            r_DAC  = log D_DAC(s, a) - log(1 - D_DAC(s, a))                  (the logit; every row)
-            r_AIRL = f(s, a, s') - log pi(a|s)                               (AIRL rows only, see below)
+            r_DAC  = log D_DAC(s, a) - log(1 - D_DAC(s, a))                  (the logit)
+            r_AIRL = f(s, a, s')                   (SAC's soft backup supplies AIRL's -log pi)
         critics, with one next action a' ~ pi(.|s') and V'_X(s') = min Q'_X(s', a') - temp log pi(a'|s'):
-            Q_DAC:  minimise (Q_DAC(s, a)  - [r_DAC  + gamma V'_DAC(s')])^2                  (every row)
-            Q_AIRL: minimise (Q_AIRL(s, a) - [r_AIRL + gamma (1 - terminated) V'_AIRL(s')])^2 (AIRL rows)
+            Q_DAC:  minimise (Q_DAC(s, a)  - [r_DAC  + gamma V'_DAC(s')])^2
+            Q_AIRL: minimise (Q_AIRL(s, a) - [r_AIRL + gamma V'_AIRL(s')])^2
         actor, with ONE reparameterised sample a~ ~ pi(.|s) for both terms:
-            L_DAC  = mean(temp log pi(a~|s) - min Q_DAC(s, a~))                (every row)
-            L_AIRL = mean(temp log pi(a~|s) - min Q_AIRL(s, a~))               (AIRL rows)
+            L_DAC  = mean(temp log pi(a~|s) - min Q_DAC(s, a~))
+            L_AIRL = mean(temp log pi(a~|s) - min Q_AIRL(s, a~))
             minimise alpha L_DAC + (1 - alpha) L_AIRL
         temp: SAC's entropy tuning on log pi(a~|s);  Q'_DAC, Q'_AIRL <- Polyak averages
         D_DAC step and D_AIRL step, on the same B expert and B replay transitions
 
 So ``alpha = 1`` is exactly the DAC (SAC) actor loss and ``alpha = 0`` exactly the AIRL (SAC) actor loss
 on the same batch (``tests/test_mixed.py`` checks both, and the gradient of the mix). ``r_AIRL`` is
-``dacairl.airl``'s default with SAC, the exact logit ``f - log pi``. Both discriminators and both
+``dacairl.airl``'s default with SAC: f, since the critics' soft backup already pays ``-temp log pi`` at
+the policy's own actions (``dacairl.airl`` explains why ``f - log pi`` of replay actions collapses the
+policy). Both discriminators and both
 critics train at every alpha: the weight only says which critic the actor follows, and the
 ``losses/actor_loss_dac`` / ``losses/actor_loss_airl`` columns show how the policy fares under each.
 (So a run at alpha 1 or 0 is not bit-identical to ``train dac --learner sac`` or ``train airl --learner
 sac``: the other half still trains and draws random numbers, and at alpha 0 the actor still sees the
 indicator feature, 0 in every state it acts in.)
 
-**One representation for the replay and the actor: DAC's absorbing states.** DAC needs them
-(``dacairl.dac``): a true termination leads to the absorbing state ``s_a = [0..0, 1]``, which loops to
-itself, and the actor sees ``obs_dim + 1`` features. AIRL needs the opposite, a ``terminated`` flag that
-drops ``h(s')`` and stops bootstrapping. Both views come from the wrapped rows without storing
-anything twice, since the indicator feature says where a row sits (``airl_flags``):
-
-| wrapped row                    | DAC sees             | AIRL sees |
-|---|---|---|
-| ``(s, a, s')``, s' ordinary    | itself               | ``(s, a, s')``, terminated 0 |
-| ``(s, a, s_a)``, a termination | itself               | ``(s, a, -)``, terminated 1 (h(s') dropped) |
-| ``(s_a, 0, s_a)``, the loop    | itself               | nothing: AIRL has no transition after the end |
-
-The AIRL discriminator reads observations without the indicator, so its g(s) is a reward on raw env
-observations, exported as ``run_dir/reward_g.pt`` exactly as ``dacairl.airl`` does (``load_reward``
-reads it). Its ``log pi(a|s)`` is the current actor's, scored at the wrapped observation (indicator 0)
-that the actor sees. The AIRL critic and ``L_AIRL`` average over the AIRL rows only (a masked mean),
-and the AIRL discriminator step uses the AIRL rows of the same sampled expert and replay minibatches
-(cut to a common length, as its optional gradient penalty pairs them). The alternative, a second replay
-of raw transitions, would hold every transition twice and give the two discriminators different data.
+**One representation for everything: DAC's absorbing states.** A true termination leads to the
+absorbing state ``s_a = [0..0, 1]``, which loops to itself with the zero action; the replay, the expert
+data, the actor, both critics and both discriminators see the same ``obs_dim + 1`` features, and every
+row bootstraps (``terminated`` is 0 in wrapped data). DAC needs this (``dacairl.dac``), and so does
+AIRL: its rewards ``f - log pi`` are mostly negative where the discriminator wins, so with Fu et al.'s
+ending (h(s') dropped, nothing after a termination) falling early is the best a policy can do.
+``dacairl.airl`` measured that termination bias and uses absorbing states with PPO and SAC alike; here
+AIRL reads the wrapped rows as ``dacairl.airl`` with SAC does: f on the wrapped observations, so the
+absorbing state is worth ``f(s_a, 0, s_a) = g(s_a) + (gamma - 1) h(s_a)`` per step, learned like any
+other reward. The discriminator's ``log pi(a|s)`` is the current actor's, and 0 in the self-loop
+``(s_a, 0, s_a)`` (the policy has no choice there). g is exported as ``run_dir/reward_g.pt`` exactly as
+``dacairl.airl`` does (``load_reward`` reads raw observations and appends the indicator).
 The entropy temperature is tuned on every row, as DAC (SAC) does.
 
 What is easy to get wrong, as in DAC and AIRL: **rewards are never stored**, they come from the
@@ -84,9 +79,9 @@ from typing import Callable, NamedTuple
 
 import torch
 
-from .adversarial import AdversarialConfig, AdversarialTrainer, index_batch
+from .adversarial import AdversarialConfig, AdversarialTrainer
 from .airl import save_reward_g
-from .data import TransitionDataset, to_absorbing
+from .data import TransitionDataset
 from .discriminators import (AIRLDiscriminator, AIRLDiscriminatorConfig, DACDiscriminator,
                              DACDiscriminatorConfig, DiscBatch, with_default_penalty)
 from .envs import env_info
@@ -121,30 +116,11 @@ class MixedConfig(AdversarialConfig):
         self.airl_disc = with_default_penalty(self.airl_disc, self.learner)
 
 
-# ---------------------------------------------------------------------------------------------------
-# The AIRL view of wrapped transitions
-
-
 class MixedRewards(NamedTuple):
-    """Both rewards of a minibatch, shape ``(B,)`` each (``airl`` is meaningful on AIRL rows only)."""
+    """Both rewards of a minibatch, shape ``(B,)`` each."""
 
     dac: torch.Tensor
     airl: torch.Tensor
-
-
-def airl_flags(batch: Batch | DiscBatch) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(keep, terminated)`` of wrapped transitions, as AIRL reads them.
-
-    ``keep`` (bool) is false on the absorbing loop ``(s_a, 0, s_a)``, which AIRL has no counterpart of;
-    ``terminated`` (float) is 1 on a transition into the absorbing state, a true termination.
-    """
-    keep = batch.obs[:, -1] == 0
-    return keep, keep * batch.next_obs[:, -1]
-
-
-def masked_mean(x: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
-    """Mean of ``x`` over the last axis where ``keep``; 0 where nothing is kept."""
-    return torch.where(keep, x, 0.0).sum(-1) / keep.sum().clamp(min=1)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -178,10 +154,8 @@ class MixedSAC(SAC):
     def compute_loss_q(self, batch: Batch, rewards: MixedRewards) -> tuple[torch.Tensor, dict]:
         """Both critics' TD losses (summed; their weights are disjoint) from one next-action sample.
 
-        Q_DAC bootstraps everywhere (``terminated`` is 0 in wrapped data); Q_AIRL stops at a true
-        termination and averages over the AIRL rows only.
+        Both bootstrap on every row (``terminated`` is 0 in wrapped data: a fall leads to s_a).
         """
-        keep, terminated = airl_flags(batch)
         gamma = self.config.gamma
         with torch.no_grad():
             next_action, next_logp = self.actor(batch.next_obs)
@@ -189,16 +163,16 @@ class MixedSAC(SAC):
             def soft_value(critic: TwinQ) -> torch.Tensor:
                 return critic(batch.next_obs, next_action).min(0).values - self.alpha * next_logp
 
-            y_dac = rewards.dac + gamma * (1.0 - batch.terminated) * soft_value(self.critic_target)
-            y_airl = rewards.airl + gamma * (1.0 - terminated) * soft_value(self.critic_airl_target)
+            not_done = 1.0 - batch.terminated
+            y_dac = rewards.dac + gamma * not_done * soft_value(self.critic_target)
+            y_airl = rewards.airl + gamma * not_done * soft_value(self.critic_airl_target)
         q_dac = self.critic(batch.obs, batch.actions)
         q_airl = self.critic_airl(batch.obs, batch.actions)
         loss_dac = (q_dac - y_dac).pow(2).mean(dim=1).sum()
-        loss_airl = masked_mean((q_airl - y_airl).pow(2), keep).sum()
+        loss_airl = (q_airl - y_airl).pow(2).mean(dim=1).sum()
         return loss_dac + loss_airl, {
             "losses/qf_loss_dac": loss_dac.detach(), "losses/qf_loss_airl": loss_airl.detach(),
-            "losses/qf_values_dac": q_dac.detach().mean(),
-            "losses/qf_values_airl": masked_mean(q_airl.detach().mean(0), keep),
+            "losses/qf_values_dac": q_dac.detach().mean(), "losses/qf_values_airl": q_airl.detach().mean(),
         }
 
     def compute_loss_pi(self, batch: Batch) -> tuple[torch.Tensor, dict]:
@@ -206,11 +180,10 @@ class MixedSAC(SAC):
 
         info carries log pi(a~|s) for the temperature step.
         """
-        keep, _ = airl_flags(batch)
         action, logp = self.actor(batch.obs)
         entropy_term = self.alpha * logp
         loss_dac = (entropy_term - self.critic(batch.obs, action).min(0).values).mean()
-        loss_airl = masked_mean(entropy_term - self.critic_airl(batch.obs, action).min(0).values, keep)
+        loss_airl = (entropy_term - self.critic_airl(batch.obs, action).min(0).values).mean()
         loss = self.dac_weight * loss_dac + (1.0 - self.dac_weight) * loss_airl
         return loss, {"losses/actor_loss": loss.detach(), "losses/actor_loss_dac": loss_dac.detach(),
                       "losses/actor_loss_airl": loss_airl.detach(), "logp": logp.detach()}
@@ -228,9 +201,8 @@ class MixedSAC(SAC):
         polyak_update(self.critic_airl_target, self.critic_airl, self.config.tau)
 
     def reward_metrics(self, batch: Batch, rewards: MixedRewards) -> dict[str, torch.Tensor]:
-        keep, _ = airl_flags(batch)
         return {"train/reward_dac_mean": rewards.dac.detach().mean(),
-                "train/reward_airl_mean": masked_mean(rewards.airl.detach(), keep)}
+                "train/reward_airl_mean": rewards.airl.detach().mean()}
 
     def state_dict(self) -> dict:
         return {**super().state_dict(), "critic_airl": self.critic_airl.state_dict(),
@@ -263,7 +235,7 @@ class Mixed(AdversarialTrainer):
 
     algo = "mixed"
     learners = ("sac",)
-    absorbing = True
+    learner_absorbing = True
     config: MixedConfig
     disc: DACDiscriminator
     learner: MixedSAC
@@ -278,7 +250,8 @@ class Mixed(AdversarialTrainer):
         """The base set-up (the learner, the DAC discriminator, the replay), then the AIRL discriminator."""
         super().setup(run)
         info = env_info(run.env_id)
-        self.disc_airl = AIRLDiscriminator(info.obs_dim, info.act_dim, self.config.sac.gamma, self.config.airl_disc)
+        self.disc_airl = AIRLDiscriminator(info.obs_dim + 1, info.act_dim, self.config.sac.gamma,
+                                           self.config.airl_disc)
 
     def build_learner(self, obs_dim: int, act_dim: int, low, high) -> MixedSAC:
         return MixedSAC(obs_dim, act_dim, low, high, self.config.sac, self.config.alpha, self.replay_reward)
@@ -287,30 +260,23 @@ class Mixed(AdversarialTrainer):
         return DACDiscriminator(obs_dim, act_dim, self.config.dac_disc)
 
     def expert_transitions(self) -> DiscBatch:
-        """The expert data wrapped with absorbing states (``terminated`` 0); AIRL reads it through
-        ``airl_flags``."""
-        wrapped = to_absorbing(self.expert)
-        obs = torch.as_tensor(wrapped.obs, dtype=torch.float32)
-        return DiscBatch(obs, torch.as_tensor(wrapped.actions, dtype=torch.float32),
-                         torch.as_tensor(wrapped.next_obs, dtype=torch.float32), torch.zeros(len(obs)))
+        """The expert data wrapped with absorbing states (``terminated`` 0), for both discriminators."""
+        return self.wrapped_expert_transitions()
 
     # ---- rewards ---------------------------------------------------------------------------------
 
     @torch.no_grad()
-    def airl_batch(self, batch: DiscBatch) -> tuple[DiscBatch, torch.Tensor]:
-        """What the AIRL discriminator reads, for every row of a wrapped batch, and ``keep`` (its rows).
-
-        Observations lose the indicator; ``terminated`` marks transitions into the absorbing state;
-        ``log_prob`` is the current actor's log pi(a|s) at the wrapped observation it acts on.
-        """
-        keep, terminated = airl_flags(batch)
+    def airl_batch(self, batch: DiscBatch) -> DiscBatch:
+        """What the AIRL discriminator reads: the wrapped rows with the current actor's log pi(a|s),
+        0 in the absorbing state's self-loop (the policy has no choice there)."""
         log_prob = self.learner.actor.log_prob(batch.obs, batch.actions)
-        return DiscBatch(batch.obs[:, :-1], batch.actions, batch.next_obs[:, :-1], terminated, log_prob), keep
+        log_prob = torch.where(batch.obs[:, -1] > 0, 0.0, log_prob)
+        return DiscBatch(batch.obs, batch.actions, batch.next_obs, batch.terminated, log_prob)
 
     def reward(self, batch: DiscBatch) -> MixedRewards:
-        """Both rewards from the current discriminators: DAC's logit and AIRL's ``f - log pi``."""
-        airl, _ = self.airl_batch(batch)
-        return MixedRewards(self.disc.reward(batch), self.disc_airl.reward(airl))
+        """Both rewards from the current discriminators: DAC's logit and AIRL's f."""
+        return MixedRewards(self.disc.reward(batch),
+                            self.disc_airl.reward(self.airl_batch(batch), entropy_from_learner=True))
 
     # ---- discriminator updates ---------------------------------------------------------------------
 
@@ -324,23 +290,10 @@ class Mixed(AdversarialTrainer):
             expert = self.sample_expert(n)
             policy = DiscBatch.from_batch(self.buffer.sample(n, self.generator))
             info = _prefixed(self.disc.train_step(expert, policy, self.generator), "dac")
-            info.update(self.airl_step(expert, policy))
+            airl = self.disc_airl.train_step(self.airl_batch(expert), self.airl_batch(policy), self.generator)
+            info.update(_prefixed(airl, "airl"))
             self.disc_updates += 1
         return {**info, "disc/updates": torch.tensor(float(self.disc_updates))}
-
-    def airl_step(self, expert: DiscBatch, policy: DiscBatch) -> dict[str, torch.Tensor]:
-        """One AIRL discriminator step on the AIRL rows of two wrapped minibatches, cut to one length.
-
-        Rows are drawn independently, so the first m kept rows of each are still a uniform sample. In
-        the rare minibatch without a single AIRL row (all absorbing loops) there is no step and no metric.
-        """
-        (e, keep_e), (p, keep_p) = self.airl_batch(expert), self.airl_batch(policy)
-        rows_e, rows_p = torch.nonzero(keep_e).squeeze(-1), torch.nonzero(keep_p).squeeze(-1)
-        m = min(len(rows_e), len(rows_p))
-        if m == 0:
-            return {}
-        return _prefixed(self.disc_airl.train_step(index_batch(e, rows_e[:m]), index_batch(p, rows_p[:m]),
-                                                   self.generator), "airl")
 
     # ---- checkpoints and exports -------------------------------------------------------------------
 
@@ -359,7 +312,7 @@ class Mixed(AdversarialTrainer):
         """Write AIRL's g (raw observations: SAC normalises nothing) in ``dacairl.airl``'s format."""
         return save_reward_g(path, self.disc_airl, self.config.airl_disc, self.expert.env_id, None,
                              {"algo": self.algo, "learner": self.config.learner, "alpha": self.config.alpha,
-                              "disc_updates": self.disc_updates})
+                              "disc_updates": self.disc_updates}, absorbing=True)
 
 
 def _prefixed(info: dict[str, torch.Tensor], name: str) -> dict[str, torch.Tensor]:
@@ -367,4 +320,4 @@ def _prefixed(info: dict[str, torch.Tensor], name: str) -> dict[str, torch.Tenso
     return {f"disc/{name}_{key.removeprefix('disc/')}": value for key, value in info.items()}
 
 
-__all__ = ["MixedConfig", "Mixed", "MixedSAC", "MixedRewards", "airl_flags", "masked_mean"]
+__all__ = ["MixedConfig", "Mixed", "MixedSAC", "MixedRewards"]

@@ -145,9 +145,10 @@ def test_reward_conventions_and_per_learner_defaults(expert):
     ppo = AIRLConfig()
     assert ppo.learner == "ppo" and not ppo.entropy_from_learner and ppo.disc_updates_per_round == 16
     assert ppo.ppo.ent_coef == 0.0  # the reward carries -log pi: no second entropy bonus
-    sac = AIRLConfig(learner="sac")
-    assert not sac.entropy_from_learner and sac.disc_updates_per_round == 1
+    sac = AIRLConfig(learner="sac")  # SAC's soft backup carries -log pi: the reward is f
+    assert sac.entropy_from_learner is True and sac.disc_updates_per_round == 1
     assert AIRLConfig(entropy_from_learner=True).entropy_from_learner is True
+    assert AIRLConfig(learner="sac", entropy_from_learner=False).entropy_from_learner is False
 
     batch = DiscBatch(torch.as_tensor(expert.obs[:8]), torch.as_tensor(expert.actions[:8]),
                       torch.as_tensor(expert.next_obs[:8]), torch.zeros(8))
@@ -181,7 +182,7 @@ def test_sac_scores_expert_actions_with_the_squashed_density(expert):
     torch.testing.assert_close(prep.obs, obs)  # SAC does not normalise observations
     torch.testing.assert_close(prep.log_prob, airl.learner.actor.log_prob(obs, at_bounds).detach())
     assert torch.isfinite(prep.log_prob).all()
-    torch.testing.assert_close(airl.reward(batch), airl.disc.f(prep).detach() - prep.log_prob)
+    torch.testing.assert_close(airl.disc.logits(prep).detach(), airl.disc.f(prep).detach() - prep.log_prob)
 
 
 # ---- the schedule, the run folder, the exported reward ---------------------------------------------
@@ -298,14 +299,46 @@ def test_airl_learns_inverted_pendulum(expert):
     assert result.final_eval["mean"] > max(100.0, 3 * first)
 
 
-# ---- absorbing states (the PPO default) ---------------------------------------------------------------
+# ---- absorbing states (the default) -----------------------------------------------------------------
 
 
-def test_absorbing_is_the_ppo_default_and_refused_with_sac():
+def test_absorbing_is_the_default_with_either_learner():
     assert AIRLConfig().absorbing is True
-    assert AIRLConfig(learner="sac").absorbing is False
-    with pytest.raises(ValueError, match="PPO"):
-        AIRLConfig(learner="sac", absorbing=True)
+    assert AIRLConfig(learner="sac").absorbing is True
+    assert AIRLConfig(learner="sac", absorbing=False).absorbing is False
+
+
+def test_absorbing_with_sac_the_learner_acts_on_wrapped_observations(falling):
+    airl = ready(falling, "sac", absorbing=True)
+    assert airl.learner_absorbing and airl.disc.obs_dim == 5  # the indicator, once (not added twice)
+    assert airl.learner.actor(torch.zeros(1, 5))[0].shape == (1, 1)
+    e = airl.expert_transitions()
+    n_term = int(falling.terminated.sum())
+    assert n_term > 0 and len(e.obs) == len(falling) + n_term and e.terminated.eq(0).all()
+    prep = airl.prepare(e)
+    loops = e.obs[:, -1] == 1
+    assert int(loops.sum()) == n_term and prep.log_prob[loops].eq(0).all()  # no choice in s_a
+    torch.testing.assert_close(prep.obs, e.obs)  # SAC normalises nothing
+    with torch.no_grad():
+        log_pi = airl.learner.actor.log_prob(e.obs[~loops], e.actions[~loops])
+    torch.testing.assert_close(prep.log_prob[~loops], log_pi)
+    # A fall now bootstraps into s_a: f keeps gamma h(s_a); the learner's reward is f (SAC's default).
+    f = hand_f(airl.disc, prep.obs, prep.next_obs, torch.zeros(len(prep.obs)))
+    torch.testing.assert_close(airl.reward(e), f)
+
+
+def test_absorbing_with_sac_run_exports_a_wrapped_policy_and_a_raw_reward(falling, tmp_path):
+    airl = AIRL(falling, tiny("sac", absorbing=True))
+    run = replace(RUN, total_steps=400)
+    airl.train(run, run_dir=tmp_path, progress=False)
+    policy = dacairl.load_policy(tmp_path / "policy.pt")
+    assert policy.absorbing and policy.act(falling.obs[0]).shape == (1,)
+    reward = load_reward(tmp_path / "reward_g.pt")
+    assert reward.absorbing and reward.obs_dim == 4
+    with torch.no_grad():
+        x = torch.cat([torch.as_tensor(falling.obs[:10]), torch.zeros(10, 1)], dim=1)
+        want = airl.disc.g(x).squeeze(-1).numpy()
+    np.testing.assert_allclose(reward(falling.obs[:10]), want, rtol=1e-5, atol=1e-6)
 
 
 def test_absorbing_prepare_wraps_terminations_and_self_loops(falling):

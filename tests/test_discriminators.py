@@ -16,8 +16,9 @@ from dacairl.discriminators import (
     DACDiscriminator,
     DACDiscriminatorConfig,
     DiscBatch,
-    gradient_penalty,
+    interpolate,
     mlp_input_gradient,
+    unit_norm_penalty,
 )
 from dacairl.learners.replay import Batch
 
@@ -112,13 +113,12 @@ def test_gradient_penalty_of_a_linear_discriminator_is_analytic():
     torch.testing.assert_close(info["disc/grad_penalty"], (w.norm() - 1) ** 2)
 
 
-def test_gradient_penalty_function_and_shape_check():
-    w = torch.tensor([3.0, 4.0])
+def test_unit_norm_penalty_and_the_pairing_check():
+    grad = torch.tensor([[3.0, 4.0], [0.0, 1.0]])
+    torch.testing.assert_close(unit_norm_penalty(grad), torch.tensor(8.0))  # ((5 - 1)^2 + 0) / 2
     x_e, x_p = torch.randn(5, 2), torch.randn(5, 2)
-    gp = gradient_penalty(lambda x: x @ w, x_e, x_p, torch.rand(5))
-    torch.testing.assert_close(gp, torch.tensor(16.0))  # (||w|| - 1)^2 = (5 - 1)^2
     with pytest.raises(ValueError, match="pairs"):
-        gradient_penalty(lambda x: x @ w, x_e, x_p[:4], torch.rand(5))
+        interpolate(x_e, x_p[:4], torch.rand(5))
     with pytest.raises(ValueError, match="pairs"):
         _dac().loss(_batch(n=6), _batch(n=4))
 
@@ -210,9 +210,10 @@ def test_airl_missing_log_prob_raises():
     assert disc.reward(no_lp, entropy_from_learner=True).shape == (len(no_lp.obs),)  # f needs no log pi
 
 
-def test_airl_optional_gradient_penalty_by_hand():
+@pytest.mark.parametrize("state_only", [True, False])
+def test_airl_optional_gradient_penalty_by_hand(state_only):
     assert "disc/grad_penalty" not in _airl().loss(_batch(seed=1), _batch(seed=2))[1]  # off by default
-    disc = _airl(grad_penalty=2.0)
+    disc = _airl(grad_penalty=2.0, state_only=state_only, activation="tanh")
     e = _batch(seed=1, terminated=torch.tensor([1.0, 0, 0, 1, 0, 0]))
     p = _batch(seed=2, terminated=torch.tensor([0.0, 0, 1, 1, 0, 0]))
     loss, info = disc.loss(e, p, generator=torch.Generator().manual_seed(3))
@@ -221,12 +222,19 @@ def test_airl_optional_gradient_penalty_by_hand():
     a = (eps * e.actions + (1 - eps) * p.actions).requires_grad_(True)
     s2 = (eps * e.next_obs + (1 - eps) * p.next_obs).requires_grad_(True)
     t = eps[:, 0] * e.terminated + (1 - eps[:, 0]) * p.terminated
-    f = disc.g(s).squeeze(-1) + GAMMA * (1 - t) * disc.h(s2).squeeze(-1) - disc.h(s).squeeze(-1)
-    gs, ga, gs2 = torch.autograd.grad(f.sum(), [s, a, s2], allow_unused=True, materialize_grads=True)
-    assert torch.equal(ga, torch.zeros_like(ga))  # a state-only f does not depend on the action
+    g = disc.g(s if state_only else torch.cat([s, a], -1)).squeeze(-1)
+    f = g + GAMMA * (1 - t) * disc.h(s2).squeeze(-1) - disc.h(s).squeeze(-1)
+    gs, ga, gs2 = torch.autograd.grad(f.sum(), [s, a, s2], allow_unused=True, materialize_grads=True,
+                                      create_graph=True)
+    assert torch.equal(ga, torch.zeros_like(ga)) == state_only  # a state-only f ignores the action
     gp = ((torch.cat([gs, ga, gs2], -1).norm(dim=-1) - 1) ** 2).mean()
     torch.testing.assert_close(info["disc/grad_penalty"], gp.detach())
     torch.testing.assert_close(loss.detach(), info["disc/bce"] + 2.0 * gp.detach())
+    # ... and its weight gradients are autograd's double-backward ones
+    got = torch.autograd.grad(loss, list(disc.parameters()))
+    bce = 0.5 * (F.softplus(-disc.logits(e)).mean() + F.softplus(disc.logits(p)).mean())
+    for x, y in zip(got, torch.autograd.grad(bce + 2.0 * gp, list(disc.parameters()))):
+        torch.testing.assert_close(x, y)
 
 
 # ---- training ------------------------------------------------------------------------------------

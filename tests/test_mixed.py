@@ -1,5 +1,5 @@
 """Tests of dacairl.mixed (DAC-regulated AIRL): alpha = 1 / 0 are exactly the DAC-SAC / AIRL-SAC actor
-losses, the gradient is the mix of the two, the AIRL view of absorbing-state transitions, rewards from
+losses, the gradient is the mix of the two, AIRL on absorbing-state transitions, rewards from
 the current discriminators, both discriminators on the same data, the run folder, resume, determinism,
 and ``python -m dacairl train mixed``."""
 
@@ -21,7 +21,7 @@ from dacairl.discriminators import AIRLDiscriminatorConfig, DACDiscriminatorConf
 from dacairl.io import read_metrics, safe_torch_load
 from dacairl.learners import RunConfig, SAC, SACConfig
 from dacairl.learners.replay import Batch
-from dacairl.mixed import Mixed, MixedConfig, airl_flags
+from dacairl.mixed import Mixed, MixedConfig
 
 ENV = "InvertedPendulum-v5"
 STEPS, STARTS = 300, 150
@@ -57,8 +57,7 @@ def by_hand_actor_losses(learner, batch, seed) -> tuple[torch.Tensor, torch.Tens
     q_dac, q_airl = learner.critic(batch.obs, action), learner.critic_airl(batch.obs, action)
     per_row_dac = temp * logp - torch.minimum(q_dac[0], q_dac[1])
     per_row_airl = temp * logp - torch.minimum(q_airl[0], q_airl[1])
-    airl_rows = batch.obs[:, -1] == 0  # AIRL has no absorbing loop
-    return per_row_dac.mean(), per_row_airl[airl_rows].mean()
+    return per_row_dac.mean(), per_row_airl.mean()
 
 
 def hand_f(disc, obs, next_obs, terminated):
@@ -122,7 +121,7 @@ def test_actor_gradient_is_the_mix_of_the_two_gradients(expert, falling):
     assert any(not torch.allclose(gd, ga) for gd, ga in zip(grad_dac, grad_airl))
 
 
-def test_critic_targets_dac_bootstraps_everywhere_airl_stops_at_termination(expert, falling):
+def test_both_critics_bootstrap_through_the_absorbing_state(expert, falling):
     mixed, batch = ready(expert, falling)
     learner = mixed.learner
     rewards = learner.reward_fn(batch)
@@ -134,34 +133,30 @@ def test_critic_targets_dac_bootstraps_everywhere_airl_stops_at_termination(expe
         temp, gamma = learner.log_alpha.exp(), learner.config.gamma
         v_dac = learner.critic_target(batch.next_obs, next_action).min(0).values - temp * next_logp
         v_airl = learner.critic_airl_target(batch.next_obs, next_action).min(0).values - temp * next_logp
-        rows = batch.obs[:, -1] == 0
-        ends = (batch.next_obs[:, -1] == 1) & rows  # a fall: into the absorbing state
-        assert int(ends.sum()) == 100 and int((~rows).sum()) == 100
-        y_dac = rewards.dac + gamma * v_dac
-        y_airl = rewards.airl + gamma * torch.where(ends, 0.0, v_airl)
+        falls = (batch.next_obs[:, -1] == 1) & (batch.obs[:, -1] == 0)  # into the absorbing state
+        assert int(falls.sum()) == 100 and int((batch.obs[:, -1] == 1).sum()) == 100
+        y_dac, y_airl = rewards.dac + gamma * v_dac, rewards.airl + gamma * v_airl  # no row stops
         q_dac, q_airl = learner.critic(batch.obs, batch.actions), learner.critic_airl(batch.obs, batch.actions)
     torch.testing.assert_close(info["losses/qf_loss_dac"], (q_dac - y_dac).pow(2).mean(1).sum())
-    torch.testing.assert_close(info["losses/qf_loss_airl"], (q_airl - y_airl)[:, rows].pow(2).mean(1).sum())
+    torch.testing.assert_close(info["losses/qf_loss_airl"], (q_airl - y_airl).pow(2).mean(1).sum())
 
 
-# ---- AIRL's view of absorbing-state transitions, rewards at sample time ----------------------------
+# ---- AIRL on absorbing-state transitions, rewards at sample time -----------------------------------
 
-def test_airl_reads_wrapped_transitions_as_terminated_flags(expert, falling):
+def test_airl_reads_the_wrapped_transitions_with_log_pi_zero_in_the_loop(expert, falling):
     mixed = Mixed(falling, tiny())
     mixed.setup(RUN)
     e = mixed.expert_data
-    assert e.obs.shape == (301 + 100, 5) and mixed.disc.obs_dim == 5 and mixed.disc_airl.obs_dim == 4
-    keep, terminated = airl_flags(e)
-    assert int(keep.sum()) == 301  # the 100 absorbing loops are not AIRL transitions
-    np.testing.assert_array_equal(terminated[keep].numpy(), falling.terminated.astype(np.float32))
-    assert falling.truncated[-1] and terminated[300] == 0  # the cut episode is no termination
-    view, view_keep = mixed.airl_batch(e)
-    assert torch.equal(view_keep, keep)
-    torch.testing.assert_close(view.obs[keep], torch.as_tensor(falling.obs))
-    not_ended = torch.as_tensor(~falling.terminated)
-    torch.testing.assert_close(view.next_obs[keep][not_ended], torch.as_tensor(falling.next_obs)[not_ended])
-    # log pi is the current actor's, at the observation it acts on (indicator 0)
-    torch.testing.assert_close(view.log_prob, mixed.learner.actor.log_prob(e.obs, e.actions).detach())
+    assert e.obs.shape == (301 + 100, 5) and mixed.disc.obs_dim == 5 and mixed.disc_airl.obs_dim == 5
+    assert e.terminated.eq(0).all()
+    view = mixed.airl_batch(e)
+    torch.testing.assert_close(view.obs, e.obs)
+    torch.testing.assert_close(view.next_obs, e.next_obs)
+    loops = e.obs[:, -1] == 1
+    assert int(loops.sum()) == 100 and view.log_prob[loops].eq(0).all()  # no choice in s_a
+    # elsewhere log pi is the current actor's, at the observation it acts on (indicator 0)
+    torch.testing.assert_close(view.log_prob[~loops],
+                               mixed.learner.actor.log_prob(e.obs[~loops], e.actions[~loops]).detach())
 
 
 def test_rewards_come_from_the_current_discriminators(expert, falling):
@@ -169,19 +164,21 @@ def test_rewards_come_from_the_current_discriminators(expert, falling):
     rewards = mixed.learner.reward_fn(batch)  # the stored 123 is ignored
     with torch.no_grad():
         dac_logit = mixed.disc.net(torch.cat([batch.obs, batch.actions], -1)).squeeze(-1)
-        log_pi = mixed.learner.actor.log_prob(batch.obs, batch.actions)
     torch.testing.assert_close(rewards.dac, dac_logit)
-    rows = batch.obs[:, -1] == 0
-    ends = ((batch.next_obs[:, -1] == 1) & rows).float()
-    f = hand_f(mixed.disc_airl, batch.obs[:, :-1], batch.next_obs[:, :-1], ends)
-    torch.testing.assert_close(rewards.airl[rows], (f - log_pi)[rows])
+    f = hand_f(mixed.disc_airl, batch.obs, batch.next_obs, torch.zeros(len(batch.obs)))
+    torch.testing.assert_close(rewards.airl, f)  # SAC's soft backup supplies AIRL's -log pi
+    loop = batch.obs[:, -1] == 1  # the absorbing state's own reward: g(s_a) + (gamma - 1) h(s_a)
+    s_a = batch.obs[loop][:1]
+    with torch.no_grad():
+        r_abs = mixed.disc_airl.g(s_a) + (mixed.disc_airl.gamma - 1.0) * mixed.disc_airl.h(s_a)
+    torch.testing.assert_close(rewards.airl[loop], r_abs.squeeze().expand(int(loop.sum())))
 
     mixed.after_step(1)  # one step of each discriminator: both rewards of the same batch move
     new = mixed.learner.reward_fn(batch)
-    assert not torch.allclose(new.dac, rewards.dac) and not torch.allclose(new.airl[rows], rewards.airl[rows])
+    assert not torch.allclose(new.dac, rewards.dac) and not torch.allclose(new.airl, rewards.airl)
     info = mixed.learner.update(batch)  # ... and the learner trains on exactly those
     torch.testing.assert_close(info["train/reward_dac_mean"], new.dac.mean())
-    torch.testing.assert_close(info["train/reward_airl_mean"], new.airl[rows].mean())
+    torch.testing.assert_close(info["train/reward_airl_mean"], new.airl.mean())
 
 
 def test_both_discriminators_step_on_the_same_minibatches(expert, falling, monkeypatch):
@@ -196,12 +193,10 @@ def test_both_discriminators_step_on_the_same_minibatches(expert, falling, monke
     info = mixed.after_step(1)
     (dac_e, dac_p), (airl_e, airl_p) = seen["dac"], seen["airl"]
     assert len(dac_e.obs) == len(dac_p.obs) == 32
-    m = len(airl_e.obs)
-    assert 0 < m == len(airl_p.obs) <= 32 and airl_e.obs.shape[1] == 4
     for wrapped, view in ((dac_e, airl_e), (dac_p, airl_p)):
-        rows = wrapped.obs[:, -1] == 0
-        torch.testing.assert_close(view.obs, wrapped.obs[rows][:m, :-1])
-        torch.testing.assert_close(view.terminated, wrapped.next_obs[rows][:m, -1])
+        torch.testing.assert_close(view.obs, wrapped.obs)
+        torch.testing.assert_close(view.actions, wrapped.actions)
+        assert view.log_prob is not None
     assert {"disc/dac_expert_acc", "disc/airl_expert_acc", "disc/dac_grad_penalty", "disc/airl_loss",
             "disc/updates"} <= info.keys()
     assert mixed.disc_updates == 1
@@ -238,9 +233,10 @@ def test_run_folder_policy_and_exported_reward(finished, expert):
     reward = load_reward(result.extra["reward_path"])
     assert result.extra["reward_path"] == str(run_dir / "reward_g.pt")
     assert reward.state_only and reward.env_id == ENV and reward.obs_mean is None
+    assert reward.absorbing and reward.obs_dim == 4  # raw observations in, the indicator appended
     assert reward.meta["algo"] == "mixed" and reward.meta["alpha"] == 0.25
-    np.testing.assert_allclose(reward(obs), mixed.disc_airl.reward_test(torch.as_tensor(obs)).detach().numpy(),
-                               rtol=1e-6)
+    wrapped = torch.cat([torch.as_tensor(obs), torch.zeros(5, 1)], -1)
+    np.testing.assert_allclose(reward(obs), mixed.disc_airl.reward_test(wrapped).detach().numpy(), rtol=1e-6)
 
 
 def test_one_step_of_each_discriminator_per_env_step(finished):
