@@ -230,6 +230,11 @@ class AdversarialTrainer:
         self.disc_updates += 1
         return info
 
+    def sample_policy(self, n: int, recent: int | None = None) -> DiscBatch:
+        """``n`` replay transitions for the discriminator (this class's generator); from the last
+        ``recent`` transitions only, if given."""
+        return DiscBatch.from_batch(self.buffer.sample(n, self.generator, recent=recent))
+
     def after_step(self, step: int) -> dict[str, torch.Tensor]:
         """Off-policy round: ``disc_updates_per_round`` D steps, expert vs replay minibatches of one size.
 
@@ -237,8 +242,7 @@ class AdversarialTrainer:
         """
         n = self.config.disc_batch_size
         for _ in range(self.config.disc_updates_per_round):
-            info = self.disc_update(self.sample_expert(n),
-                                    DiscBatch.from_batch(self.buffer.sample(n, self.generator)))
+            info = self.disc_update(self.sample_expert(n), self.sample_policy(n))
         return {**info, "disc/updates": torch.tensor(float(self.disc_updates))}
 
     def after_rollout(self, rollout: Rollout) -> dict[str, torch.Tensor]:

@@ -127,6 +127,10 @@ class AIRLConfig(AdversarialConfig):
     disc_updates_per_round: int | None = None
     """D steps per round (PPO: per rollout; SAC: per env step); None: 16 with PPO (two passes over a
     2048-step rollout at batch 256), 1 with SAC."""
+    disc_recent: int | None = None
+    """SAC only: the discriminator's policy transitions come from the last N replay transitions (None: the
+    whole replay). Its logit scores them with the *current* policy's log pi, which fits the actions of
+    recent policies better than those of old ones (an option to try; not measured to help yet)."""
     absorbing: bool | None = None
     """A true termination leads to an absorbing state that the discriminator scores and the return
     keeps (see "Terminations" in the module docstring); False: h(s') is dropped and nothing follows
@@ -139,6 +143,9 @@ class AIRLConfig(AdversarialConfig):
             self.absorbing = True
         if self.entropy_from_learner is None:
             self.entropy_from_learner = self.learner != "ppo"
+        if self.disc_recent is not None and (self.learner == "ppo" or self.disc_recent < 1):
+            raise ValueError(f"disc_recent (the last N replay transitions for the discriminator) must be None or "
+                             f">= 1, and only with an off-policy learner; got {self.disc_recent} with {self.learner}")
         self.disc = with_default_penalty(self.disc, self.learner)
 
 
@@ -183,6 +190,10 @@ class AIRL(AdversarialTrainer):
         batch = DiscBatch(*(torch.as_tensor(a, dtype=torch.float32)
                             for a in (ds.obs, ds.actions, ds.next_obs, ds.terminated)))
         return with_absorbing_rows(batch) if self.config.absorbing else batch
+
+    def sample_policy(self, n: int, recent: int | None = None) -> DiscBatch:
+        """Replay transitions for the discriminator, from the last ``config.disc_recent`` if set."""
+        return super().sample_policy(n, self.config.disc_recent if recent is None else recent)
 
     def normalize(self, obs: torch.Tensor) -> torch.Tensor:
         """The learner's observation normaliser (PPO's running statistics; the identity for SAC)."""

@@ -106,6 +106,9 @@ class MixedConfig(AdversarialConfig):
     """DAC's discriminator D(s, a): network, learning rate, gradient penalty."""
     airl_disc: AIRLDiscriminatorConfig = field(default_factory=AIRLDiscriminatorConfig)
     """AIRL's discriminator: g (state-only by default) and h networks, learning rate, optional penalty."""
+    airl_disc_recent: int | None = None
+    """AIRL's discriminator takes its policy transitions from the last N replay transitions, in a minibatch of
+    its own (None: the same minibatch as DAC's, from the whole replay); see ``airl.AIRLConfig.disc_recent``."""
 
     def __post_init__(self) -> None:
         alpha = float(self.alpha)
@@ -114,6 +117,8 @@ class MixedConfig(AdversarialConfig):
                              f"got {self.alpha}")
         self.alpha = alpha
         self.airl_disc = with_default_penalty(self.airl_disc, self.learner)
+        if self.airl_disc_recent is not None and self.airl_disc_recent < 1:
+            raise ValueError(f"airl_disc_recent must be None or >= 1, got {self.airl_disc_recent}")
 
 
 class MixedRewards(NamedTuple):
@@ -285,12 +290,13 @@ class Mixed(AdversarialTrainer):
 
         Returns the last round's ``disc/dac_*`` and ``disc/airl_*`` metrics and ``disc/updates``.
         """
-        n = self.config.disc_batch_size
+        n, recent = self.config.disc_batch_size, self.config.airl_disc_recent
         for _ in range(self.config.disc_updates_per_round):
             expert = self.sample_expert(n)
-            policy = DiscBatch.from_batch(self.buffer.sample(n, self.generator))
+            policy = self.sample_policy(n)
             info = _prefixed(self.disc.train_step(expert, policy, self.generator), "dac")
-            airl = self.disc_airl.train_step(self.airl_batch(expert), self.airl_batch(policy), self.generator)
+            policy_airl = policy if recent is None else self.sample_policy(n, recent)
+            airl = self.disc_airl.train_step(self.airl_batch(expert), self.airl_batch(policy_airl), self.generator)
             info.update(_prefixed(airl, "airl"))
             self.disc_updates += 1
         return {**info, "disc/updates": torch.tensor(float(self.disc_updates))}

@@ -414,3 +414,21 @@ def test_resume_after_a_crash_matches_the_uninterrupted_run(expert, tmp_path):
         assert torch.equal(a, b)
     assert resumed.disc_updates == whole.disc_updates
     assert resumed.learner.obs_rms.count == whole.learner.obs_rms.count
+
+
+# ---- the discriminator's policy data from recent transitions (SAC, an option) ------------------------
+
+
+def test_disc_recent_draws_the_discriminators_policy_data_from_the_newest_replay(falling, monkeypatch):
+    with pytest.raises(ValueError, match="disc_recent"):
+        AIRLConfig(disc_recent=100)  # PPO has no replay
+    with pytest.raises(ValueError, match="disc_recent"):
+        AIRLConfig(learner="sac", disc_recent=0)
+    airl = ready(falling, "sac", disc_recent=10, absorbing=True)
+    n = 300
+    obs = torch.cat([torch.arange(n, dtype=torch.float32)[:, None].expand(n, 4), torch.zeros(n, 1)], 1)
+    airl.buffer.add_batch(obs, torch.zeros(n, 1), torch.zeros(n), obs, torch.zeros(n))
+    seen = []
+    monkeypatch.setattr(airl.disc, "train_step", lambda e, p, g: seen.append(p) or {})
+    airl.after_step(1)
+    assert seen[0].obs[:, 0].min() >= n - 10  # only the 10 newest transitions

@@ -352,3 +352,19 @@ def test_cli_train_mixed_run_and_resume(expert_file, tmp_path):
     assert code == 0, err
     assert "trained mixed (sac, alpha 0.75)" in stdout
     assert dacairl.load_policy(out / "policy.pt").meta["steps"] == 250
+
+
+def test_airl_disc_recent_gives_the_airl_discriminator_its_own_recent_minibatch(expert, falling, monkeypatch):
+    with pytest.raises(ValueError, match="airl_disc_recent"):
+        tiny(airl_disc_recent=0)
+    mixed = Mixed(expert, tiny(airl_disc_recent=5))
+    mixed.setup(RUN)
+    n = 200
+    obs = torch.cat([torch.arange(n, dtype=torch.float32)[:, None].expand(n, 4), torch.zeros(n, 1)], 1)
+    mixed.buffer.add_batch(obs, torch.zeros(n, 1), torch.zeros(n), obs, torch.zeros(n))
+    seen = {}
+    for name, disc in (("dac", mixed.disc), ("airl", mixed.disc_airl)):
+        monkeypatch.setattr(disc, "train_step", lambda e, p, g, name=name: seen.setdefault(name, p) and {})
+    mixed.after_step(1)
+    assert seen["airl"].obs[:, 0].min() >= n - 5  # the 5 newest
+    assert seen["dac"].obs[:, 0].min() < n - 5  # DAC's from the whole replay

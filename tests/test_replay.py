@@ -61,6 +61,20 @@ def test_fifo_wrap_around():
     assert set(samples.tolist()) == {3.0, 4.0, 5.0, 6.0}
 
 
+@pytest.mark.parametrize("n, capacity, recent, expected", [
+    (5, 10, 2, {3.0, 4.0}),             # not yet full
+    (7, 4, 2, {5.0, 6.0}),              # wrapped
+    (6, 4, 3, {3.0, 4.0, 5.0}),         # wrapped, and the three newest straddle the end of the tensor
+    (5, 10, 50, {0.0, 1.0, 2.0, 3.0, 4.0}),  # more than stored: all of it
+])
+def test_sample_from_the_most_recent_transitions(n, capacity, recent, expected):
+    buf = _filled(n, capacity)
+    samples = buf.sample(2000, torch.Generator().manual_seed(0), recent=recent).obs[:, 0]
+    assert set(samples.tolist()) == expected
+    with pytest.raises(ValueError, match="recent"):
+        buf.sample(1, torch.Generator(), recent=0)
+
+
 @pytest.mark.parametrize("n, capacity, start", [(5, 10, 0), (5, 10, 8), (13, 4, 1), (8, 4, 0)])
 def test_add_batch_equals_repeated_add(n, capacity, start):
     a, b = _filled(start, capacity), _filled(start, capacity)

@@ -63,10 +63,17 @@ class ReplayBuffer:
             self.ptr = (self.ptr + n) % self.capacity
             self.size = min(self.size + n, self.capacity)
 
-    def sample(self, batch_size: int, generator: torch.Generator) -> Batch:
+    def sample(self, batch_size: int, generator: torch.Generator, recent: int | None = None) -> Batch:
+        """``batch_size`` transitions uniformly with replacement; from the last ``recent`` added only, if given."""
         if self.size == 0:
             raise RuntimeError("cannot sample from an empty replay buffer")
-        idx = torch.randint(0, self.size, (batch_size,), generator=generator)
+        if recent is None:
+            idx = torch.randint(0, self.size, (batch_size,), generator=generator)
+        else:
+            if recent < 1:
+                raise ValueError(f"recent must be >= 1, got {recent}")
+            back = torch.randint(0, min(recent, self.size), (batch_size,), generator=generator)
+            idx = (self.ptr - 1 - back) % self.capacity  # 0 steps back: the newest row
         rows = self.data.index_select(0, idx)
         s = self._slices
         return Batch(rows[:, s[0]], rows[:, s[1]], rows[:, s[2]].squeeze(-1), rows[:, s[3]], rows[:, s[4]].squeeze(-1))
