@@ -101,7 +101,8 @@ TRAIN_ALGOS: dict[str, tuple[str, str]] = {
             "true terminations lead to an absorbing state."),
     "airl": ("Adversarial Inverse RL: imitate expert data and recover a transferable reward g(s); PPO or SAC",
              "AIRL (Fu et al. 2018): discriminator logit f(s, a, s') - log pi(a|s) with "
-             "f = g(s) + gamma h(s') - h(s); the learner (PPO by default, or SAC) maximises f - log pi. "
+             "f = g(s) + gamma h(s') - h(s); the learner maximises f - log pi (PPO, the default) or f with "
+             "SAC's own entropy term (SAC); true terminations lead to an absorbing state. "
              "The disentangled reward g is exported as RUN/reward_g.pt. PPO trains in whole rollouts of "
              "2048 steps, so it may run a little past --steps."),
     "mixed": ("DAC-regulated AIRL (paper 5.3): one SAC policy on alpha * L_DAC + (1 - alpha) * L_AIRL",

@@ -267,13 +267,13 @@ class AIRLDiscriminator(Discriminator):
     required by ``logits`` and ``loss`` (the policy must be stochastic). A true termination drops
     ``h(s')`` (nothing follows it); a time-limit truncation has ``terminated = 0`` and keeps it.
 
-    Reward convention (``reward``): ``log D - log(1 - D) = f - log pi``. An off-policy entropy-
-    regularised learner (SAC with its own alpha) or any learner without an entropy term trains on
-    that. With PPO, ``imitation``'s convention is to train on ``f`` alone
-    (``entropy_from_learner=True``) and let PPO's entropy bonus play the role of ``-log pi``: in
-    expectation over ``a ~ pi``, ``-log pi(a|s)`` is the entropy ``H(pi(.|s))``. The two are the same
-    objective only approximately (PPO's bonus is per-state and weighted by ``ent_coef``, not a
-    discounted reward term), which is why the caller must say which one it wants.
+    Reward convention (``reward``): ``log D - log(1 - D) = f - log pi``, for a learner without an
+    entropy term of its own (this project's PPO default). With ``entropy_from_learner=True`` the
+    reward is ``f`` alone and the learner's entropy term plays the role of ``-log pi`` (in expectation
+    over ``a ~ pi``, ``-log pi(a|s)`` is the entropy ``H(pi(.|s))``): SAC's soft backup, which pays it at
+    the policy's own actions (the SAC default, see ``dacairl.airl``), or PPO's bonus as in ``imitation``
+    (per state and weighted by ``ent_coef``, so only approximately the same objective). The caller
+    says which one it wants.
     """
 
     def __init__(self, obs_dim: int, act_dim: int, gamma: float,

@@ -37,7 +37,7 @@ indicator feature, 0 in every state it acts in.)
 absorbing state ``s_a = [0..0, 1]``, which loops to itself with the zero action; the replay, the expert
 data, the actor, both critics and both discriminators see the same ``obs_dim + 1`` features, and every
 row bootstraps (``terminated`` is 0 in wrapped data). DAC needs this (``dacairl.dac``), and so does
-AIRL: its rewards ``f - log pi`` are mostly negative where the discriminator wins, so with Fu et al.'s
+AIRL: its rewards are mostly negative where the discriminator wins, so with Fu et al.'s
 ending (h(s') dropped, nothing after a termination) falling early is the best a policy can do.
 ``dacairl.airl`` measured that termination bias and uses absorbing states with PPO and SAC alike; here
 AIRL reads the wrapped rows as ``dacairl.airl`` with SAC does: f on the wrapped observations, so the
