@@ -54,6 +54,17 @@ collapses. Measured on InvertedPendulum-v5 (absorbing states, 50k expert transit
 reward f - log pi the evaluation return reached 80 at 7.5k steps, then the entropy fell to -47 and the
 policy fell at once (return 2 at 15k).
 
+**With SAC the temperature is fixed at 1** (``AIRLConfig.sac_temperature``): reward f plus SAC's entropy
+term at weight 1 is AIRL's objective exactly, while SAC's usual tuning (towards entropy ``-dim(a)``)
+is another objective, and it lets the policy get so narrow that the expert's actions become very
+improbable under it. Then D is satisfied on the expert side by ``log pi`` alone, f only moves down on
+the policy's states, every living step earns less than the absorbing state, and falling wins.
+Measured on BipedalWalker-v3 (30k expert transitions, seed 0, absorbing states, reward f): with the tuned
+temperature (0.03-0.1) the policy fell by 15k steps (evaluation -118, f about -6.4 per step even with a
+density floor under log pi; without one D's logits drifted to +399 / -96); at temperature 1 D stayed
+bounded (logits about +-1.2), the entropy near 2.4, and the policy stood without falling (evaluation
+-22 at 20k steps) but did not yet walk.
+
 Terminations: absorbing states (``AIRLConfig.absorbing``, the default with PPO). The discriminator
 beats the policy, so the policy's rewards ``f - log pi`` are mostly negative, and in Fu et al.'s
 form nothing follows a termination (h(s') dropped, no bootstrap): ending the episode is then the
@@ -86,7 +97,7 @@ reward-transfer experiments (e.g. train a fresh policy on g on hardcore terrain)
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -127,6 +138,10 @@ class AIRLConfig(AdversarialConfig):
     disc_updates_per_round: int | None = None
     """D steps per round (PPO: per rollout; SAC: per env step); None: 16 with PPO (two passes over a
     2048-step rollout at batch 256), 1 with SAC."""
+    sac_temperature: float | None = 1.0
+    """SAC only: its entropy weight, fixed (``sac.autotune`` off, ``sac.init_alpha`` this). AIRL's objective
+    ``E[sum_t gamma^t (f - log pi)]`` has weight 1, which reward f with SAC at temperature 1 is exactly;
+    None keeps the ``sac`` settings (auto-tuned by default). See the module docstring."""
     disc_recent: int | None = None
     """SAC only: the discriminator's policy transitions come from the last N replay transitions (None: the
     whole replay). Its logit scores them with the *current* policy's log pi, which fits the actions of
@@ -143,6 +158,11 @@ class AIRLConfig(AdversarialConfig):
             self.absorbing = True
         if self.entropy_from_learner is None:
             self.entropy_from_learner = self.learner != "ppo"
+        if self.sac_temperature is not None:
+            if not self.sac_temperature > 0:
+                raise ValueError(f"sac_temperature must be > 0 (or None), got {self.sac_temperature}")
+            if self.learner == "sac":
+                self.sac = replace(self.sac, autotune=False, init_alpha=float(self.sac_temperature))
         if self.disc_recent is not None and (self.learner == "ppo" or self.disc_recent < 1):
             raise ValueError(f"disc_recent (the last N replay transitions for the discriminator) must be None or "
                              f">= 1, and only with an off-policy learner; got {self.disc_recent} with {self.learner}")

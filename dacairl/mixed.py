@@ -1,9 +1,10 @@
 """DAC-regulated AIRL (the paper's section 5.3, eq. 1): one policy, both discriminators, a mixed loss.
 
 The paper trains one policy on ``Loss = alpha * loss_DAC + (1 - alpha) * loss_AIRL``. Here each loss is
-that algorithm's own actor loss with SAC as the shared learner: one squashed-Gaussian actor pi, one
-entropy temperature ``temp`` (SAC's auto-tuned "alpha", renamed here so it is not confused with the
-mixing weight), and two twin critics, each trained on its own algorithm's reward. Pseudocode (one
+that algorithm's own actor loss with SAC as the shared learner: one squashed-Gaussian actor pi, two
+twin critics, each trained on its own algorithm's reward, and each half's own entropy temperature:
+``temp_DAC`` is SAC's auto-tuned "alpha" (renamed so it is not confused with the mixing weight) and
+``temp_AIRL`` is 1, the weight AIRL's objective has (``dacairl.airl`` measured why it matters). Pseudocode (one
 learner step and one step of each discriminator per env step; B = ``disc_batch_size``)::
 
     wrap the expert transitions with absorbing states                        (data.to_absorbing)
@@ -12,14 +13,15 @@ learner step and one step of each discriminator per env step; B = ``disc_batch_s
         sample a minibatch from R; rewards from the CURRENT discriminators:
             r_DAC  = log D_DAC(s, a) - log(1 - D_DAC(s, a))                  (the logit)
             r_AIRL = f(s, a, s')                   (SAC's soft backup supplies AIRL's -log pi)
-        critics, with one next action a' ~ pi(.|s') and V'_X(s') = min Q'_X(s', a') - temp log pi(a'|s'):
+        critics, with one next action a' ~ pi(.|s') and V'_X(s') = min Q'_X(s', a') - temp_X log pi(a'|s'):
             Q_DAC:  minimise (Q_DAC(s, a)  - [r_DAC  + gamma V'_DAC(s')])^2
             Q_AIRL: minimise (Q_AIRL(s, a) - [r_AIRL + gamma V'_AIRL(s')])^2
         actor, with ONE reparameterised sample a~ ~ pi(.|s) for both terms:
-            L_DAC  = mean(temp log pi(a~|s) - min Q_DAC(s, a~))
-            L_AIRL = mean(temp log pi(a~|s) - min Q_AIRL(s, a~))
+            L_DAC  = mean(temp_DAC log pi(a~|s) - min Q_DAC(s, a~))
+            L_AIRL = mean(temp_AIRL log pi(a~|s) - min Q_AIRL(s, a~))
             minimise alpha L_DAC + (1 - alpha) L_AIRL
-        temp: SAC's entropy tuning on log pi(a~|s);  Q'_DAC, Q'_AIRL <- Polyak averages
+        temp_DAC: SAC's entropy tuning on log pi(a~|s); temp_AIRL = 1 (fixed, AIRL's objective);
+        Q'_DAC, Q'_AIRL <- Polyak averages
         D_DAC step and D_AIRL step, on the same B expert and B replay transitions
 
 So ``alpha = 1`` is exactly the DAC (SAC) actor loss and ``alpha = 0`` exactly the AIRL (SAC) actor loss
@@ -106,6 +108,9 @@ class MixedConfig(AdversarialConfig):
     """DAC's discriminator D(s, a): network, learning rate, gradient penalty."""
     airl_disc: AIRLDiscriminatorConfig = field(default_factory=AIRLDiscriminatorConfig)
     """AIRL's discriminator: g (state-only by default) and h networks, learning rate, optional penalty."""
+    airl_temperature: float = 1.0
+    """The entropy weight of the AIRL half (its critic's soft backup and ``L_AIRL``), fixed: AIRL's
+    objective has weight 1 (``airl.AIRLConfig.sac_temperature``). DAC's half uses SAC's tuned temperature."""
     airl_disc_recent: int | None = None
     """AIRL's discriminator takes its policy transitions from the last N replay transitions, in a minibatch of
     its own (None: the same minibatch as DAC's, from the whole replay); see ``airl.AIRLConfig.disc_recent``."""
@@ -117,6 +122,8 @@ class MixedConfig(AdversarialConfig):
                              f"got {self.alpha}")
         self.alpha = alpha
         self.airl_disc = with_default_penalty(self.airl_disc, self.learner)
+        if not self.airl_temperature > 0:
+            raise ValueError(f"airl_temperature must be > 0, got {self.airl_temperature}")
         if self.airl_disc_recent is not None and self.airl_disc_recent < 1:
             raise ValueError(f"airl_disc_recent must be None or >= 1, got {self.airl_disc_recent}")
 
@@ -133,7 +140,8 @@ class MixedRewards(NamedTuple):
 
 
 class MixedSAC(SAC):
-    """SAC with one actor and one temperature, and two twin critics: ``critic`` (Q_DAC) and ``critic_airl``.
+    """SAC with one actor and two twin critics, ``critic`` (Q_DAC, SAC's tuned temperature) and ``critic_airl``
+    (Q_AIRL, the fixed ``airl_temperature``).
 
     | argument      | meaning |
     |---|---|
@@ -143,14 +151,16 @@ class MixedSAC(SAC):
     | config        | ``SACConfig`` (both critics use its sizes and learning rate) |
     | dac_weight    | alpha of eq. 1: the actor minimises ``dac_weight L_DAC + (1 - dac_weight) L_AIRL`` |
     | reward_fn     | ``reward_fn(batch) -> MixedRewards`` from the current discriminators |
+    | airl_temperature | the AIRL half's fixed entropy weight (default 1) |
 
     ``config.compile`` compiles the two overridden loss functions (``SAC.__init__`` does).
     """
 
     def __init__(self, obs_dim: int, act_dim: int, low, high, config: SACConfig, dac_weight: float,
-                 reward_fn: Callable[[Batch], MixedRewards]):
+                 reward_fn: Callable[[Batch], MixedRewards], airl_temperature: float = 1.0):
         super().__init__(obs_dim, act_dim, low, high, config, reward_fn=reward_fn)
         self.dac_weight = dac_weight
+        self.airl_temperature = airl_temperature
         self.critic_airl = TwinQ(obs_dim, act_dim, config.hidden)
         self.critic_airl_target = copy.deepcopy(self.critic_airl).requires_grad_(False)
         self.critic_airl_opt = torch.optim.Adam(self.critic_airl.parameters(), lr=config.critic_lr,
@@ -165,12 +175,12 @@ class MixedSAC(SAC):
         with torch.no_grad():
             next_action, next_logp = self.actor(batch.next_obs)
 
-            def soft_value(critic: TwinQ) -> torch.Tensor:
-                return critic(batch.next_obs, next_action).min(0).values - self.alpha * next_logp
+            def soft_value(critic: TwinQ, temperature: torch.Tensor | float) -> torch.Tensor:
+                return critic(batch.next_obs, next_action).min(0).values - temperature * next_logp
 
             not_done = 1.0 - batch.terminated
-            y_dac = rewards.dac + gamma * not_done * soft_value(self.critic_target)
-            y_airl = rewards.airl + gamma * not_done * soft_value(self.critic_airl_target)
+            y_dac = rewards.dac + gamma * not_done * soft_value(self.critic_target, self.alpha)
+            y_airl = rewards.airl + gamma * not_done * soft_value(self.critic_airl_target, self.airl_temperature)
         q_dac = self.critic(batch.obs, batch.actions)
         q_airl = self.critic_airl(batch.obs, batch.actions)
         loss_dac = (q_dac - y_dac).pow(2).mean(dim=1).sum()
@@ -186,9 +196,8 @@ class MixedSAC(SAC):
         info carries log pi(a~|s) for the temperature step.
         """
         action, logp = self.actor(batch.obs)
-        entropy_term = self.alpha * logp
-        loss_dac = (entropy_term - self.critic(batch.obs, action).min(0).values).mean()
-        loss_airl = (entropy_term - self.critic_airl(batch.obs, action).min(0).values).mean()
+        loss_dac = (self.alpha * logp - self.critic(batch.obs, action).min(0).values).mean()
+        loss_airl = (self.airl_temperature * logp - self.critic_airl(batch.obs, action).min(0).values).mean()
         loss = self.dac_weight * loss_dac + (1.0 - self.dac_weight) * loss_airl
         return loss, {"losses/actor_loss": loss.detach(), "losses/actor_loss_dac": loss_dac.detach(),
                       "losses/actor_loss_airl": loss_airl.detach(), "logp": logp.detach()}
@@ -259,7 +268,8 @@ class Mixed(AdversarialTrainer):
                                            self.config.airl_disc)
 
     def build_learner(self, obs_dim: int, act_dim: int, low, high) -> MixedSAC:
-        return MixedSAC(obs_dim, act_dim, low, high, self.config.sac, self.config.alpha, self.replay_reward)
+        return MixedSAC(obs_dim, act_dim, low, high, self.config.sac, self.config.alpha, self.replay_reward,
+                        airl_temperature=self.config.airl_temperature)
 
     def build_discriminator(self, obs_dim: int, act_dim: int) -> DACDiscriminator:
         return DACDiscriminator(obs_dim, act_dim, self.config.dac_disc)

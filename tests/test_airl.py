@@ -147,6 +147,14 @@ def test_reward_conventions_and_per_learner_defaults(expert):
     assert ppo.ppo.ent_coef == 0.0  # the reward carries -log pi: no second entropy bonus
     sac = AIRLConfig(learner="sac")  # SAC's soft backup carries -log pi: the reward is f
     assert sac.entropy_from_learner is True and sac.disc_updates_per_round == 1
+    # ... at AIRL's entropy weight 1, fixed, whatever SACConfig it was given
+    assert not sac.sac.autotune and sac.sac.init_alpha == 1.0
+    given = AIRLConfig(learner="sac", sac=SACConfig(learning_starts=7, autotune=True), sac_temperature=0.5)
+    assert not given.sac.autotune and given.sac.init_alpha == 0.5 and given.sac.learning_starts == 7
+    assert AIRLConfig(learner="sac", sac_temperature=None).sac.autotune  # SAC's own tuning
+    assert AIRLConfig().ppo == PPOConfig()  # PPO untouched
+    with pytest.raises(ValueError, match="sac_temperature"):
+        AIRLConfig(learner="sac", sac_temperature=0.0)
     assert AIRLConfig(entropy_from_learner=True).entropy_from_learner is True
     assert AIRLConfig(learner="sac", entropy_from_learner=False).entropy_from_learner is False
 

@@ -53,10 +53,10 @@ def by_hand_actor_losses(learner, batch, seed) -> tuple[torch.Tensor, torch.Tens
     """(L_DAC, L_AIRL) by hand from the actor and both critics, on the a~ drawn after ``manual_seed(seed)``."""
     torch.manual_seed(seed)
     action, logp = learner.actor(batch.obs)
-    temp = learner.log_alpha.detach().exp()
+    temp = learner.log_alpha.detach().exp()  # DAC's half: SAC's tuned temperature; AIRL's: fixed at 1
     q_dac, q_airl = learner.critic(batch.obs, action), learner.critic_airl(batch.obs, action)
     per_row_dac = temp * logp - torch.minimum(q_dac[0], q_dac[1])
-    per_row_airl = temp * logp - torch.minimum(q_airl[0], q_airl[1])
+    per_row_airl = 1.0 * logp - torch.minimum(q_airl[0], q_airl[1])
     return per_row_dac.mean(), per_row_airl.mean()
 
 
@@ -78,6 +78,9 @@ def test_alpha_outside_the_unit_interval_is_refused(alpha):
 
 def test_config_defaults_and_errors(expert):
     cfg = MixedConfig()
+    assert cfg.airl_temperature == 1.0 and cfg.sac.autotune  # AIRL's half fixed at 1, DAC's tuned
+    with pytest.raises(ValueError, match="airl_temperature"):
+        MixedConfig(airl_temperature=0.0)
     assert cfg.alpha == 0.5 and cfg.learner == "sac" and cfg.dac_disc.grad_penalty == 10.0
     assert MixedConfig(alpha=1).alpha == 1.0 and isinstance(MixedConfig(alpha=0).alpha, float)
     with pytest.raises(ValueError, match="learner must be one of"):
@@ -132,7 +135,7 @@ def test_both_critics_bootstrap_through_the_absorbing_state(expert, falling):
         next_action, next_logp = learner.actor(batch.next_obs)
         temp, gamma = learner.log_alpha.exp(), learner.config.gamma
         v_dac = learner.critic_target(batch.next_obs, next_action).min(0).values - temp * next_logp
-        v_airl = learner.critic_airl_target(batch.next_obs, next_action).min(0).values - temp * next_logp
+        v_airl = learner.critic_airl_target(batch.next_obs, next_action).min(0).values - 1.0 * next_logp
         falls = (batch.next_obs[:, -1] == 1) & (batch.obs[:, -1] == 0)  # into the absorbing state
         assert int(falls.sum()) == 100 and int((batch.obs[:, -1] == 1).sum()) == 100
         y_dac, y_airl = rewards.dac + gamma * v_dac, rewards.airl + gamma * v_airl  # no row stops
