@@ -226,11 +226,10 @@ class AIRL(AdversarialTrainer):
         With absorbing states: every observation gets the indicator feature (0), a termination's s'
         becomes s_a = [0..0, 1] and its ``terminated`` 0, and a self-loop row is (s_a, 0, s_a) with
         log pi = 0 (the policy has no choice there)."""
+        if self.learner_absorbing:  # already wrapped (SAC's replay, the expert data)
+            return with_wrapped_log_prob(batch, self.learner.actor)
         obs, next_obs = self.normalize(batch.obs), self.normalize(batch.next_obs)
         log_prob = self.learner.actor.log_prob(obs, batch.actions)
-        if self.learner_absorbing:  # already wrapped (SAC's replay, the expert data): the indicator marks loops
-            log_prob = torch.where(obs[:, -1] > 0, 0.0, log_prob)
-            return DiscBatch(obs, batch.actions, next_obs, batch.terminated, log_prob)
         if not self.config.absorbing:
             return DiscBatch(obs, batch.actions, next_obs, batch.terminated, log_prob)
         n = obs.shape[0]
@@ -303,6 +302,13 @@ def save_reward_g(path: str | os.PathLike, disc: AIRLDiscriminator, cfg: AIRLDis
         "state_dict": {k: v.detach().clone() for k, v in disc.g.state_dict().items()},
         "meta": meta,
     })
+
+
+def with_wrapped_log_prob(batch: DiscBatch, actor) -> DiscBatch:
+    """Wrapped rows (absorbing indicator last) with ``actor``'s log pi(a|s), 0 in the self-loop
+    ``(s_a, 0, s_a)`` where the indicator is 1 (the policy has no choice there)."""
+    log_prob = torch.where(batch.obs[:, -1] > 0, 0.0, actor.log_prob(batch.obs, batch.actions))
+    return DiscBatch(batch.obs, batch.actions, batch.next_obs, batch.terminated, log_prob)
 
 
 def with_absorbing_rows(batch: DiscBatch, count: int | None = None) -> DiscBatch:

@@ -82,7 +82,7 @@ from typing import Callable, NamedTuple
 import torch
 
 from .adversarial import AdversarialConfig, AdversarialTrainer
-from .airl import save_reward_g
+from .airl import save_reward_g, with_wrapped_log_prob
 from .data import TransitionDataset
 from .discriminators import (AIRLDiscriminator, AIRLDiscriminatorConfig, DACDiscriminator,
                              DACDiscriminatorConfig, DiscBatch, with_default_penalty)
@@ -284,9 +284,7 @@ class Mixed(AdversarialTrainer):
     def airl_batch(self, batch: DiscBatch) -> DiscBatch:
         """What the AIRL discriminator reads: the wrapped rows with the current actor's log pi(a|s),
         0 in the absorbing state's self-loop (the policy has no choice there)."""
-        log_prob = self.learner.actor.log_prob(batch.obs, batch.actions)
-        log_prob = torch.where(batch.obs[:, -1] > 0, 0.0, log_prob)
-        return DiscBatch(batch.obs, batch.actions, batch.next_obs, batch.terminated, log_prob)
+        return with_wrapped_log_prob(batch, self.learner.actor)
 
     def reward(self, batch: DiscBatch) -> MixedRewards:
         """Both rewards from the current discriminators: DAC's logit and AIRL's f."""
