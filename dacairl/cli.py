@@ -79,6 +79,24 @@ def _unit_interval(text: str) -> float:
     return value
 
 
+def _transition_count(text: str) -> int:
+    """'30k' -> 30000, '1M' -> 1000000, '2500' -> 2500 (how the paper writes data sizes)."""
+    scale = {"k": 1_000, "m": 1_000_000}.get(text[-1:].lower(), 1)
+    digits = text[:-1] if scale > 1 else text
+    if not digits.isdigit():
+        raise ValueError(text)
+    return int(digits) * scale
+
+
+def _augmentation(text: str) -> tuple[int, int]:
+    try:
+        n, m = (_transition_count(part.strip()) for part in text.split("->"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an augmentation scale N->M such as 30k->300k, got {text!r}") \
+            from None
+    return n, m
+
+
 def _hidden(text: str) -> tuple[int, ...]:
     try:
         sizes = tuple(int(x) for x in text.split(","))
@@ -290,6 +308,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=_unit_interval, action="append", default=None, dest="alphas", metavar="A",
                    help="only the DAC-regulated AIRL runs with this alpha (repeatable; alpha-sweep), e.g. "
                         "one alpha per core")
+    p.add_argument("--augmentation", type=_augmentation, action="append", default=None, dest="augmentations",
+                   metavar="N->M", help="only the DAC-AIRL pipelines of this augmentation scale, e.g. 30k->300k "
+                                        "(repeatable; quote it in a shell: '30k->300k')")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
     p.add_argument("--no-progress", action="store_true", help="no line per finished run")
 
@@ -569,13 +590,16 @@ def cmd_experiments(args) -> dict:
 
 
 def cmd_sweep(args) -> dict:
-    from .experiments import SweepError, get_experiment, run_sweep
+    from .experiments import PIPELINE_ALGO, SweepError, get_experiment, run_sweep
 
     get_experiment(args.experiment)  # an unknown name fails before anything else
     def select(spec) -> bool:
         return ((args.algo is None or spec.algo in args.algo)
                 and (args.seeds is None or spec.seed in args.seeds)
-                and (args.alphas is None or (spec.algo == "mixed" and spec.algorithm_config().alpha in args.alphas)))
+                and (args.alphas is None or (spec.algo == "mixed" and spec.algorithm_config().alpha in args.alphas))
+                and (args.augmentations is None
+                     or (spec.algo == PIPELINE_ALGO
+                         and (spec.expert_size, spec.augmented_size) in args.augmentations)))
 
     try:
         report = run_sweep(args.experiment, args.size, args.out, workers=args.workers,

@@ -11,8 +11,9 @@ algorithms, how much expert data, and what to measure. Each comes in three **siz
 
 A run of an augmentation experiment is a whole DAC-AIRL pipeline (three training runs, the augmentation
 and the evaluation): quick, under a minute, with (n, m) scaled down to at most 2k -> 10k at the paper's
-ratios m / n; lab, the paper's (n, m) with 50k steps per training run (tens of minutes; 200k -> 1M
-rolls out 800k transitions); paper, the paper's (n, m) with 600k steps per training run.
+ratios m / n; lab, the paper's (n, m) with 100k DAC steps and the paper's 600k steps per AIRL run
+(about an hour per pipeline on a core; 200k -> 1M rolls out 800k transitions); paper, the paper's
+(n, m) with 600k steps per training run.
 
 ``Experiment.grid(size)`` expands an experiment into its runs, one frozen spec each, with a stable
 ``run_id`` (readable fields + a hash of every setting, so a changed preset never reuses an old run's
@@ -423,7 +424,8 @@ class PipelineBudget:
     augmentations: tuple[tuple[int, int], ...]
     """(n, m) pairs: n expert transitions augmented to m."""
     steps: int
-    """Environment steps of DAC and of each AIRL run (DAC-AIRL and AIRL-only get the same)."""
+    """Environment steps of each AIRL run (DAC-AIRL and AIRL-only get the same), and of DAC unless
+    ``dac_steps`` says otherwise."""
     seeds: tuple[int, ...]
     """Run seeds (one pipeline per seed and pair)."""
     eval_every: int
@@ -432,6 +434,8 @@ class PipelineBudget:
     """Normal-terrain episodes per evaluation (and of the pipeline's final evaluation)."""
     settings: dict[str, Any] = field(default_factory=dict)
     """Further ``PipelineConfig`` settings (networks, batch sizes, PPO rollout, warm-up)."""
+    dac_steps: int | None = None
+    """Environment steps of DAC's training (None: ``steps``)."""
 
 
 @dataclass(frozen=True)
@@ -499,8 +503,8 @@ class Experiment:
         for (algo, learner), (n, m), variant in product(self.algos, b.augmentations, self.variants):
             if algo != PIPELINE_ALGO:
                 raise ValueError(f"experiment {self.name!r}: a PipelineBudget runs {PIPELINE_ALGO!r}, not {algo!r}")
-            config = PipelineConfig(env_id=env_id, expert_size=n, augmented_size=m, dac_steps=b.steps,
-                                    airl_steps=b.steps, seed=seed, eval_every=b.eval_every,
+            config = PipelineConfig(env_id=env_id, expert_size=n, augmented_size=m,
+                                    dac_steps=b.dac_steps or b.steps, airl_steps=b.steps, seed=seed, eval_every=b.eval_every,
                                     eval_episodes=b.eval_episodes, airl_learner=learner,
                                     **{**b.settings, **dict(variant)})
             specs.append(PipelineSpec(experiment=self.name, size=size, config=config))
@@ -525,7 +529,7 @@ class Experiment:
 
 def _budget_summary(b: Budget | PipelineBudget) -> dict[str, Any]:
     if isinstance(b, PipelineBudget):
-        return {"steps": b.steps, "seeds": list(b.seeds),
+        return {"steps": b.steps, "dac_steps": b.dac_steps or b.steps, "seeds": list(b.seeds),
                 "augmentations": [augmentation_label(n, m) for n, m in b.augmentations]}
     return {"steps": b.steps, "seeds": list(b.seeds), "expert_size": b.expert_size}
 
@@ -583,13 +587,16 @@ AUGMENTATIONS_HARDCORE: tuple[tuple[int, int], ...] = tuple(PAPER_TABLE2)
 def _augmentation_budgets(paper_pairs: tuple[tuple[int, int], ...],
                           quick_pairs: tuple[tuple[int, int], ...]) -> dict[str, dict[str, PipelineBudget]]:
     """Quick: small stand-ins for the paper's (n, m) at the same ratios of m to n; lab and paper: the paper's
-    data sizes, with lab's 50k and the paper's 600k steps for DAC and for each AIRL run."""
+    data sizes. Paper: 600k steps for DAC and for each AIRL run. Lab: the paper's 600k for each AIRL run
+    (AIRL with PPO walks only after 250k-500k steps, and PPO is fast: about 12 minutes per run on a core),
+    100k for DAC (slow, about 70 steps/s, but at the expert's return by 100k: both 600k-step DAC seeds
+    of domain-shift returned 300-310 on normal terrain at 100k steps, as at 600k)."""
     env = "BipedalWalker-v3"
     return {
         "quick": {env: PipelineBudget(augmentations=quick_pairs, steps=2_000, seeds=(0,), eval_every=1_000,
                                       eval_episodes=1, settings=_QUICK_PIPELINE)},
-        "lab": {env: PipelineBudget(augmentations=paper_pairs, steps=50_000, seeds=(0,), eval_every=5_000,
-                                    eval_episodes=5)},
+        "lab": {env: PipelineBudget(augmentations=paper_pairs, steps=600_000, dac_steps=100_000, seeds=(0,),
+                                    eval_every=25_000, eval_episodes=5)},
         "paper": {env: PipelineBudget(augmentations=paper_pairs, steps=600_000, seeds=_PAPER_SEEDS,
                                       eval_every=10_000, eval_episodes=10, settings={"learning_starts": 10_000})},
     }
@@ -913,7 +920,8 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False) -> l
     ``RunSpec`` collects its expert dataset into ``out_dir/data/`` if it is not there, trains from its
     checkpoint and yields one record; a ``PipelineSpec`` runs (or resumes at its first unfinished stage)
     the DAC-AIRL pipeline in that folder, whose expert stage collects its own data, and yields one
-    record per arm. It does not write ``records.jsonl`` (the caller appends the returned records). A
+    record per arm; a stage that another pipeline folder of the sweep finished with the same inputs
+    (``dacairl.pipeline.same_stage_inputs``) is copied from there instead of trained again. It does not write ``records.jsonl`` (the caller appends the returned records). A
     finished folder is not trained again. On an error, the traceback is also written to
     ``run_dir/error.txt``.
     """
@@ -928,7 +936,9 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False) -> l
 
             # a pipeline folder must hold only what the pipeline writes: drop a failed try's traceback first
             (run_dir / "error.txt").unlink(missing_ok=True)
-            run_pipeline(spec.config, run_dir, progress=progress)
+            # the sweep's other pipelines: 30k->150k copies 30k->300k's expert set, DAC and AIRL-only runs
+            others = sorted(p.parent for p in (out_dir / "runs").glob("*/pipeline.json") if p.parent != run_dir)
+            run_pipeline(spec.config, run_dir, progress=progress, reuse_from=others)
             return make_pipeline_records(spec, run_dir, out_dir)
         data = ensure_dataset(out_dir, spec.env_id, spec.expert_size, spec.data_seed)
         if not _finished(spec, run_dir):

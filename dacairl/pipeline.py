@@ -39,10 +39,11 @@ import argparse
 import hashlib
 import json
 import os
+import shutil
 import sys
 import time
-from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields, replace
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -57,6 +58,12 @@ FORMAT = "dacairl-pipeline"
 FORMAT_VERSION = 1
 #: Settings that may differ on a rerun: they change how fast a stage runs, not what it computes.
 RESUMABLE_CHANGES = ("threads",)
+#: Settings that only the augmentation, and what trains on its output, read.
+AUGMENTATION_SETTINGS = ("augmented_size", "filter_oversample", "deterministic_rollouts")
+#: Stages that do not read ``AUGMENTATION_SETTINGS``: two pipelines that differ only in those (30k -> 150k
+#: and 30k -> 300k) compute the same expert set, DAC run and AIRL-only run, so one may copy them from the
+#: other (``run_pipeline(reuse_from=...)``) instead of training them again.
+SHAREABLE_STAGES = ("expert", "dac", "airl-only")
 #: The compared arms: (name in the table, run folder or None for the shipped expert, data it trained on).
 ARMS: tuple[tuple[str, str | None, str], ...] = (
     ("expert", None, "-"),
@@ -244,6 +251,8 @@ class PipelineResult:
     """Stages this call ran (the others were finished before, or come after ``until``)."""
     results: dict[str, Any] | None
     """The contents of results.json once stage report is done, else None."""
+    copied: dict[str, str] = field(default_factory=dict)
+    """Stages this call copied from another pipeline folder instead of running them: stage -> folder."""
 
 
 # ------------------------------------------------------------------------------------------------
@@ -347,6 +356,63 @@ def _open_folder(config: PipelineConfig, out: Path) -> None:
     if diff:
         raise PipelineError(f"{out} holds a pipeline with other settings ({'; '.join(diff)}); rerun with its "
                             f"settings to resume it, or choose another folder")
+
+
+def _stage_entries(stage: str) -> list[str]:
+    """The files and folders at the top of a pipeline folder that hold ``stage``'s outputs."""
+    return list(dict.fromkeys(rel.split("/")[0] for rel in STAGE_OUTPUTS[stage]))
+
+
+def same_stage_inputs(a: PipelineConfig, b: PipelineConfig, stage: str) -> bool:
+    """Whether stage ``stage`` computes the same thing under settings ``a`` and ``b``: every setting equal
+    but ``RESUMABLE_CHANGES``, and for ``SHAREABLE_STAGES`` also but ``AUGMENTATION_SETTINGS``."""
+    ignored = set(RESUMABLE_CHANGES) | (set(AUGMENTATION_SETTINGS) if stage in SHAREABLE_STAGES else set())
+    da, db = a.to_dict(), b.to_dict()
+    return all(da[k] == db[k] for k in da if k not in ignored)
+
+
+def _reusable_source(config: PipelineConfig, out: Path, stage: str,
+                     reuse_from: list[Path]) -> Path | None:
+    """The first folder of ``reuse_from`` (not ``out``) that has finished ``stage`` with the same inputs."""
+    for folder in reuse_from:
+        if folder.resolve() == out.resolve() or not marker_path(folder, stage).is_file():
+            continue
+        try:
+            other = PipelineConfig.from_dict(json.loads((folder / "pipeline.json").read_text())["config"])
+            if same_stage_inputs(config, other, stage) and stage in done_stages(folder):
+                return folder
+        except (OSError, ValueError, KeyError, TypeError):  # not a (readable, consistent) pipeline folder
+            continue
+    return None
+
+
+def _link_or_copy(src: str, dst: str) -> None:
+    # A finished stage's files are never written again (and every write replaces a file), so a hard
+    # link is as safe as a copy and costs no disk: a DAC checkpoint is tens of MB.
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
+
+
+def _copy_stage(source: Path, out: Path, stage: str) -> None:
+    """Put ``source``'s outputs of ``stage`` into ``out`` (each entry whole, then renamed into place), then
+    its marker, which records where they came from."""
+    for name in _stage_entries(stage):
+        src, dst = source / name, out / name
+        tmp = out / f".{name}.copying"
+        if tmp.is_dir():
+            shutil.rmtree(tmp)
+        tmp.unlink(missing_ok=True)
+        if src.is_dir():
+            shutil.copytree(src, tmp, copy_function=_link_or_copy)
+        else:
+            _link_or_copy(str(src), str(tmp))
+        if dst.is_dir():  # an unfinished try of this stage's own (e.g. a DAC run stopped half way)
+            shutil.rmtree(dst)
+        os.replace(tmp, dst)
+    marker = json.loads(marker_path(source, stage).read_text())
+    atomic_write_json(marker_path(out, stage), {**marker, "copied_from": str(source)})
 
 
 def _finished_run(run_dir: Path, steps: int) -> bool:
@@ -462,6 +528,8 @@ class _Stages:
                 k: v for k, v in augmented.items() if k != "augmentation"},
             "augmentation": augmented["augmentation"],
             "stage_wall_time_s": {s: m["wall_time_s"] for s, m in markers.items()},
+            # a copied stage's wall time is its source's: the time it took where it ran
+            "copied_stages": {s: Path(m["copied_from"]).name for s, m in markers.items() if "copied_from" in m},
             "paper_reference": None if paper is None else {
                 "source": "Table 2", "metric": "average hardcore return after 600k steps",
                 "dac_airl": paper[0], "airl_only": paper[1]},
@@ -613,16 +681,18 @@ def _describe(stage: str, c: PipelineConfig) -> str:
 
 def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: str | None = None,
                  progress: bool = True, file: TextIO | None = None,
-                 callback: Callable[[str, int, dict[str, Any]], None] | None = None) -> PipelineResult:
+                 callback: Callable[[str, int, dict[str, Any]], None] | None = None,
+                 reuse_from: Iterable[str | os.PathLike] = ()) -> PipelineResult:
     """Run (or resume) the DAC-AIRL workflow of ``config`` in ``out_dir``; see the module docstring.
 
-    | argument | meaning |
+    | argument   | meaning |
     |---|---|
-    | config   | ``PipelineConfig`` |
-    | out_dir  | the output folder (new, empty, or one made by the same settings) |
-    | until    | stop after this stage (one of ``STAGES``); a later call continues |
-    | progress | print one line per stage (to ``file``, default stdout) and show tqdm bars |
-    | callback | ``callback(stage, step, metrics)`` after each metrics row of a training stage |
+    | config     | ``PipelineConfig`` |
+    | out_dir    | the output folder (new, empty, or one made by the same settings) |
+    | until      | stop after this stage (one of ``STAGES``); a later call continues |
+    | progress   | print one line per stage (to ``file``, default stdout) and show tqdm bars |
+    | callback   | ``callback(stage, step, metrics)`` after each metrics row of a training stage |
+    | reuse_from | other pipeline folders; a stage one of them finished with the same inputs (``same_stage_inputs``) is copied from there, not run |
     """
     if until is not None and until not in STAGES:
         raise ValueError(f"unknown stage {until!r}; stages: {', '.join(STAGES)}")
@@ -632,12 +702,22 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: s
     stream = file if file is not None else sys.stdout
     stages = _Stages(config, out, progress, callback)
     last = STAGES.index(until) if until is not None else len(STAGES) - 1
+    sources = [Path(p) for p in reuse_from]
     ran: list[str] = []
+    copied: dict[str, str] = {}
     for k, stage in enumerate(STAGES[: last + 1]):
         head = f"[{k + 1}/{len(STAGES)}] {stage}:"
         if stage in done:
             if progress:
                 print(f"{head} done earlier", file=stream, flush=True)
+            continue
+        source = _reusable_source(config, out, stage, sources) if sources else None
+        if source is not None:
+            _copy_stage(source, out, stage)
+            done.append(stage)
+            copied[stage] = str(source)
+            if progress:
+                print(f"{head} copied from {source} (the same inputs)", file=stream, flush=True)
             continue
         if progress:
             print(f"{head} {_describe(stage, config)}", file=stream, flush=True)
@@ -647,7 +727,7 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: s
         done.append(stage)
         ran.append(stage)
     results = json.loads((out / "results.json").read_text()) if "report" in done else None
-    return PipelineResult(str(out), done, ran, results)
+    return PipelineResult(str(out), done, ran, results, copied)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -712,6 +792,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--threads", type=_positive(), default=1, help="torch threads (default 1)")
     p.add_argument("--until", choices=STAGES, default=None, metavar="STAGE",
                    help=f"stop after this stage ({', '.join(STAGES)}); rerun without it to continue")
+    p.add_argument("--reuse-from", type=Path, action="append", default=[], metavar="DIR",
+                   help="another pipeline folder (repeatable): copy each stage it finished with the same inputs "
+                        "instead of running it (e.g. 30k->150k takes the expert set, DAC and AIRL-only runs "
+                        "of a 30k->300k pipeline)")
     _common(p)
     return p
 
@@ -725,18 +809,24 @@ def cmd_pipeline(args) -> dict[str, Any]:
         deterministic_rollouts=not args.stochastic_rollouts, dac_learner=args.dac_learner,
         airl_learner=args.airl_learner, dac_hidden=args.dac_hidden, airl_hidden=args.airl_hidden,
         ppo_n_steps=args.ppo_n_steps, learning_starts=args.learning_starts, threads=args.threads)
+    for folder in args.reuse_from:
+        if not (folder / "pipeline.json").is_file():
+            raise PipelineError(f"--reuse-from {folder}: not a pipeline folder (no pipeline.json)")
     result = run_pipeline(config, args.out, until=args.until, progress=not args.no_progress,
-                          file=sys.stderr if args.json else sys.stdout)
+                          file=sys.stderr if args.json else sys.stdout, reuse_from=args.reuse_from)
     if not args.json:
         if result.results is not None:
             print(f"\n{result.results['table']}\n\nwrote {args.out / 'comparison.txt'}, "
                   f"{args.out / 'comparison.png'} and {args.out / 'results.json'}")
         else:
             print(f"stopped after stage {result.done[-1]!r}; rerun without --until to continue")
-    return {"out": result.out_dir, "done": result.done, "ran": result.ran, "results": result.results}
+    return {"out": result.out_dir, "done": result.done, "ran": result.ran, "copied": result.copied,
+            "results": result.results}
 
 
 __all__ = [
+    "AUGMENTATION_SETTINGS",
+    "SHAREABLE_STAGES",
     "STAGES",
     "PipelineConfig",
     "PipelineError",
@@ -748,6 +838,7 @@ __all__ = [
     "format_table",
     "marker_path",
     "run_pipeline",
+    "same_stage_inputs",
     "save_comparison_figure",
     "table_rows",
 ]

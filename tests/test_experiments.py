@@ -214,6 +214,8 @@ def test_augmentation_grids():
                 assert ours == pairs[name]
         paper = grid(name, "paper")
         assert {(s.config.dac_steps, s.config.airl_steps) for s in paper} == {(600_000, 600_000)}
+        # lab: the paper's AIRL budget, DAC at 100k (at the expert's return by then)
+        assert {(s.config.dac_steps, s.config.airl_steps) for s in grid(name, "lab")} == {(100_000, 600_000)}
         assert {s.seed for s in paper} == {0, 1, 2, 3} and {s.config.learning_starts for s in paper} == {10_000}
         assert {s.config.eval_episodes for s in paper} == {10}
     # the run id shows n, m, the AIRL steps and the seed; every setting is in its hash
@@ -407,6 +409,8 @@ def test_cli_experiments(tmp_path):
     (["sweep", "sanity", "--env", "BipedalWalker-v3"], ["no environment BipedalWalker-v3"]),
     (["sweep", "alpha-sweep", "--alpha", "1.5"], ["--alpha", "must be in [0, 1], got 1.5"]),
     (["sweep", "alpha-sweep", "--alpha", "nan"], ["--alpha", "must be in [0, 1], got nan"]),
+    (["sweep", "augmentation-hardcore", "--augmentation", "30k"], ["--augmentation", "N->M such as 30k->300k"]),
+    (["sweep", "augmentation-hardcore", "--augmentation", "5x->1M"], ["--augmentation", "'5x->1M'"]),
 ])
 def test_cli_sweep_errors(argv, needles, tmp_path):
     code, _, err = cli([*argv, "--out", tmp_path / "sweep"])
@@ -425,6 +429,20 @@ def test_cli_sweep_alpha_selects_the_mixed_runs_of_those_alphas(monkeypatch, tmp
     code, _, err = cli(["sweep", "alpha-sweep", "--alpha", "0.25", "--alpha", "1", "--out", tmp_path / "s"])
     assert code == 0, err
     assert chosen["alphas"] == [0.25, 1.0]
+
+
+def test_cli_sweep_augmentation_selects_those_pipelines(monkeypatch, tmp_path):
+    chosen = {}
+
+    def fake_run_sweep(name, size, out, workers, progress, only_env, select, file):
+        chosen["pairs"] = [(s.expert_size, s.augmented_size) for s in grid(name, size) if select(s)]
+        return ex.SweepReport([], [], [], {}, str(out))
+
+    monkeypatch.setattr(ex, "run_sweep", fake_run_sweep)
+    code, _, err = cli(["sweep", "augmentation-normal", "--size", "lab", "--augmentation", "200k->1M",
+                        "--augmentation", "5000->25k", "--out", tmp_path / "s"])
+    assert code == 0, err
+    assert chosen["pairs"] == [(5_000, 25_000), (200_000, 1_000_000)]
 
 
 def test_cli_sweep_json_on_a_finished_sweep(swept):
@@ -545,6 +563,23 @@ def test_interrupted_pipeline_resumes_at_its_first_unfinished_stage(aug_swept, t
     assert [r["run_id"] for r in again] == list(spec.record_ids)
     assert [(r["final_eval"], r["final_hardcore_eval"], r["curve"]) for r in again] == [
         (r["final_eval"], r["final_hardcore_eval"], r["curve"]) for r in records]
+
+
+def test_a_pipeline_of_the_same_n_copies_the_sweeps_dac_and_airl_only_runs(aug_swept, tmp_path):
+    """30k->150k beside 30k->300k: the second pipeline of a sweep copies the expert set, the DAC run and the
+    AIRL-only run of the first (the same inputs), and trains only AIRL on its own augmented set."""
+    out, spec, records, _ = aug_swept
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    smaller = PipelineSpec(spec.experiment, spec.size, replace(spec.config, augmented_size=900))
+    again = run_one(smaller, copy)
+    results = json.loads((copy / "runs" / smaller.run_id / "results.json").read_text())
+    assert results["copied_stages"] == {"expert": spec.run_id, "dac": spec.run_id, "airl-only": spec.run_id}
+    by_algo = {r["algo"]: r for r in again}
+    old = {r["algo"]: r for r in records}
+    for algo in ("dac", "airl-only"):
+        assert by_algo[algo]["final_eval"] == old[algo]["final_eval"] and by_algo[algo]["curve"] == old[algo]["curve"]
+    assert by_algo["dac-airl"]["data_size"] == 900
 
 
 def test_a_failed_try_does_not_block_the_pipeline_folder(tmp_path, monkeypatch):

@@ -14,6 +14,7 @@ from PIL import Image
 
 from dacairl.data import ARRAY_NAMES, load_dataset
 from dacairl.pipeline import (
+    SHAREABLE_STAGES,
     STAGE_OUTPUTS,
     STAGES,
     PipelineConfig,
@@ -22,6 +23,7 @@ from dacairl.pipeline import (
     format_comparison,
     marker_path,
     run_pipeline,
+    same_stage_inputs,
     table_rows,
 )
 
@@ -209,6 +211,56 @@ def test_until_stops_after_a_stage_and_a_rerun_continues(tmp_path):
     assert not (out / "dac-airl").exists()
     with pytest.raises(ValueError, match="unknown stage 'nope'"):
         run_pipeline(TINY, out, until="nope", progress=False)
+
+
+# ---- copying stages from another pipeline ------------------------------------------------------------------
+
+def test_a_pipeline_that_differs_only_in_m_copies_expert_dac_and_airl_only(reference, tmp_path):
+    other = replace(TINY, augmented_size=400)
+    out = tmp_path / "m400"
+    result = run_pipeline(other, out, progress=False, reuse_from=[tmp_path / "nothing-here", reference[0]])
+    assert set(result.copied) == set(SHAREABLE_STAGES) and result.done == list(STAGES)
+    assert result.ran == ["augment", "dac-airl", "evaluate", "report"]
+    for stage in SHAREABLE_STAGES:
+        for rel in STAGE_OUTPUTS[stage]:
+            assert (out / rel).read_bytes() == (reference[0] / rel).read_bytes(), rel
+        assert json.loads(marker_path(out, stage).read_text())["copied_from"] == str(reference[0])
+    assert len(load_dataset(out / "augmented.npz")) == 400
+    assert result.results["copied_stages"] == {s: reference[0].name for s in SHAREABLE_STAGES}
+    assert run_pipeline(other, out, progress=False).ran == []  # a copied stage is as done as a run one
+
+    # what makes copying right: the same inputs train the same DAC run (same seed, same machine)
+    fresh = run_pipeline(other, tmp_path / "fresh", progress=False, until="dac")
+    assert fresh.ran == ["expert", "dac"]
+    assert (tmp_path / "fresh" / "dac" / "policy.pt").read_bytes() == (out / "dac" / "policy.pt").read_bytes()
+
+
+def test_the_same_settings_copy_every_stage(reference, tmp_path):
+    result = run_pipeline(replace(TINY, threads=2), tmp_path / "twin", progress=False, reuse_from=[reference[0]])
+    assert result.ran == [] and list(result.copied) == list(STAGES)
+    assert_same_outcome(reference[0], tmp_path / "twin")
+
+
+def test_what_is_not_copied(reference, started, tmp_path):
+    assert not same_stage_inputs(TINY, replace(TINY, dac_steps=300), "dac")
+    assert not same_stage_inputs(TINY, replace(TINY, seed=1), "airl-only")
+    assert same_stage_inputs(TINY, replace(TINY, augmented_size=900), "airl-only")
+    assert not same_stage_inputs(TINY, replace(TINY, augmented_size=900), "augment")
+    assert not same_stage_inputs(TINY, replace(TINY, filter_oversample=1), "dac-airl")
+    # other DAC settings: only nothing; an unfinished source: only what it finished
+    result = run_pipeline(replace(TINY, dac_steps=150), tmp_path / "a", progress=False, until="dac",
+                          reuse_from=[reference[0]])
+    assert result.copied == {} and result.ran == ["expert", "dac"]
+    result = run_pipeline(TINY, tmp_path / "b", progress=False, until="dac", reuse_from=[started])
+    assert list(result.copied) == ["expert"] and result.ran == ["dac"]
+
+
+def test_cli_reuse_from(reference, tmp_path):
+    code, _, err = cli(pipeline_args(tmp_path / "x", "--reuse-from", tmp_path))
+    assert code == 2 and "not a pipeline folder" in err
+    code, stdout, err = cli(pipeline_args(tmp_path / "y", "--json", "--reuse-from", reference[0], "--until", "dac"))
+    assert code == 0, err
+    assert json.loads(stdout.strip().splitlines()[-1])["copied"] == {}  # other settings than TINY's
 
 
 # ---- inconsistent folders ----------------------------------------------------------------------------------
