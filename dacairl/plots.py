@@ -113,6 +113,54 @@ def return_bars(
     return ax
 
 
+def augmentation_bars(
+    records: Sequence[Mapping],
+    key: str = "hardcore_mean",
+    paper: Mapping[tuple[int, int], tuple[float, float]] | None = None,
+    ax=None,
+    title: str | None = None,
+):
+    """Final return of each arm of DAC-AIRL pipeline records (``dacairl.results``) per scale n -> m: one bar
+    per arm (DAC, DAC-AIRL, AIRL-only; the mean over seeds), each seed a dot, and the paper's DAC-AIRL and
+    AIRL-only values (``paper``: (n, m) -> (DAC-AIRL, AIRL-only), as ``dacairl.pipeline.PAPER_TABLE2``) as
+    black ticks. ``key``: 'hardcore_mean' (Table 2) or 'normal_mean' (Fig. 8)."""
+    from .experiments import PIPELINE_ARMS, augmentation_label
+    from .results import augmentation_of
+
+    finals = {"hardcore_mean": "final_hardcore_eval", "normal_mean": "final_eval"}
+    if key not in finals:
+        raise ValueError(f"key must be one of {', '.join(finals)}, got {key!r}")
+    final = finals[key]
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 3.8))
+    pairs = sorted({augmentation_of(r) for r in records} - {None})
+    width = 0.8 / len(PIPELINE_ARMS)
+    names = {"dac": "DAC", "dac-airl": "DAC-AIRL", "airl-only": "AIRL-only"}
+    for j, algo in enumerate(PIPELINE_ARMS):
+        for i, pair in enumerate(pairs):
+            values = [r[final]["mean"] for r in records
+                      if r["algo"] == algo and augmentation_of(r) == pair and (r.get(final) or {}).get("mean") is not None]
+            x = i + (j - (len(PIPELINE_ARMS) - 1) / 2) * width
+            if values:
+                ax.bar(x, np.mean(values), width * 0.9, color=f"C{j}", alpha=0.6,
+                       label=names[algo] if i == 0 else None)
+                ax.scatter(np.full(len(values), x), values, color=f"C{j}", s=12, zorder=3)
+            reference = (paper or {}).get(pair)
+            if reference is not None and algo != "dac":
+                ax.hlines(reference[0 if algo == "dac-airl" else 1], x - width / 2, x + width / 2, color="black",
+                          linewidth=2, zorder=4, label="the paper" if (i, algo) == (0, "dac-airl") else None)
+    ax.axhline(0, color="black", linewidth=0.5)
+    ax.set_xticks(range(len(pairs)), [augmentation_label(*p) for p in pairs])
+    ax.set_xlabel("augmentation n -> m")
+    ax.set_ylabel({"hardcore_mean": "hardcore return", "normal_mean": "normal-terrain return"}[key])
+    if title:
+        ax.set_title(title)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return ax
+
+
 def show_frames(frames: Sequence[np.ndarray], n: int = 5, title: str | None = None, ax=None):
     """``n`` evenly spaced frames of an episode as one strip."""
     from .envs import filmstrip

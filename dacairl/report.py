@@ -164,12 +164,17 @@ def results_section() -> str:
             lines.append(f"| dacairl {r['algo'].upper()} ({r['learner']}) | {r['seed']} | {at(0.9 * expert)} | {at(280)} "
                          f"| {_fmt((r.get('final_eval') or {}).get('mean'))} |")
         parts.append("\n".join(lines))
-    hardcore = load_results("augmentation-hardcore", "paper")
-    if hardcore:
-        parts.append(table2_block(hardcore))
-    normal = load_results("augmentation-normal", "paper")
-    if normal:
-        parts.append(fig8_block(normal, expert))
+    # a lab sweep stands in (and says so) until the paper-size one exists
+    for size in ("paper", "lab"):
+        hardcore = load_results("augmentation-hardcore", size)
+        if hardcore:
+            parts.append(table2_block(hardcore, size))
+            break
+    for size in ("paper", "lab"):
+        normal = load_results("augmentation-normal", size)
+        if normal:
+            parts.append(fig8_block(normal, expert, size))
+            break
     for size in ("paper", "lab"):  # the lab sweep stands in (and says so) until the paper-size one exists
         alpha = load_results("alpha-sweep", size)
         if alpha:
@@ -240,9 +245,22 @@ def _pipeline_status(records: list[dict]) -> str:
     return text + (f", {n - len(running)} finished; " + ", ".join(running) if running else ", finished")
 
 
-def table2_block(records: list[dict]) -> str:
+def _pipeline_budget(records: list[dict], size: str) -> str:
+    """'`--size lab`: DAC 100k steps, each AIRL run 600k (the paper: 600k each; ...)', from the records."""
+    dac = max((r["target_steps"] for r in records if r["algo"] == "dac"), default=None)
+    airl = max((r["target_steps"] for r in records if r["algo"] != "dac"), default=None)
+    def k(n):
+        return "?" if n is None else f"{n // 1000}k"
+
+    text = f"`--size {size}`: DAC {k(dac)} steps, each AIRL run {k(airl)}"
+    if (dac, airl) != (600_000, 600_000):
+        text += " (the paper: 600k each; a reduced-budget stand-in)"
+    return text
+
+
+def table2_block(records: list[dict], size: str = "paper") -> str:
     """The README's Table 2 block: the paper's DAC-AIRL and AIRL-only hardcore averages per n -> m beside
-    this project's (and its DAC arm's), from ``augmentation-hardcore`` records."""
+    this project's (and its DAC arm's), from ``augmentation-hardcore`` records of one size."""
     from .experiments import AUGMENTATIONS_HARDCORE, EXPERIMENTS, augmentation_label
 
     ref = EXPERIMENTS["augmentation-hardcore"].paper_reference
@@ -250,7 +268,9 @@ def table2_block(records: list[dict]) -> str:
     lines = ["**Table 2 (augmentation, domain shift)**: BipedalWalker-v3, trained on normal terrain; DAC-AIRL = "
              "AIRL on n expert transitions augmented to m by DAC's rollouts, AIRL-only = AIRL on the n alone, the "
              "same steps; average return on the hardcore terrain seeds 42, 1126, 1140, 37 (the paper after 600k "
-             "steps). A run still training shows its latest evaluation.", "",
+             f"steps), {_pipeline_budget(records, size)}. A run still training shows its latest evaluation. "
+             "Pipelines of the same n share their DAC and AIRL-only runs (the same data, settings and seed "
+             "train the same run; the sweep copies them).", "",
              "| n -> m | paper DAC-AIRL | paper AIRL-only | dacairl DAC-AIRL | dacairl AIRL-only | dacairl DAC | runs |",
              "|---|---|---|---|---|---|---|"]
     ours: dict[str, list] = {"dac-airl": [], "airl-only": []}
@@ -271,7 +291,7 @@ def table2_block(records: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def fig8_block(records: list[dict], expert: float) -> str:
+def fig8_block(records: list[dict], expert: float, size: str = "paper") -> str:
     """The README's Fig. 8 block: final normal-terrain return of DAC, DAC-AIRL and AIRL-only per n -> m, and
     per seed when DAC-AIRL and AIRL-only first reached 90% of the expert, from ``augmentation-normal`` records."""
     from .experiments import augmentation_label
@@ -285,7 +305,8 @@ def fig8_block(records: list[dict], expert: float) -> str:
     rows = _pipeline_rows(records)
     lines = [f"**Fig. 8 (augmentation, normal terrain)**: BipedalWalker-v3, DAC, DAC-AIRL and AIRL-only (as in "
              f"Table 2) at the augmentation scales of Fig. 8 (the paper shows curves only): final normal-terrain "
-             f"return, and per seed the first evaluation at or above 90% of the expert ({0.9 * expert:.1f}).", "",
+             f"return, and per seed the first evaluation at or above 90% of the expert ({0.9 * expert:.1f}); "
+             f"{_pipeline_budget(records, size)}.", "",
              "| n -> m | DAC | DAC-AIRL | AIRL-only | DAC-AIRL steps to 90% | AIRL-only steps to 90% | runs |",
              "|---|---|---|---|---|---|---|"]
     for pair in sorted(rows):

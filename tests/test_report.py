@@ -95,6 +95,26 @@ def test_results_section_shows_the_augmentation_experiments(monkeypatch, tmp_pat
     assert text.index("Table 2") < text.index("Fig. 8")
 
 
+def test_lab_augmentation_results_stand_in_and_name_their_budget(monkeypatch, tmp_path):
+    from dacairl import results
+    from dacairl.experiments import append_record, grid
+
+    monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
+    lab = grid("augmentation-hardcore", "lab")[2]  # 30k -> 300k: DAC 100k steps, AIRL 600k
+    for arm, hc in zip(lab.arms(), (-90.0, -55.0, -65.0)):
+        append_record(tmp_path / "augmentation-hardcore-lab.jsonl",
+                      _arm(arm, True, arm["target_steps"], 100.0, hc, ([arm["target_steps"]], [100.0])))
+    text = report.results_section()
+    assert "`--size lab`: DAC 100k steps, each AIRL run 600k (the paper: 600k each; a reduced-budget stand-in)" in text
+    assert "| 30k -> 300k | -45.1 | -57.3 | -55.0 | -65.0 | -90.0 | 1 seed, finished |" in text
+    paper = grid("augmentation-hardcore", "paper")[2]
+    for arm in paper.arms():  # once a paper-size record exists, it is what the README shows
+        append_record(tmp_path / "augmentation-hardcore-paper.jsonl",
+                      _arm(arm, True, 600_000, 100.0, -50.0, ([600_000], [100.0])))
+    text = report.results_section()
+    assert "`--size paper`: DAC 600k steps, each AIRL run 600k." in text and "-55.0" not in text
+
+
 def test_table2_average_over_the_papers_scales(monkeypatch, tmp_path):
     from dacairl.experiments import grid
 

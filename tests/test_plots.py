@@ -1,0 +1,46 @@
+"""Tests of dacairl.plots: the figures draw what their records hold."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import numpy as np
+import pytest
+
+from dacairl import plots
+from dacairl.experiments import grid
+from dacairl.pipeline import PAPER_TABLE2
+
+
+def _records():
+    """Two seeds of 5k -> 100k (all arms) and one of 30k -> 300k (DAC-AIRL only)."""
+    out = []
+    five, thirty = grid("augmentation-hardcore", "paper")[0], grid("augmentation-hardcore", "paper")[2]
+    for seed, offset in ((0, 0.0), (1, 10.0)):
+        for arm, hc in zip(five.arms(), (-90.0, -50.0, -60.0)):
+            out.append({**arm, "seed": seed, "final_hardcore_eval": {"mean": hc + offset},
+                        "final_eval": {"mean": 100.0 + offset}})
+    arm = thirty.arms()[1]
+    out.append({**arm, "final_hardcore_eval": {"mean": -40.0}, "final_eval": {"mean": 300.0}})
+    return out
+
+
+def test_augmentation_bars_draw_the_mean_per_arm_and_scale_and_the_papers_values():
+    ax = plots.augmentation_bars(_records(), paper=PAPER_TABLE2, title="Table 2")
+    heights = sorted(round(p.get_height(), 6) for p in ax.patches)
+    assert heights == sorted([-85.0, -45.0, -55.0, -40.0])  # means over seeds; missing arms draw nothing
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["5k->100k", "30k->300k"]
+    ticks = [c for c in ax.collections if c.__class__.__name__ == "LineCollection"]
+    ys = sorted(seg[0][1] for c in ticks for seg in c.get_segments())
+    assert ys == sorted([-59.84, -62.07, -45.14, -57.26])  # the paper's DAC-AIRL and AIRL-only per scale
+    labels = ax.get_legend_handles_labels()[1]
+    assert labels.count("the paper") == 1 and {"DAC", "DAC-AIRL", "AIRL-only"} <= set(labels)
+    normal = plots.augmentation_bars(_records(), key="normal_mean")
+    assert max(p.get_height() for p in normal.patches) == pytest.approx(300.0)
+    assert np.isclose(sorted(p.get_height() for p in normal.patches)[0], 105.0)
+
+
+def test_augmentation_bars_refuse_an_unknown_key():
+    with pytest.raises(ValueError, match="key must be one of hardcore_mean, normal_mean, got 'bogus'"):
+        plots.augmentation_bars(_records(), key="bogus")
