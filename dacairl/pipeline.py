@@ -659,24 +659,26 @@ def save_comparison_figure(arms: list[dict[str, Any]], out: Path, config: Pipeli
     return save_figure(fig, path)
 
 
-def _describe(stage: str, c: PipelineConfig) -> str:
-    """What ``stage`` does with the settings ``c``, for its progress line."""
-    return {
-        "expert": f"collect n = {c.expert_size:,} transitions of the shipped expert -> expert.npz",
-        "dac": f"train DAC ({c.dac_learner}) on the {c.expert_size:,} expert transitions for "
-               f"{c.dac_steps:,} steps -> dac/",
-        "augment": f"roll out the DAC policy: {c.augmented_size - c.expert_size:,} transitions added, "
-                   f"m = {c.augmented_size:,}" + (f", filtered by D from {c.filter_oversample}x as many"
-                                                 if c.filter_oversample > 1 else "") + " -> augmented.npz",
-        "dac-airl": f"train AIRL ({c.airl_learner}) on the {c.augmented_size:,} augmented transitions for "
-                    f"{c.airl_steps:,} steps -> dac-airl/",
-        "airl-only": f"train AIRL ({c.airl_learner}) on the {c.expert_size:,} expert transitions only, "
-                     f"{c.airl_steps:,} steps -> airl-only/",
-        "evaluate": f"evaluate expert, DAC, DAC-AIRL, AIRL-only ({c.eval_episodes} normal episodes"
-                    + (", hardcore seeds " + ",".join(map(str, HARDCORE_SEEDS))
-                       if env_info(c.env_id).has_hardcore else "") + ") -> evaluation.json",
-        "report": "table, figure, results -> comparison.txt, comparison.png, results.json",
+def describe_stage(stage: str, c: PipelineConfig, outputs: bool = True) -> str:
+    """What ``stage`` does with the settings ``c`` (and, with ``outputs``, where it writes): the progress
+    line of ``run_pipeline`` and the widget panel's status line."""
+    text, written = {
+        "expert": (f"collect n = {c.expert_size:,} transitions of the shipped expert", "expert.npz"),
+        "dac": (f"DAC ({c.dac_learner}) on the {c.expert_size:,} expert transitions, {c.dac_steps:,} steps", "dac/"),
+        "augment": (f"add {c.augmented_size - c.expert_size:,} transitions of the DAC policy: m = "
+                    f"{c.augmented_size:,}" + (f", filtered by D from {c.filter_oversample}x as many"
+                                               if c.filter_oversample > 1 else ""), "augmented.npz"),
+        "dac-airl": (f"AIRL ({c.airl_learner}) on the {c.augmented_size:,} augmented transitions, "
+                     f"{c.airl_steps:,} steps", "dac-airl/"),
+        "airl-only": (f"AIRL ({c.airl_learner}) on the {c.expert_size:,} expert transitions alone, "
+                      f"{c.airl_steps:,} steps", "airl-only/"),
+        "evaluate": (f"evaluate expert, DAC, DAC-AIRL and AIRL-only ({c.eval_episodes} normal episode"
+                     f"{'s' if c.eval_episodes > 1 else ''} each"
+                     + (", hardcore seeds " + ",".join(map(str, HARDCORE_SEEDS))
+                        if env_info(c.env_id).has_hardcore else "") + ")", "evaluation.json"),
+        "report": ("the comparison table and figure", "comparison.txt, comparison.png, results.json"),
     }[stage]
+    return f"{text} -> {written}" if outputs else text
 
 
 def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: str | None = None,
@@ -720,7 +722,7 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: s
                 print(f"{head} copied from {source} (the same inputs)", file=stream, flush=True)
             continue
         if progress:
-            print(f"{head} {_describe(stage, config)}", file=stream, flush=True)
+            print(f"{head} {describe_stage(stage, config)}", file=stream, flush=True)
         t0 = time.perf_counter()
         summary = getattr(stages, stage.replace("-", "_"))()
         _write_marker(out, stage, time.perf_counter() - t0, summary)
@@ -833,6 +835,7 @@ __all__ = [
     "PipelineResult",
     "add_parser",
     "cmd_pipeline",
+    "describe_stage",
     "done_stages",
     "format_comparison",
     "format_table",

@@ -347,21 +347,6 @@ def _grid(step: int, maximum: int, *values: int) -> dict[str, int]:
     return {"min": min(step, *values), "max": max(maximum, *values), "step": step}
 
 
-def _stage_text(stage: str, c: PipelineConfig) -> str:
-    """What workflow stage ``stage`` does with the settings ``c``: the panel's line and curve title."""
-    return {
-        "expert": f"collect n = {c.expert_size:,} transitions of the shipped expert",
-        "dac": f"DAC on the {c.expert_size:,} expert transitions, {c.dac_steps:,} steps",
-        "augment": f"add {c.augmented_size - c.expert_size:,} transitions of the DAC policy: "
-                   f"m = {c.augmented_size:,}",
-        "dac-airl": f"AIRL on the {c.augmented_size:,} augmented transitions, {c.airl_steps:,} steps",
-        "airl-only": f"AIRL on the {c.expert_size:,} expert transitions alone, {c.airl_steps:,} steps",
-        "evaluate": f"evaluate expert, DAC, DAC-AIRL and AIRL-only "
-                    f"({c.eval_episodes} episode{'s' if c.eval_episodes > 1 else ''} each)",
-        "report": "the comparison table and figure",
-    }[stage]
-
-
 def training_panel(env_id: str = "InvertedPendulum-v5",
                    algos: Sequence[str] = ("dac", "airl", "mixed", WORKFLOW), *,
                    expert: TransitionDataset | str | os.PathLike | None = None, expert_size: int = 5_000,
@@ -552,7 +537,7 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
         import base64
         import tempfile
 
-        from .pipeline import run_pipeline
+        from .pipeline import describe_stage, run_pipeline
 
         panel.result = panel.trainer = panel.out_dir = None
         stages_w.value = 0
@@ -580,7 +565,7 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
                 panel.check_stop()  # Stop pressed during a stage without metrics rows
             except StopTraining:
                 return f"stopped before stage {stage} ({k - 1} of {len(STAGES)} done)"
-            text = _stage_text(stage, config)
+            text = describe_stage(stage, config, outputs=False)
             panel.progress.value, panel.progress.max = 0, budget.get(stage, 1)
             if stage in budget:  # a training stage: the curve is its own
                 panel.history = []

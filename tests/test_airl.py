@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 
+from crash_helpers import Crash, crash_at
 import numpy as np
 import pytest
 import torch
@@ -398,22 +399,14 @@ def test_absorbing_reward_file_reads_raw_observations(expert, tmp_path):
     np.testing.assert_allclose(reward(obs), want, rtol=1e-5, atol=1e-6)
 
 
-class Crash(Exception):
-    pass
-
-
 def test_resume_after_a_crash_matches_the_uninterrupted_run(expert, tmp_path):
     """Every env restarts its episode at a checkpoint, so a resumed run (new envs) continues exactly."""
     run = replace(RUN, total_steps=4 * N_STEPS, checkpoint_every=2 * N_STEPS, eval_episodes=0)
     whole = AIRL(expert, tiny())
     whole.train(run, run_dir=tmp_path / "whole", progress=False)
 
-    def crash_after_checkpoint(step, row):
-        if step == 3 * N_STEPS:
-            raise Crash
-
     with pytest.raises(Crash):  # checkpointed at 2 rollouts, dies after the third
-        AIRL(expert, tiny()).train(run, run_dir=tmp_path / "cut", progress=False, callback=crash_after_checkpoint)
+        AIRL(expert, tiny()).train(run, run_dir=tmp_path / "cut", progress=False, callback=crash_at(3 * N_STEPS))
     resumed = AIRL(expert, tiny())
     resumed.train(run, run_dir=tmp_path / "cut", resume=True, progress=False)
     for a, b in [*zip(whole.disc.parameters(), resumed.disc.parameters()),

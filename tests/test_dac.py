@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 
+from crash_helpers import Crash, crash_at
 import numpy as np
 import pytest
 import torch
@@ -158,21 +159,13 @@ def test_resume_continues_the_discriminator(expert, tmp_path):
         DAC(expert, tiny(expert_size=1000)).train(RUN, run_dir=tmp_path, resume=True, progress=False)
 
 
-class Crash(Exception):
-    pass
-
-
 def test_resume_after_a_crash_matches_the_uninterrupted_run(expert, tmp_path):
     """The checkpoint's ``extra`` (D weights, optimiser, random stream) makes the resumed run exact."""
     whole = DAC(expert, tiny())
     whole.train(RUN, run_dir=tmp_path / "whole", progress=False)
 
-    def crash_at_300(step, row):
-        if step == 300:
-            raise Crash
-
     with pytest.raises(Crash):  # checkpointed at the first episode end after step 200, then dies
-        DAC(expert, tiny()).train(RUN, run_dir=tmp_path / "cut", progress=False, callback=crash_at_300)
+        DAC(expert, tiny()).train(RUN, run_dir=tmp_path / "cut", progress=False, callback=crash_at(300))
     resumed = DAC(expert, tiny())
     resumed.train(RUN, run_dir=tmp_path / "cut", resume=True, progress=False)
     for a, b in [*zip(whole.disc.parameters(), resumed.disc.parameters()),

@@ -9,6 +9,7 @@ import json
 import math
 from dataclasses import replace
 
+from crash_helpers import Crash, crash_at
 import numpy as np
 import pytest
 import torch
@@ -251,20 +252,12 @@ def test_one_step_of_each_discriminator_per_env_step(finished):
     assert {int(s["step"]) for s in mixed.learner.critic_airl_opt.state.values()} == {updates}
 
 
-class Crash(Exception):
-    pass
-
-
 def test_resume_after_a_crash_matches_the_uninterrupted_run(expert, tmp_path):
     whole = Mixed(expert, tiny())
     whole.train(RUN, run_dir=tmp_path / "whole", progress=False)
 
-    def crash_at_250(step, row):
-        if step == 250:
-            raise Crash
-
     with pytest.raises(Crash):  # checkpointed at the first episode end after step 150, then dies
-        Mixed(expert, tiny()).train(RUN, run_dir=tmp_path / "cut", progress=False, callback=crash_at_250)
+        Mixed(expert, tiny()).train(RUN, run_dir=tmp_path / "cut", progress=False, callback=crash_at(250))
     resumed = Mixed(expert, tiny())
     resumed.train(RUN, run_dir=tmp_path / "cut", resume=True, progress=False)
     for module in ("disc", "disc_airl"):

@@ -329,7 +329,7 @@ def test_tiny_workflow_runs_every_stage_and_shows_the_table_and_figure(tmp_path)
     assert panel.children[2].children[3].value == len(STAGES)  # the stages bar
     assert panel.history[-1]["step"] == 256 and "train/reward_mean" in panel.history[-1]  # AIRL-only's curve
     assert bytes(panel.figure.value).startswith(b"\x89PNG")
-    assert panel.plot_title.startswith("[5/7] airl-only: AIRL on the 200 expert transitions alone")
+    assert panel.plot_title.startswith("[5/7] airl-only: AIRL (ppo) on the 200 expert transitions alone")
     assert not panel.run_button.disabled and panel.stop_button.disabled
 
 
