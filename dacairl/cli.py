@@ -311,6 +311,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--augmentation", type=_augmentation, action="append", default=None, dest="augmentations",
                    metavar="N->M", help="only the DAC-AIRL pipelines of this augmentation scale, e.g. 30k->300k "
                                         "(repeatable; quote it in a shell: '30k->300k')")
+    p.add_argument("--reuse-from", type=Path, action="append", default=[], metavar="SWEEP",
+                   help="another sweep folder (repeatable): a DAC-AIRL pipeline copies a DAC or AIRL run of it "
+                        "that trained with the same settings, data and seed instead of training it again, e.g. "
+                        "augmentation-hardcore's 30k pipelines take domain-shift's DAC runs")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
     p.add_argument("--no-progress", action="store_true", help="no line per finished run")
 
@@ -593,6 +597,9 @@ def cmd_sweep(args) -> dict:
     from .experiments import PIPELINE_ALGO, SweepError, get_experiment, run_sweep
 
     get_experiment(args.experiment)  # an unknown name fails before anything else
+    for folder in args.reuse_from:
+        if not (folder / "runs").is_dir():
+            raise CLIError(f"--reuse-from {folder}: not a sweep folder (no runs/)")
     def select(spec) -> bool:
         return ((args.algo is None or spec.algo in args.algo)
                 and (args.seeds is None or spec.seed in args.seeds)
@@ -604,7 +611,7 @@ def cmd_sweep(args) -> dict:
     try:
         report = run_sweep(args.experiment, args.size, args.out, workers=args.workers,
                            progress=not args.no_progress, only_env=args.env, select=select,
-                           file=sys.stderr if args.json else sys.stdout)
+                           file=sys.stderr if args.json else sys.stdout, reuse_from=args.reuse_from)
     except SweepError as exc:
         raise CLIError(str(exc)) from None
     if not args.json:

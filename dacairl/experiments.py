@@ -913,7 +913,8 @@ def _finished(spec: RunSpec, run_dir: Path) -> bool:
     return config.get("run", {}).get("total_steps") == spec.steps and result.get("steps", 0) >= spec.steps
 
 
-def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False) -> list[dict[str, Any]]:
+def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
+            reuse_from: Iterable[str | os.PathLike] = ()) -> list[dict[str, Any]]:
     """Train ``spec`` in ``out_dir/runs/<run_id>/`` (resuming) and return its records, in ``record_ids`` order.
 
     The unit of work of a sweep: a process-pool worker calls it, and so would a Ray task. A
@@ -921,7 +922,9 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False) -> l
     checkpoint and yields one record; a ``PipelineSpec`` runs (or resumes at its first unfinished stage)
     the DAC-AIRL pipeline in that folder, whose expert stage collects its own data, and yields one
     record per arm; a stage that another pipeline folder of the sweep finished with the same inputs
-    (``dacairl.pipeline.same_stage_inputs``) is copied from there instead of trained again. It does not write ``records.jsonl`` (the caller appends the returned records). A
+    (``dacairl.pipeline.same_stage_inputs``), or that a run folder of one of the sweep folders
+    ``reuse_from`` trained with the same record (``dacairl.pipeline.same_run``), is copied from there
+    instead of trained again. It does not write ``records.jsonl`` (the caller appends the returned records). A
     finished folder is not trained again. On an error, the traceback is also written to
     ``run_dir/error.txt``.
     """
@@ -938,6 +941,8 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False) -> l
             (run_dir / "error.txt").unlink(missing_ok=True)
             # the sweep's other pipelines: 30k->150k copies 30k->300k's expert set, DAC and AIRL-only runs
             others = sorted(p.parent for p in (out_dir / "runs").glob("*/pipeline.json") if p.parent != run_dir)
+            others += sorted(p.parent for sweep_dir in reuse_from for p in Path(sweep_dir).glob("runs/*/config.json"))
+            others += sorted(p.parent for sweep_dir in reuse_from for p in Path(sweep_dir).glob("runs/*/pipeline.json"))
             run_pipeline(spec.config, run_dir, progress=progress, reuse_from=others)
             return make_pipeline_records(spec, run_dir, out_dir)
         data = ensure_dataset(out_dir, spec.env_id, spec.expert_size, spec.data_seed)
@@ -1018,8 +1023,9 @@ def select_runs(name: str, size: str, only_env: str | Iterable[str] | None = Non
 
 def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
               only_env: str | Iterable[str] | None = None, select: Callable[[Spec], bool] | None = None,
-              file: TextIO | None = None) -> SweepReport:
+              file: TextIO | None = None, reuse_from: Iterable[str | os.PathLike] = ()) -> SweepReport:
     """``sweep``, returning a ``SweepReport`` (records, and which runs ran, were skipped or failed).
+    ``reuse_from``: other sweep folders whose finished runs a pipeline may copy (``run_one``).
 
     Raises ``SweepError`` after recording the others if some runs failed.
     """
@@ -1063,7 +1069,8 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
                     ensure_dataset(out_dir, *key, progress=progress)
             finally:
                 torch.set_num_threads(threads)
-            ran, failed = _run_pool(todo, out_dir, n_workers, records_path, done, say)
+            ran, failed = _run_pool(todo, out_dir, n_workers, records_path, done, say,
+                                    [str(p) for p in reuse_from])
     by_id = {r["run_id"]: r for r in read_records(records_path)}
     report = SweepReport([by_id[i] for s in specs for i in s.record_ids if i in by_id], ran, skipped, failed,
                          str(records_path))
@@ -1075,7 +1082,7 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
 
 
 def _run_pool(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Path, recorded: set[str],
-              say: Callable[[str], None]) -> tuple[list[str], dict[str, str]]:
+              say: Callable[[str], None], reuse_from: list[str]) -> tuple[list[str], dict[str, str]]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -1084,7 +1091,7 @@ def _run_pool(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Pat
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=n_workers, mp_context=multiprocessing.get_context("spawn"),
                              initializer=_init_worker) as pool:
-        futures = {pool.submit(run_one, spec, str(out_dir)): spec for spec in todo}
+        futures = {pool.submit(run_one, spec, str(out_dir), False, reuse_from): spec for spec in todo}
         for k, future in enumerate(as_completed(futures), 1):
             spec = futures[future]
             try:
@@ -1115,7 +1122,7 @@ def _describe(record: dict[str, Any]) -> str:
 
 def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
           only_env: str | Iterable[str] | None = None, select: Callable[[Spec], bool] | None = None,
-          file: TextIO | None = None) -> list[dict[str, Any]]:
+          file: TextIO | None = None, reuse_from: Iterable[str | os.PathLike] = ()) -> list[dict[str, Any]]:
     """Run the grid of experiment ``name`` at ``size`` into ``out_dir``; returns the grid's records.
 
     | argument | meaning |
@@ -1127,6 +1134,7 @@ def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, pr
     | progress | print one line per finished run (to ``file``, default stdout) |
     | only_env | only the runs on this environment (or these) |
     | select   | only the runs for which ``select(spec)`` is true |
+    | reuse_from | other sweep folders: a pipeline stage that one of their runs already trained with the same record is copied (``run_one``) |
 
     Runs already in ``records.jsonl`` are skipped; the others train with ``resume=True`` (a pipeline
     resumes at its first unfinished stage). The grid's
@@ -1134,7 +1142,8 @@ def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, pr
     ``expert train`` command). If some runs fail, the rest are recorded and ``SweepError`` is raised.
     Returns the records of the selected runs (from this call and earlier ones), in grid order.
     """
-    return run_sweep(name, size, out_dir, workers, progress, only_env=only_env, select=select, file=file).records
+    return run_sweep(name, size, out_dir, workers, progress, only_env=only_env, select=select, file=file,
+                     reuse_from=reuse_from).records
 
 
 class _SweepLock:

@@ -64,6 +64,8 @@ AUGMENTATION_SETTINGS = ("augmented_size", "filter_oversample", "deterministic_r
 #: and 30k -> 300k) compute the same expert set, DAC run and AIRL-only run, so one may copy them from the
 #: other (``run_pipeline(reuse_from=...)``) instead of training them again.
 SHAREABLE_STAGES = ("expert", "dac", "airl-only")
+#: The stages that train: each writes a training run folder of its name.
+TRAINING_STAGES = ("dac", "dac-airl", "airl-only")
 #: The compared arms: (name in the table, run folder or None for the shipped expert, data it trained on).
 ARMS: tuple[tuple[str, str | None, str], ...] = (
     ("expert", None, "-"),
@@ -285,10 +287,10 @@ STAGE_OUTPUTS: dict[str, tuple[str, ...]] = {
 }
 
 
-def _write_marker(out: Path, stage: str, wall: float, summary: dict[str, Any]) -> None:
+def _write_marker(out: Path, stage: str, wall: float, summary: dict[str, Any], **extra: Any) -> None:
     outputs = {rel: _sha256(out / rel) for rel in STAGE_OUTPUTS[stage]}
     atomic_write_json(marker_path(out, stage), {"stage": stage, "outputs": outputs, "wall_time_s": wall,
-                                                "summary": summary, "provenance": provenance()})
+                                                "summary": summary, "provenance": provenance(), **extra})
 
 
 def _redo_hint(out: Path, stage: str) -> str:
@@ -371,19 +373,52 @@ def same_stage_inputs(a: PipelineConfig, b: PipelineConfig, stage: str) -> bool:
     return all(da[k] == db[k] for k in da if k not in ignored)
 
 
-def _reusable_source(config: PipelineConfig, out: Path, stage: str,
-                     reuse_from: list[Path]) -> Path | None:
-    """The first folder of ``reuse_from`` (not ``out``) that has finished ``stage`` with the same inputs."""
+def _reusable_source(config: PipelineConfig, out: Path, stage: str, reuse_from: list[Path],
+                     stages: _Stages) -> Path | None:
+    """The first folder of ``reuse_from`` (not ``out``) that holds ``stage`` finished with the same inputs:
+    a pipeline folder (``same_stage_inputs``), or for a training stage a training run folder whose
+    config.json is the one the stage would write (``same_run``)."""
     for folder in reuse_from:
-        if folder.resolve() == out.resolve() or not marker_path(folder, stage).is_file():
+        if folder.resolve() == out.resolve():
             continue
         try:
-            other = PipelineConfig.from_dict(json.loads((folder / "pipeline.json").read_text())["config"])
-            if same_stage_inputs(config, other, stage) and stage in done_stages(folder):
+            if (folder / "pipeline.json").is_file():
+                if not marker_path(folder, stage).is_file():
+                    continue
+                other = PipelineConfig.from_dict(json.loads((folder / "pipeline.json").read_text())["config"])
+                if same_stage_inputs(config, other, stage) and stage in done_stages(folder):
+                    return folder
+            elif stage in TRAINING_STAGES and same_run(folder, *stages.run_record(stage)):
                 return folder
-        except (OSError, ValueError, KeyError, TypeError):  # not a (readable, consistent) pipeline folder
+        except (OSError, ValueError, KeyError, TypeError):  # not a (readable, consistent) pipeline or run folder
             continue
     return None
+
+
+#: Settings of a run's config.json that do not change what it computes: torch threads, and where the
+#: expert's policy file lay (the expert data itself is compared by its fingerprint).
+_RUN_RECORD_IGNORED = {("run", "threads"), ("expert", "source")}
+
+
+def _comparable(record: dict[str, Any]) -> dict[str, Any]:
+    out = {k: v for k, v in record.items() if k not in ("provenance", "resumed")}
+    for section, key in _RUN_RECORD_IGNORED:
+        if isinstance(out.get(section), dict):
+            out[section] = {k: v for k, v in out[section].items() if k != key}
+    return json.loads(json.dumps(out))
+
+
+def same_run(run_dir: str | os.PathLike, record: dict[str, Any], steps: int) -> bool:
+    """Whether ``run_dir`` is a finished training run of ``steps`` steps whose config.json records
+    ``record`` (algorithm, learner, run settings and the expert data's fingerprint) but for
+    ``_RUN_RECORD_IGNORED``: then it is the run a pipeline stage with that record would train (same
+    seed, same machine), and the stage may copy it instead (e.g. a domain-shift DAC run of 30k expert
+    transitions is the DAC stage of a 30k -> 300k pipeline of the same seed and budget)."""
+    run_dir = Path(run_dir)
+    if not _finished_run(run_dir, steps):
+        return False
+    stored = json.loads((run_dir / "config.json").read_text())
+    return _comparable(stored) == _comparable(record)
 
 
 def _link_or_copy(src: str, dst: str) -> None:
@@ -413,6 +448,21 @@ def _copy_stage(source: Path, out: Path, stage: str) -> None:
         os.replace(tmp, dst)
     marker = json.loads(marker_path(source, stage).read_text())
     atomic_write_json(marker_path(out, stage), {**marker, "copied_from": str(source)})
+
+
+def _copy_run(source: Path, out: Path, stage: str, data_size: int) -> None:
+    """Put the training run folder ``source`` into ``out`` as training stage ``stage``'s folder (whole, then
+    renamed into place), then the stage's marker, which records where it came from."""
+    tmp, dst = out / f".{stage}.copying", out / stage
+    if tmp.is_dir():
+        shutil.rmtree(tmp)
+    shutil.copytree(source, tmp, copy_function=_link_or_copy)
+    if dst.is_dir():
+        shutil.rmtree(dst)
+    os.replace(tmp, dst)
+    result = json.loads((dst / "result.json").read_text())
+    _write_marker(out, stage, 0.0, {"steps": result["steps"], "wall_time_s": result["wall_time_s"],
+                                    "data_size": data_size}, copied_from=str(source))
 
 
 def _finished_run(run_dir: Path, steps: int) -> bool:
@@ -450,7 +500,25 @@ class _Stages:
         ds.save(self.out / "expert.npz")
         return _data_summary(ds)
 
-    def _train(self, stage: str, trainer, steps: int) -> dict[str, Any]:
+    def trainer(self, stage: str) -> tuple[Any, int]:
+        """The trainer of training stage ``stage`` (on its data) and its steps."""
+        from .airl import AIRL
+        from .dac import DAC
+
+        c = self.config
+        if stage == "dac":
+            return DAC(self._dataset("expert.npz"), c.dac_config()), c.dac_steps
+        data = "augmented.npz" if stage == "dac-airl" else "expert.npz"
+        return AIRL(self._dataset(data), c.airl_config()), c.airl_steps
+
+    def run_record(self, stage: str) -> tuple[dict[str, Any], int]:
+        """The config.json record training stage ``stage`` writes (without provenance), and its steps."""
+        trainer, steps = self.trainer(stage)
+        return {"algo": trainer.algo, "run": asdict(self.config.run_config(steps)),
+                "learner": asdict(trainer.learner_config()), **trainer.config_record()}, steps
+
+    def _train(self, stage: str) -> dict[str, Any]:
+        trainer, steps = self.trainer(stage)
         run_dir = self.out / stage
         if not _finished_run(run_dir, steps):
             callback = None if self.callback is None else (lambda step, row: self.callback(stage, step, row))
@@ -461,10 +529,7 @@ class _Stages:
                 "data_size": len(trainer.expert)}
 
     def dac(self) -> dict[str, Any]:
-        from .dac import DAC
-
-        trainer = DAC(self._dataset("expert.npz"), self.config.dac_config())
-        return self._train("dac", trainer, self.config.dac_steps)
+        return self._train("dac")
 
     def augment(self) -> dict[str, Any]:
         from .augment import augment, load_dac_score
@@ -481,16 +546,10 @@ class _Stages:
         return {**_data_summary(ds), "augmentation": ds.meta["augmentation"]}
 
     def dac_airl(self) -> dict[str, Any]:
-        from .airl import AIRL
-
-        return self._train("dac-airl", AIRL(self._dataset("augmented.npz"), self.config.airl_config()),
-                           self.config.airl_steps)
+        return self._train("dac-airl")
 
     def airl_only(self) -> dict[str, Any]:
-        from .airl import AIRL
-
-        return self._train("airl-only", AIRL(self._dataset("expert.npz"), self.config.airl_config()),
-                           self.config.airl_steps)
+        return self._train("airl-only")
 
     def evaluate(self) -> dict[str, Any]:
         from .evaluate import EVAL_SEED_BASE, evaluate
@@ -694,7 +753,7 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: s
     | until      | stop after this stage (one of ``STAGES``); a later call continues |
     | progress   | print one line per stage (to ``file``, default stdout) and show tqdm bars |
     | callback   | ``callback(stage, step, metrics)`` after each metrics row of a training stage |
-    | reuse_from | other pipeline folders; a stage one of them finished with the same inputs (``same_stage_inputs``) is copied from there, not run |
+    | reuse_from | pipeline or training run folders; a stage one of them holds with the same inputs (``same_stage_inputs``, ``same_run``) is copied from there, not run |
     """
     if until is not None and until not in STAGES:
         raise ValueError(f"unknown stage {until!r}; stages: {', '.join(STAGES)}")
@@ -713,9 +772,12 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: s
             if progress:
                 print(f"{head} done earlier", file=stream, flush=True)
             continue
-        source = _reusable_source(config, out, stage, sources) if sources else None
+        source = _reusable_source(config, out, stage, sources, stages) if sources else None
         if source is not None:
-            _copy_stage(source, out, stage)
+            if (source / "pipeline.json").is_file():
+                _copy_stage(source, out, stage)
+            else:
+                _copy_run(source, out, stage, len(stages.trainer(stage)[0].expert))
             done.append(stage)
             copied[stage] = str(source)
             if progress:
@@ -795,9 +857,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--until", choices=STAGES, default=None, metavar="STAGE",
                    help=f"stop after this stage ({', '.join(STAGES)}); rerun without it to continue")
     p.add_argument("--reuse-from", type=Path, action="append", default=[], metavar="DIR",
-                   help="another pipeline folder (repeatable): copy each stage it finished with the same inputs "
-                        "instead of running it (e.g. 30k->150k takes the expert set, DAC and AIRL-only runs "
-                        "of a 30k->300k pipeline)")
+                   help="another pipeline folder, or a training run folder (repeatable): copy each stage it "
+                        "finished with the same inputs instead of running it (e.g. 30k->150k takes the expert "
+                        "set, DAC and AIRL-only runs of a 30k->300k pipeline; a `train dac` run with the same "
+                        "settings, expert data and seed is the DAC stage)")
     _common(p)
     return p
 
@@ -812,8 +875,9 @@ def cmd_pipeline(args) -> dict[str, Any]:
         airl_learner=args.airl_learner, dac_hidden=args.dac_hidden, airl_hidden=args.airl_hidden,
         ppo_n_steps=args.ppo_n_steps, learning_starts=args.learning_starts, threads=args.threads)
     for folder in args.reuse_from:
-        if not (folder / "pipeline.json").is_file():
-            raise PipelineError(f"--reuse-from {folder}: not a pipeline folder (no pipeline.json)")
+        if not ((folder / "pipeline.json").is_file() or (folder / "config.json").is_file()):
+            raise PipelineError(f"--reuse-from {folder}: neither a pipeline folder (pipeline.json) nor a training "
+                                f"run folder (config.json)")
     result = run_pipeline(config, args.out, until=args.until, progress=not args.no_progress,
                           file=sys.stderr if args.json else sys.stdout, reuse_from=args.reuse_from)
     if not args.json:
@@ -841,6 +905,7 @@ __all__ = [
     "format_table",
     "marker_path",
     "run_pipeline",
+    "same_run",
     "same_stage_inputs",
     "save_comparison_figure",
     "table_rows",

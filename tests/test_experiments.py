@@ -421,7 +421,7 @@ def test_cli_sweep_errors(argv, needles, tmp_path):
 def test_cli_sweep_alpha_selects_the_mixed_runs_of_those_alphas(monkeypatch, tmp_path):
     chosen = {}
 
-    def fake_run_sweep(name, size, out, workers, progress, only_env, select, file):
+    def fake_run_sweep(name, size, out, workers, progress, only_env, select, file, reuse_from):
         chosen["alphas"] = [s.algorithm_config().alpha for s in grid(name, size) if select(s)]
         return ex.SweepReport([], [], [], {}, str(out))
 
@@ -434,7 +434,7 @@ def test_cli_sweep_alpha_selects_the_mixed_runs_of_those_alphas(monkeypatch, tmp
 def test_cli_sweep_augmentation_selects_those_pipelines(monkeypatch, tmp_path):
     chosen = {}
 
-    def fake_run_sweep(name, size, out, workers, progress, only_env, select, file):
+    def fake_run_sweep(name, size, out, workers, progress, only_env, select, file, reuse_from):
         chosen["pairs"] = [(s.expert_size, s.augmented_size) for s in grid(name, size) if select(s)]
         return ex.SweepReport([], [], [], {}, str(out))
 

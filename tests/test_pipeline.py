@@ -255,9 +255,36 @@ def test_what_is_not_copied(reference, started, tmp_path):
     assert list(result.copied) == ["expert"] and result.ran == ["dac"]
 
 
+def test_a_training_run_with_the_stages_record_is_the_stage(reference, tmp_path):
+    """A DAC run trained on its own (as `train dac` or a sweep trains one) with the settings, expert data and
+    seed of a pipeline's DAC stage is that stage: the same policy, bit for bit; the pipeline copies it."""
+    from dacairl.dac import DAC
+
+    expert = load_dataset(reference[0] / "expert.npz")
+    alone = tmp_path / "dac-alone"
+    DAC(expert, TINY.dac_config()).train(TINY.run_config(TINY.dac_steps), run_dir=alone, progress=False)
+    assert (alone / "policy.pt").read_bytes() == (reference[0] / "dac" / "policy.pt").read_bytes()
+    other_seed = tmp_path / "dac-seed1"
+    DAC(expert, TINY.dac_config()).train(replace(TINY.run_config(TINY.dac_steps), seed=1), run_dir=other_seed,
+                                         progress=False)
+    result = run_pipeline(TINY, tmp_path / "p", progress=False, until="dac", reuse_from=[other_seed, alone])
+    assert result.copied == {"dac": str(alone)} and result.ran == ["expert"]
+    marker = json.loads(marker_path(tmp_path / "p", "dac").read_text())
+    assert marker["copied_from"] == str(alone) and marker["summary"]["data_size"] == TINY.expert_size
+    assert done_stages(tmp_path / "p") == ["expert", "dac"]
+    # the rest runs on it as on a trained stage: the same augmented set as the reference's
+    run_pipeline(TINY, tmp_path / "p", progress=False, until="augment")
+    ours, theirs = load_dataset(tmp_path / "p" / "augmented.npz"), load_dataset(reference[0] / "augmented.npz")
+    for name in ARRAY_NAMES:
+        np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name), err_msg=name)
+    # an unfinished run is not the stage
+    (alone / "result.json").unlink()
+    assert run_pipeline(TINY, tmp_path / "q", progress=False, until="dac", reuse_from=[alone]).copied == {}
+
+
 def test_cli_reuse_from(reference, tmp_path):
     code, _, err = cli(pipeline_args(tmp_path / "x", "--reuse-from", tmp_path))
-    assert code == 2 and "not a pipeline folder" in err
+    assert code == 2 and "neither a pipeline folder (pipeline.json) nor a training run folder" in err
     code, stdout, err = cli(pipeline_args(tmp_path / "y", "--json", "--reuse-from", reference[0], "--until", "dac"))
     assert code == 0, err
     assert json.loads(stdout.strip().splitlines()[-1])["copied"] == {}  # other settings than TINY's
