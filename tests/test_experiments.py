@@ -582,6 +582,22 @@ def test_a_pipeline_of_the_same_n_copies_the_sweeps_dac_and_airl_only_runs(aug_s
     assert by_algo["dac-airl"]["data_size"] == 900
 
 
+def test_a_sweep_reuses_a_matching_run_of_another_sweep(aug_swept, tiny, tmp_path):
+    """`sweep --reuse-from OTHER`: a DAC run in OTHER/runs/ with the DAC stage's record is copied, not trained."""
+    out, spec, records, _ = aug_swept
+    other = tmp_path / "other-sweep"
+    shutil.copytree(out / "runs" / spec.run_id / "dac", other / "runs" / "some-dac-run")
+    code, _, err = cli(["sweep", "augmentation-hardcore", "--size", "quick", "--out", tmp_path / "new",
+                        "--reuse-from", other, "--no-progress"])
+    assert code == 0, err
+    results = json.loads((tmp_path / "new" / "runs" / spec.run_id / "results.json").read_text())
+    assert results["copied_stages"] == {"dac": "some-dac-run"}
+    again = {r["algo"]: r for r in read_records(tmp_path / "new" / "records.jsonl")}
+    assert again["dac"]["final_eval"] == records[0]["final_eval"]
+    code, _, err = cli(["sweep", "augmentation-hardcore", "--out", tmp_path / "x", "--reuse-from", tmp_path / "nope"])
+    one_line_error(code, err, "--reuse-from", "not a sweep folder (no runs/)")
+
+
 def test_a_failed_try_does_not_block_the_pipeline_folder(tmp_path, monkeypatch):
     """A try that failed before the pipeline wrote anything left only error.txt in the folder: the next try
     opens it all the same (here it stops after stage expert, so run_one refuses to make records of it)."""
