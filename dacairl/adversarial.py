@@ -76,6 +76,11 @@ class AdversarialConfig:
     """Expert transitions, and as many policy transitions, in each discriminator step."""
     disc_updates_per_round: int = 1
     """Discriminator steps per round: per env step with an off-policy learner, per rollout with PPO."""
+    absorbing_action: str = "policy"
+    """The action an off-policy critic's target takes in the absorbing state s_a: 'policy', the (target)
+    actor's, as Kostrikov et al.'s code does; or 'zero', the zero action that s_a's self-loop stores, so
+    Q(s_a, 0) bootstraps from itself alone, never from an action the critic was not trained on (and SAC
+    pays no entropy bonus where the policy has no choice). No effect with PPO or without absorbing states."""
 
 
 def rollout_batch(rollout: Rollout) -> DiscBatch:
@@ -122,6 +127,8 @@ class AdversarialTrainer:
     def __init__(self, expert: TransitionDataset | str | os.PathLike, config: AdversarialConfig):
         if config.learner not in self.learners:
             raise ValueError(f"{self.algo} learner must be one of {self.learners}, got {config.learner!r}")
+        if config.absorbing_action not in ("policy", "zero"):
+            raise ValueError(f"absorbing_action must be 'policy' or 'zero', got {config.absorbing_action!r}")
         if config.disc_batch_size < 1 or config.disc_updates_per_round < 1:
             raise ValueError(f"disc_batch_size and disc_updates_per_round must be >= 1, got "
                              f"{config.disc_batch_size} and {config.disc_updates_per_round}")
@@ -200,8 +207,10 @@ class AdversarialTrainer:
     def build_learner(self, obs_dim: int, act_dim: int, low, high) -> Learner:
         """The learner named by ``config.learner``, its rewards from this trainer's discriminator."""
         cls = LEARNER_CLASSES[self.config.learner]
-        reward_fn = self.rollout_reward if cls is PPO else self.replay_reward
-        return cls(obs_dim, act_dim, low, high, self.learner_config(), reward_fn=reward_fn)
+        if cls is PPO:
+            return cls(obs_dim, act_dim, low, high, self.learner_config(), reward_fn=self.rollout_reward)
+        return cls(obs_dim, act_dim, low, high, self.learner_config(), reward_fn=self.replay_reward,
+                   zero_absorbing_action=self.learner_absorbing and self.config.absorbing_action == "zero")
 
     # ---- rewards for the learner ---------------------------------------------------------------
 

@@ -109,6 +109,7 @@ from .data import TransitionDataset
 from .discriminators import ACTIVATIONS, AIRLDiscriminator, AIRLDiscriminatorConfig, DiscBatch, with_default_penalty
 from .io import atomic_torch_save, safe_torch_load
 from .learners.ppo import PPO, PPOConfig, Rollout, RunningMeanStd
+from .learners.replay import absorbing_rows
 from .learners.sac import SACConfig
 from .nets import mlp
 
@@ -307,7 +308,7 @@ def save_reward_g(path: str | os.PathLike, disc: AIRLDiscriminator, cfg: AIRLDis
 def with_wrapped_log_prob(batch: DiscBatch, actor) -> DiscBatch:
     """Wrapped rows (absorbing indicator last) with ``actor``'s log pi(a|s), 0 in the self-loop
     ``(s_a, 0, s_a)`` where the indicator is 1 (the policy has no choice there)."""
-    log_prob = torch.where(batch.obs[:, -1] > 0, 0.0, actor.log_prob(batch.obs, batch.actions))
+    log_prob = torch.where(absorbing_rows(batch.obs), 0.0, actor.log_prob(batch.obs, batch.actions))
     return DiscBatch(batch.obs, batch.actions, batch.next_obs, batch.terminated, log_prob)
 
 

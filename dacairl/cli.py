@@ -163,6 +163,11 @@ def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
                        help="weight of DAC in the policy loss alpha * L_DAC + (1 - alpha) * L_AIRL, in [0, 1]: "
                             "1 trains on DAC's loss alone, 0 on AIRL's alone (both discriminators train either "
                             "way); not SAC's entropy temperature (default 0.5)")
+    if algo != "sac":
+        q.add_argument("--absorbing-action", choices=["policy", "zero"], default=None,
+                       help="the action an off-policy critic's target takes in the absorbing state: the actor's "
+                            "(policy, the default, as the DAC paper's code) or the zero action of its self-loop "
+                            "(zero: no action the critic never saw; see dacairl.adversarial)")
     q.add_argument("--steps", type=_positive(), required=True, help="environment steps to train for (total, "
                    "counting those already done when resuming)")
     q.add_argument("--out", type=Path, required=True, help="run folder")
@@ -480,24 +485,26 @@ def train_learner_config(learner: str, hidden: tuple[int, ...] | None = None,
 
 
 def train_algorithm_config(algo: str, learner: str, learner_cfg: Any, expert_size: int | None = None,
-                           alpha: float | None = None) -> Any:
+                           alpha: float | None = None, absorbing_action: str | None = None) -> Any:
     """``DACConfig``, ``AIRLConfig`` or ``MixedConfig`` for ``train dac|airl|mixed``: the learner's settings
-    under its name; ``alpha`` (mixed only; None: ``MixedConfig``'s default) is DAC's weight in the loss."""
+    under its name; ``alpha`` (mixed only; None: ``MixedConfig``'s default) is DAC's weight in the loss;
+    ``absorbing_action`` (None: the config's default) the critic target's action in the absorbing state."""
     if alpha is not None and algo != "mixed":
         raise ValueError(f"alpha is a setting of mixed (DAC-regulated AIRL), not of {algo}")
+    extra: dict[str, Any] = {} if absorbing_action is None else {"absorbing_action": absorbing_action}
     if algo == "mixed":
         from .mixed import MixedConfig
 
         weight = {} if alpha is None else {"alpha": alpha}
-        return MixedConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg}, **weight)
+        return MixedConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg}, **weight, **extra)
     if algo == "dac":
         from .dac import DACConfig
 
-        return DACConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg})
+        return DACConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg}, **extra)
     if algo == "airl":
         from .airl import AIRLConfig
 
-        return AIRLConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg})
+        return AIRLConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg}, **extra)
     raise ValueError(f"unknown imitation algorithm {algo!r}; expected dac, airl or mixed")
 
 
@@ -519,7 +526,8 @@ def cmd_train(args) -> dict:
         raise CLIError("--learning-starts is for off-policy learners (sac, td3); PPO has no warm-up")
     learner_cfg = train_learner_config(learner, hidden=args.hidden, learning_starts=args.learning_starts)
     config = None if algo == "sac" else train_algorithm_config(  # bad settings (--alpha) fail here
-        algo, learner, learner_cfg, expert_size=args.expert_size, alpha=getattr(args, "alpha", None))
+        algo, learner, learner_cfg, expert_size=args.expert_size, alpha=getattr(args, "alpha", None),
+        absorbing_action=getattr(args, "absorbing_action", None))
     _check_run_folder(args, learner, tuple(learner_cfg.hidden))
 
     expert = None

@@ -152,13 +152,16 @@ class MixedSAC(SAC):
     | dac_weight    | alpha of eq. 1: the actor minimises ``dac_weight L_DAC + (1 - dac_weight) L_AIRL`` |
     | reward_fn     | ``reward_fn(batch) -> MixedRewards`` from the current discriminators |
     | airl_temperature | the AIRL half's fixed entropy weight (default 1) |
+    | zero_absorbing_action | both critics' targets take the zero action in the absorbing state (``SAC.next_action``) |
 
     ``config.compile`` compiles the two overridden loss functions (``SAC.__init__`` does).
     """
 
     def __init__(self, obs_dim: int, act_dim: int, low, high, config: SACConfig, dac_weight: float,
-                 reward_fn: Callable[[Batch], MixedRewards], airl_temperature: float = 1.0):
-        super().__init__(obs_dim, act_dim, low, high, config, reward_fn=reward_fn)
+                 reward_fn: Callable[[Batch], MixedRewards], airl_temperature: float = 1.0,
+                 zero_absorbing_action: bool = False):
+        super().__init__(obs_dim, act_dim, low, high, config, reward_fn=reward_fn,
+                         zero_absorbing_action=zero_absorbing_action)
         self.dac_weight = dac_weight
         self.airl_temperature = airl_temperature
         self.critic_airl = TwinQ(obs_dim, act_dim, config.hidden)
@@ -173,7 +176,7 @@ class MixedSAC(SAC):
         """
         gamma = self.config.gamma
         with torch.no_grad():
-            next_action, next_logp = self.actor(batch.next_obs)
+            next_action, next_logp = self.next_action(batch.next_obs)
 
             def soft_value(critic: TwinQ, temperature: torch.Tensor | float) -> torch.Tensor:
                 return critic(batch.next_obs, next_action).min(0).values - temperature * next_logp
@@ -269,7 +272,8 @@ class Mixed(AdversarialTrainer):
 
     def build_learner(self, obs_dim: int, act_dim: int, low, high) -> MixedSAC:
         return MixedSAC(obs_dim, act_dim, low, high, self.config.sac, self.config.alpha, self.replay_reward,
-                        airl_temperature=self.config.airl_temperature)
+                        airl_temperature=self.config.airl_temperature,
+                        zero_absorbing_action=self.config.absorbing_action == "zero")
 
     def build_discriminator(self, obs_dim: int, act_dim: int) -> DACDiscriminator:
         return DACDiscriminator(obs_dim, act_dim, self.config.dac_disc)

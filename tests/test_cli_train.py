@@ -117,6 +117,17 @@ def test_expert_size_subsamples(expert_file, tmp_path):
     assert config["expert"]["size"] == 400 and config["expert"]["from_size"] == 1000
 
 
+def test_absorbing_action_flag(expert_file, tmp_path):
+    out = tmp_path / "run"
+    code, _, err = cli(["train", "dac", "--env", ENV, "--expert", expert_file, "--absorbing-action", "zero",
+                        "--out", out, "--learning-starts", "100", *QUICK, "--steps", "120", "--eval-episodes", "0"])
+    assert code == 0, err
+    assert json.loads((out / "config.json").read_text())["algorithm"]["absorbing_action"] == "zero"
+    code, _, err = cli(["train", "dac", "--env", ENV, "--expert", expert_file, "--absorbing-action", "none",
+                        "--out", tmp_path / "x", "--steps", "10"])
+    assert code == 2 and "invalid choice: 'none'" in err
+
+
 def test_resume_continues(dac_run, expert_file, tmp_path):
     import shutil
 

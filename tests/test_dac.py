@@ -187,6 +187,14 @@ def test_same_seed_same_actions(expert):
     assert not torch.equal(a1, a3)
 
 
+@pytest.mark.parametrize("learner", ["td3", "sac"])
+def test_absorbing_action_reaches_the_learner(expert, learner):
+    for choice, zero in (("policy", False), ("zero", True)):
+        dac = DAC(expert, tiny(learner=learner, absorbing_action=choice))
+        dac.setup(RUN)
+        assert dac.learner.zero_absorbing_action is zero
+
+
 def test_sac_learner_exports_an_absorbing_gaussian_policy(expert, tmp_path):
     dac = DAC(expert, tiny(learner="sac"))
     result = dac.train(replace(RUN, total_steps=250, eval_episodes=0), run_dir=tmp_path, progress=False)
@@ -217,6 +225,8 @@ def test_clear_errors(expert, falling, tmp_path):
         DAC(expert, tiny(learner="ppo"))
     with pytest.raises(ValueError, match="disc_batch_size"):
         DAC(expert, tiny(disc_batch_size=0))
+    with pytest.raises(ValueError, match="absorbing_action must be 'policy' or 'zero', got 'none'"):
+        DAC(expert, tiny(absorbing_action="none"))
     with pytest.raises(ValueError, match="dataset is empty"):  # refused before it reaches the trainer
         DAC(falling.take(np.arange(0), falling.meta), tiny())
     path = falling.save(tmp_path / "falling.npz")

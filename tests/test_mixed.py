@@ -38,10 +38,10 @@ def tiny(alpha=0.5, **kw) -> MixedConfig:
                        airl_disc=AIRLDiscriminatorConfig(reward_hidden=(16,), potential_hidden=(16,)), **kw)
 
 
-def ready(expert, falling, alpha=0.5, temperature=0.3) -> tuple[Mixed, Batch]:
+def ready(expert, falling, alpha=0.5, temperature=0.3, **kw) -> tuple[Mixed, Batch]:
     """A set-up trainer whose replay holds the falling policy's wrapped transitions (100 terminations,
     100 absorbing loops, a cut episode), its temperature off 1, and that whole replay as one batch."""
-    mixed = Mixed(expert, tiny(alpha))
+    mixed = Mixed(expert, tiny(alpha, **kw))
     mixed.setup(RUN)
     w = to_absorbing(falling)
     mixed.buffer.add_batch(w.obs, w.actions, np.full(len(w.obs), 123.0), w.next_obs, np.zeros(len(w.obs)))
@@ -125,8 +125,9 @@ def test_actor_gradient_is_the_mix_of_the_two_gradients(expert, falling):
     assert any(not torch.allclose(gd, ga) for gd, ga in zip(grad_dac, grad_airl))
 
 
-def test_both_critics_bootstrap_through_the_absorbing_state(expert, falling):
-    mixed, batch = ready(expert, falling)
+@pytest.mark.parametrize("absorbing_action", ["policy", "zero"])
+def test_both_critics_bootstrap_through_the_absorbing_state(expert, falling, absorbing_action):
+    mixed, batch = ready(expert, falling, absorbing_action=absorbing_action)
     learner = mixed.learner
     rewards = learner.reward_fn(batch)
     torch.manual_seed(11)
@@ -134,6 +135,9 @@ def test_both_critics_bootstrap_through_the_absorbing_state(expert, falling):
     torch.manual_seed(11)
     with torch.no_grad():
         next_action, next_logp = learner.actor(batch.next_obs)
+        if absorbing_action == "zero":  # s_a: its self-loop's zero action, log pi 0, for both critics
+            into = batch.next_obs[:, -1] == 1
+            next_action, next_logp = next_action.masked_fill(into[:, None], 0.0), next_logp.masked_fill(into, 0.0)
         temp, gamma = learner.log_alpha.exp(), learner.config.gamma
         v_dac = learner.critic_target(batch.next_obs, next_action).min(0).values - temp * next_logp
         v_airl = learner.critic_airl_target(batch.next_obs, next_action).min(0).values - 1.0 * next_logp

@@ -78,6 +78,35 @@ def test_compute_loss_q_hand_computation():
     assert all(p.grad is None for p in agent.critic_target.parameters())
 
 
+def test_absorbing_state_target_has_the_zero_action_and_no_entropy_bonus():
+    """``zero_absorbing_action``: where s' is the absorbing state, a' = 0 and log pi = 0 (no choice there);
+    elsewhere the sampled action and its log pi, as without the option."""
+    torch.manual_seed(0)
+    agent = SAC(OBS, ACT, LOW, HIGH, SACConfig(hidden=(16, 16), gamma=0.9, init_alpha=0.3),
+                zero_absorbing_action=True)
+    perturb_target(agent)
+    batch = make_batch(terminated=torch.zeros(6))
+    next_obs = batch.next_obs.clone()
+    next_obs[:, -1] = 0.0
+    next_obs[:2] = torch.tensor([0.0, 0.0, 1.0])
+    batch = batch._replace(next_obs=next_obs)
+    torch.manual_seed(11)
+    a2, logp2 = agent.next_action(batch.next_obs)
+    assert torch.equal(a2[:2], torch.zeros(2, ACT)) and torch.equal(logp2[:2], torch.zeros(2))
+    torch.manual_seed(11)
+    sampled, sampled_logp = agent.actor(batch.next_obs)
+    torch.testing.assert_close(a2[2:], sampled[2:])
+    torch.testing.assert_close(logp2[2:], sampled_logp[2:])
+    torch.manual_seed(11)
+    loss, _ = agent.compute_loss_q(batch, batch.rewards)
+    with torch.no_grad():
+        qt = agent.critic_target(batch.next_obs, a2)
+        y = batch.rewards + 0.9 * (torch.minimum(qt[0], qt[1]) - 0.3 * logp2)
+        q = agent.critic(batch.obs, batch.actions)
+        expected = ((q[0] - y) ** 2).mean() + ((q[1] - y) ** 2).mean()
+    torch.testing.assert_close(loss.detach(), expected, rtol=1e-5, atol=1e-6)
+
+
 def test_compute_loss_q_terminated_drops_bootstrap():
     agent = make_agent(gamma=0.99)
     perturb_target(agent)

@@ -72,6 +72,46 @@ def test_critic_loss_matches_hand_computed_target():
     torch.testing.assert_close(target[done], batch.rewards[done])
 
 
+def _into_absorbing(batch: Batch) -> Batch:
+    """Rows 0 and 1 lead to the absorbing state [0, 0, 1] (the last feature is the indicator)."""
+    next_obs = batch.next_obs.clone()
+    next_obs[:, -1] = 0.0
+    next_obs[:2] = torch.tensor([0.0, 0.0, 1.0])
+    return batch._replace(next_obs=next_obs, terminated=torch.zeros(len(batch.obs)))
+
+
+@pytest.mark.parametrize("zero", [False, True])
+def test_absorbing_state_target_action(zero):
+    """With ``zero_absorbing_action`` the target takes s_a's self-loop action 0 there (the actor elsewhere);
+    without it, the target actor's action everywhere, as Kostrikov et al.'s code."""
+    agent = _agent(zero_absorbing_action=zero)
+    batch = _into_absorbing(_batch())
+    torch.manual_seed(7)
+    loss, _ = agent.compute_loss_q(batch, batch.rewards)
+    torch.manual_seed(7)
+    with torch.no_grad():
+        a_next = agent.target_action(batch.next_obs)
+        if zero:
+            a_next[:2] = 0.0
+        q_next = agent.critic_target(batch.next_obs, a_next).min(0).values
+        target = batch.rewards + agent.config.gamma * q_next
+        q = agent.critic(batch.obs, batch.actions)
+        expected = ((q - target) ** 2).mean(dim=1).sum()
+    torch.testing.assert_close(loss.detach(), expected)
+    # in s_a, the target actor's output matters only without the option
+    loops = Batch(*(field[:2] for field in batch))
+
+    def loss_with_actor_target_shifted(shift):
+        shifted = _agent(zero_absorbing_action=zero)
+        with torch.no_grad():
+            for p in shifted.actor_target.parameters():
+                p.add_(shift)
+        torch.manual_seed(7)
+        return shifted.compute_loss_q(loops, loops.rewards)[0]
+
+    assert torch.equal(loss_with_actor_target_shifted(0.0), loss_with_actor_target_shifted(1.0)) == zero
+
+
 def test_target_noise_is_clipped_and_action_stays_in_box():
     agent = _agent(config=TD3Config(hidden=(16, 16), target_policy_noise=5.0, target_noise_clip=0.5))
     next_obs = torch.randn(2000, OBS)

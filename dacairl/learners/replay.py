@@ -19,6 +19,12 @@ class Batch(NamedTuple):
     terminated: torch.Tensor
 
 
+def absorbing_rows(obs: torch.Tensor) -> torch.Tensor:
+    """``(B,)`` bool: which rows of wrapped observations (the absorbing indicator last) are the absorbing
+    state ``[0, ..., 0, 1]``."""
+    return obs[:, -1] > 0.5
+
+
 class ReplayBuffer:
     """FIFO replay of ``capacity`` transitions ``(s, a, r, s', terminated)``.
 

@@ -29,7 +29,7 @@ import torch
 from torch import nn
 
 from ..nets import SquashedGaussianActor, TwinQ, polyak_update
-from .replay import Batch
+from .replay import Batch, absorbing_rows
 
 RewardFn = Callable[[Batch], torch.Tensor]
 
@@ -77,13 +77,15 @@ class SAC:
     | low, high     | the env's action box |
     | config        | ``SACConfig`` |
     | reward_fn     | optional ``reward_fn(batch) -> rewards``: replaces the stored env reward (DAC/AIRL) |
+    | zero_absorbing_action | the last observation feature is the absorbing indicator, and the critic's target takes the zero action there (``next_action``) |
     """
 
     kind = "gaussian"
 
     def __init__(self, obs_dim: int, act_dim: int, low, high, config: SACConfig | None = None,
-                 reward_fn: RewardFn | None = None):
+                 reward_fn: RewardFn | None = None, zero_absorbing_action: bool = False):
         self.config = cfg = config or SACConfig()
+        self.zero_absorbing_action = zero_absorbing_action
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.low, self.high = [float(x) for x in low], [float(x) for x in high]
         self.reward_fn = reward_fn
@@ -109,10 +111,19 @@ class SAC:
         action, _ = self.actor(obs, deterministic=deterministic, with_log_prob=False)
         return action
 
+    def next_action(self, next_obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The critic target's a' ~ pi(.|s') and log pi(a'|s'); with ``zero_absorbing_action``, in the
+        absorbing state the zero action its self-loop stores, with log pi 0 (no choice, no entropy bonus)."""
+        next_action, next_logp = self.actor(next_obs)
+        if self.zero_absorbing_action:
+            loop = absorbing_rows(next_obs)
+            next_action, next_logp = next_action.masked_fill(loop[:, None], 0.0), next_logp.masked_fill(loop, 0.0)
+        return next_action, next_logp
+
     def compute_loss_q(self, batch: Batch, rewards: torch.Tensor) -> tuple[torch.Tensor, dict]:
         """Twin-critic TD loss; the target bootstraps only where ``terminated == 0``."""
         with torch.no_grad():
-            next_action, next_logp = self.actor(batch.next_obs)
+            next_action, next_logp = self.next_action(batch.next_obs)
             q_next = self.critic_target(batch.next_obs, next_action).min(0).values
             target = rewards + self.config.gamma * (1.0 - batch.terminated) * (q_next - self.alpha * next_logp)
         q = self.critic(batch.obs, batch.actions)

@@ -33,7 +33,7 @@ import torch
 from torch import nn
 
 from ..nets import DeterministicActor, TwinQ, polyak_update
-from .replay import Batch
+from .replay import Batch, absorbing_rows
 
 RewardFn = Callable[[Batch], torch.Tensor]
 
@@ -80,6 +80,7 @@ class TD3:
     | low, high     | the env's action box |
     | config        | ``TD3Config`` |
     | reward_fn     | optional ``reward_fn(batch) -> rewards``: replaces the stored env reward (DAC) |
+    | zero_absorbing_action | the last observation feature is the absorbing indicator, and the critic's target takes the zero action there |
 
     Randomness (exploration noise, target smoothing noise) comes from the global torch RNG, which
     the off-policy loop seeds and checkpoints.
@@ -88,8 +89,9 @@ class TD3:
     kind = "deterministic"
 
     def __init__(self, obs_dim: int, act_dim: int, low, high, config: TD3Config | None = None,
-                 reward_fn: RewardFn | None = None):
+                 reward_fn: RewardFn | None = None, zero_absorbing_action: bool = False):
         self.config = cfg = config or TD3Config()
+        self.zero_absorbing_action = zero_absorbing_action
         if cfg.policy_delay < 1:
             raise ValueError(f"policy_delay must be >= 1, got {cfg.policy_delay}")
         self.obs_dim, self.act_dim = obs_dim, act_dim
@@ -133,7 +135,10 @@ class TD3:
         was cut, not ended, and the value of s' is real.
         """
         with torch.no_grad():
-            q_next = self.critic_target(batch.next_obs, self.target_action(batch.next_obs)).min(0).values
+            next_action = self.target_action(batch.next_obs)
+            if self.zero_absorbing_action:  # s_a's one action: the zero action its self-loop stores
+                next_action = next_action.masked_fill(absorbing_rows(batch.next_obs)[:, None], 0.0)
+            q_next = self.critic_target(batch.next_obs, next_action).min(0).values
             target = rewards + self.config.gamma * (1.0 - batch.terminated) * q_next
         q = self.critic(batch.obs, batch.actions)
         loss = (q - target).pow(2).mean(dim=1).sum()
