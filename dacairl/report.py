@@ -148,20 +148,20 @@ def results_section() -> str:
                          + f" | {ref['average'][algo]:.1f} | | | | |")
             for row in (r for r in rows if r["algo"] == algo):
                 per = row["hardcore_per_seed"]
-                lines.append(f"| dacairl {algo.upper()} ({row['learner']}) | "
+                lines.append(f"| dacairl {row['arm']} | "
                              + " | ".join(_fmt(per.get(str(s))) for s in HARDCORE_SEEDS)
                              + f" | {_fmt(row['hardcore_mean'])} | {_fmt(row['normal_mean'])} | "
                              f"{_fmt(row['hardcore_last'])} | {_fmt(row['normal_last'])} | {_status(row)} |")
         lines += ["", f"**Fig. 6 (sample efficiency)**, the same runs on normal terrain: first evaluation at or above "
                       f"90% of the expert ({0.9 * expert:.1f}) and at or above 280 (the issue's target for DAC):", "",
                   "| | seed | steps to 90% of expert | steps to 280 | latest return |", "|---|---|---|---|---|"]
-        from .results import steps_to
+        from .results import arm_of, steps_to
 
         for r in sorted(ds, key=lambda r: (r["algo"], r["seed"])):
             def at(t, r=r):
                 v = steps_to(r, t)
                 return f"{v:,}" if v is not None else f"not within {r['steps']:,}"
-            lines.append(f"| dacairl {r['algo'].upper()} ({r['learner']}) | {r['seed']} | {at(0.9 * expert)} | {at(280)} "
+            lines.append(f"| dacairl {arm_of(r)} | {r['seed']} | {at(0.9 * expert)} | {at(280)} "
                          f"| {_fmt((r.get('final_eval') or {}).get('mean'))} |")
         parts.append("\n".join(lines))
     # a lab sweep stands in (and says so) until the paper-size one exists
@@ -186,7 +186,7 @@ def results_section() -> str:
                  "| env | algorithm | final return | % of expert | runs |", "|---|---|---|---|---|"]
         for row in final_table(sanity):
             exp_ret = json.loads((ASSETS / "experts" / f"{row['env_id']}.json").read_text())["evaluation"]["return_mean"]
-            lines.append(f"| {row['env_id']} | {row['algo'].upper()} ({row['learner']}) | {_fmt(row['normal_mean'])} | "
+            lines.append(f"| {row['env_id']} | {row['arm']} | {_fmt(row['normal_mean'])} | "
                          f"{100 * row['normal_mean'] / exp_ret:.0f}% | {_status(row)} |")
         parts.append("\n".join(lines))
     from .results import RESULTS_DIR, load_pipeline_results

@@ -252,15 +252,22 @@ def augmentation_of(record: dict[str, Any]) -> tuple[int, int] | None:
     return int(record["expert_size"]), int(record["augmented_size"])
 
 
+def absorbing_action_of(record: dict[str, Any]) -> str:
+    """The run's ``absorbing_action`` ('policy' where the record predates the setting, as its runs did)."""
+    return (record.get("algorithm") or {}).get("absorbing_action", "policy")
+
+
 def arm_of(record: dict[str, Any]) -> str:
     """A readable name of the record's arm: 'DAC (td3)', 'AIRL (ppo)', 'mixed alpha=0.25 (sac)', and for
-    the arms of a DAC-AIRL pipeline its n -> m: 'DAC-AIRL 5k->100k (ppo)', 'AIRL-only 5k->100k (ppo)'."""
+    the arms of a DAC-AIRL pipeline its n -> m: 'DAC-AIRL 5k->100k (ppo)', 'AIRL-only 5k->100k (ppo)'. A run
+    whose critic takes the zero action in the absorbing state says so: 'DAC (td3, zero action in s_a)'."""
     alpha = alpha_of(record)
     name = ALGO_NAMES.get(record["algo"], record["algo"].upper()) if alpha is None else f"mixed alpha={alpha:g}"
     aug = augmentation_of(record)
     if aug is not None:
         name += f" {augmentation_label(*aug)}"
-    return f"{name} ({record.get('learner', '')})"
+    zero = ", zero action in s_a" if absorbing_action_of(record) == "zero" else ""
+    return f"{name} ({record.get('learner', '')}{zero})"
 
 
 def _arm_order(algo: str, aug: tuple[int, int] | None) -> tuple:
@@ -269,7 +276,7 @@ def _arm_order(algo: str, aug: tuple[int, int] | None) -> tuple:
 
 
 def final_table(records: list[dict[str, Any]], threshold: float | None = None) -> list[dict[str, Any]]:
-    """One row per (env, algorithm, learner, alpha, n -> m, finished or not): seeds, steps, and the final
+    """One row per (env, algorithm, learner, alpha, n -> m, absorbing action, finished or not): seeds, steps, and the final
     returns averaged over seeds. Finished and running runs never share a row (an average over both would
     mix budgets); a row of finished runs comes first.
 
@@ -277,6 +284,7 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     |---|---|
     | arm | readable name of the row's algorithm (and alpha, for DAC-regulated AIRL; n -> m, for a pipeline's arms) |
     | augmentation | (n, m) of a DAC-AIRL pipeline's arm (None for the other experiments) |
+    | absorbing_action | the critic target's action in the absorbing state ('policy' or 'zero'): runs of both never share a row |
     | seeds | run seeds that went into the row |
     | complete | how many of them finished their budget (all of them, or none) |
     | steps | steps reached (min over the row's runs) and the budget |
@@ -289,9 +297,9 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in records:
         groups.setdefault((r["env_id"], r["algo"], r.get("learner", ""), alpha_of(r), augmentation_of(r),
-                           bool(r.get("complete", True))), []).append(r)
+                           absorbing_action_of(r), bool(r.get("complete", True))), []).append(r)
     rows = []
-    for (env_id, algo, learner, alpha, aug, _), recs in groups.items():
+    for (env_id, algo, learner, alpha, aug, absorbing_action, _), recs in groups.items():
         recs = sorted(recs, key=lambda r: r["seed"])
         per_seed: dict[str, list[float]] = {}
         for r in recs:
@@ -300,7 +308,7 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
                 per_seed.setdefault(str(terrain_seed), []).append(ret)
         rows.append({
             "env_id": env_id, "algo": algo, "learner": learner, "alpha": alpha, "augmentation": aug,
-            "arm": arm_of(recs[0]),
+            "absorbing_action": absorbing_action, "arm": arm_of(recs[0]),
             "seeds": [r["seed"] for r in recs],
             "complete": sum(bool(r.get("complete", True)) for r in recs),
             "steps": min(r["steps"] for r in recs),
@@ -313,5 +321,5 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
             "steps_to_threshold": None if threshold is None else {r["seed"]: steps_to(r, threshold) for r in recs},
         })
     return sorted(rows, key=lambda row: (row["env_id"], *_arm_order(row["algo"], row["augmentation"]),
-                                         row["alpha"] or 0.0, row["complete"] == 0))
+                                         row["alpha"] or 0.0, row["absorbing_action"], row["complete"] == 0))
 

@@ -112,6 +112,17 @@ def test_final_table_averages_over_seeds_and_keeps_hardcore_seeds(specs):
     assert steps_to(recs[0], 1e9) is None
 
 
+def test_final_table_keeps_runs_of_each_absorbing_action_apart(specs):
+    dac = next(s for s in specs if s.algo == "dac")
+    old = dict(_record(dac, 2000, 100.0), complete=True, algorithm={"name": "dac"})  # before the setting existed
+    policy = dict(_record(dac, 2000, 120.0), complete=True, algorithm={"name": "dac", "absorbing_action": "policy"})
+    zero = dict(_record(dac, 2000, 300.0), complete=True, algorithm={"name": "dac", "absorbing_action": "zero"})
+    rows = final_table([zero, old, policy])
+    assert [(r["arm"], r["absorbing_action"], len(r["seeds"])) for r in rows] == [
+        ("DAC (td3)", "policy", 2), ("DAC (td3, zero action in s_a)", "zero", 1)]
+    assert rows[0]["normal_mean"] == pytest.approx(110.0) and rows[1]["normal_mean"] == pytest.approx(300.0)
+
+
 def test_final_table_last_columns_average_the_last_evaluations(specs):
     a, b = (specs[0].__class__.from_dict({**specs[0].to_dict(), "seed": s}) for s in (0, 1))
     steps = list(range(1000, 8000, 1000))
