@@ -400,11 +400,20 @@ def _reusable_source(config: PipelineConfig, out: Path, stage: str, reuse_from: 
 _RUN_RECORD_IGNORED = {("run", "threads"), ("expert", "source")}
 
 
+#: Settings added after runs were recorded, with the value every run recorded before them had: a record
+#: without the field is read with it (a DAC run made before ``absorbing_action`` existed took the actor's
+#: action in s_a, which is 'policy').
+_ADDED_LATER: dict[tuple[str, str], Any] = {("algorithm", "absorbing_action"): "policy"}
+
+
 def _comparable(record: dict[str, Any]) -> dict[str, Any]:
     out = {k: v for k, v in record.items() if k not in ("provenance", "resumed")}
     for section, key in _RUN_RECORD_IGNORED:
         if isinstance(out.get(section), dict):
             out[section] = {k: v for k, v in out[section].items() if k != key}
+    for (section, key), value in _ADDED_LATER.items():
+        if isinstance(out.get(section), dict) and key not in out[section]:
+            out[section] = {**out[section], key: value}
     return json.loads(json.dumps(out))
 
 

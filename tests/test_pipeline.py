@@ -277,6 +277,13 @@ def test_a_training_run_with_the_stages_record_is_the_stage(reference, tmp_path)
     ours, theirs = load_dataset(tmp_path / "p" / "augmented.npz"), load_dataset(reference[0] / "augmented.npz")
     for name in ARRAY_NAMES:
         np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name), err_msg=name)
+    # a run recorded before absorbing_action existed (its record lacks the field) took the actor's action:
+    # it is the stage of a pipeline with the default, 'policy'
+    config = json.loads((alone / "config.json").read_text())
+    assert config["algorithm"].pop("absorbing_action") == "policy"
+    (alone / "config.json").write_text(json.dumps(config))
+    assert run_pipeline(TINY, tmp_path / "r", progress=False, until="dac", reuse_from=[alone]).copied == {
+        "dac": str(alone)}
     # an unfinished run is not the stage
     (alone / "result.json").unlink()
     assert run_pipeline(TINY, tmp_path / "q", progress=False, until="dac", reuse_from=[alone]).copied == {}
