@@ -112,8 +112,10 @@ def test_quick_and_lab_are_small():
                 assert s.steps <= 5_000 and s.hidden == (32, 32)
             assert s.seed == 0 and s.expert_size <= 5_000
         lab = grid(name, "lab")
-        steps = [max(s.config.dac_steps, s.config.airl_steps) if isinstance(s, PipelineSpec) else s.steps for s in lab]
-        assert {s.seed for s in lab} <= {0, 1} and max(steps) <= 100_000
+        # the slow learners (DAC, SAC-based) at most 100k steps; AIRL's PPO (~1,000 steps/s) the paper's 600k
+        steps = [s.config.dac_steps if isinstance(s, PipelineSpec) else s.steps for s in lab]
+        ppo = [s.config.airl_steps for s in lab if isinstance(s, PipelineSpec)]
+        assert {s.seed for s in lab} <= {0, 1} and max(steps) <= 100_000 and max(ppo, default=0) <= 600_000
 
 
 def test_specs_build_the_train_commands_configs():
