@@ -439,37 +439,36 @@ def _link_or_copy(src: str, dst: str) -> None:
         shutil.copy2(src, dst)
 
 
+def _place(src: Path, dst: Path) -> None:
+    """Copy file or folder ``src`` to ``dst`` whole: into a temporary name beside it, then renamed over it
+    (an unfinished try of the stage's own at ``dst``, e.g. a DAC run stopped half way, is replaced)."""
+    tmp = dst.with_name(f".{dst.name}.copying")
+    if tmp.is_dir():
+        shutil.rmtree(tmp)
+    tmp.unlink(missing_ok=True)
+    if src.is_dir():
+        shutil.copytree(src, tmp, copy_function=_link_or_copy)
+    else:
+        _link_or_copy(str(src), str(tmp))
+    if dst.is_dir():
+        shutil.rmtree(dst)
+    os.replace(tmp, dst)
+
+
 def _copy_stage(source: Path, out: Path, stage: str) -> None:
-    """Put ``source``'s outputs of ``stage`` into ``out`` (each entry whole, then renamed into place), then
-    its marker, which records where they came from."""
+    """Put pipeline folder ``source``'s outputs of ``stage`` into ``out``, then its marker, which records
+    where they came from."""
     for name in _stage_entries(stage):
-        src, dst = source / name, out / name
-        tmp = out / f".{name}.copying"
-        if tmp.is_dir():
-            shutil.rmtree(tmp)
-        tmp.unlink(missing_ok=True)
-        if src.is_dir():
-            shutil.copytree(src, tmp, copy_function=_link_or_copy)
-        else:
-            _link_or_copy(str(src), str(tmp))
-        if dst.is_dir():  # an unfinished try of this stage's own (e.g. a DAC run stopped half way)
-            shutil.rmtree(dst)
-        os.replace(tmp, dst)
+        _place(source / name, out / name)
     marker = json.loads(marker_path(source, stage).read_text())
     atomic_write_json(marker_path(out, stage), {**marker, "copied_from": str(source)})
 
 
 def _copy_run(source: Path, out: Path, stage: str, data_size: int) -> None:
-    """Put the training run folder ``source`` into ``out`` as training stage ``stage``'s folder (whole, then
-    renamed into place), then the stage's marker, which records where it came from."""
-    tmp, dst = out / f".{stage}.copying", out / stage
-    if tmp.is_dir():
-        shutil.rmtree(tmp)
-    shutil.copytree(source, tmp, copy_function=_link_or_copy)
-    if dst.is_dir():
-        shutil.rmtree(dst)
-    os.replace(tmp, dst)
-    result = json.loads((dst / "result.json").read_text())
+    """Put the training run folder ``source`` into ``out`` as training stage ``stage``'s folder, then the
+    stage's marker, which records where it came from."""
+    _place(source, out / stage)
+    result = json.loads((out / stage / "result.json").read_text())
     _write_marker(out, stage, 0.0, {"steps": result["steps"], "wall_time_s": result["wall_time_s"],
                                     "data_size": data_size}, copied_from=str(source))
 
