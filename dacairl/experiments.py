@@ -506,8 +506,8 @@ class Experiment:
             if algo != PIPELINE_ALGO:
                 raise ValueError(f"experiment {self.name!r}: a PipelineBudget runs {PIPELINE_ALGO!r}, not {algo!r}")
             config = PipelineConfig(env_id=env_id, expert_size=n, augmented_size=m,
-                                    dac_steps=b.dac_steps or b.steps, airl_steps=b.steps, seed=seed, eval_every=b.eval_every,
-                                    eval_episodes=b.eval_episodes, airl_learner=learner,
+                                    dac_steps=b.dac_steps or b.steps, airl_steps=b.steps, seed=seed,
+                                    eval_every=b.eval_every, eval_episodes=b.eval_episodes, airl_learner=learner,
                                     **{**b.settings, **dict(variant)})
             specs.append(PipelineSpec(experiment=self.name, size=size, config=config))
         return specs

@@ -464,11 +464,12 @@ def _copy_stage(source: Path, out: Path, stage: str) -> None:
     atomic_write_json(marker_path(out, stage), {**marker, "copied_from": str(source)})
 
 
-def _copy_run(source: Path, out: Path, stage: str, data_size: int) -> None:
+def _copy_run(source: Path, out: Path, stage: str) -> None:
     """Put the training run folder ``source`` into ``out`` as training stage ``stage``'s folder, then the
-    stage's marker, which records where it came from."""
+    stage's marker (the summary ``_train`` writes), which records where it came from."""
     _place(source, out / stage)
     result = json.loads((out / stage / "result.json").read_text())
+    data_size = json.loads((out / stage / "config.json").read_text())["expert"]["size"]
     _write_marker(out, stage, 0.0, {"steps": result["steps"], "wall_time_s": result["wall_time_s"],
                                     "data_size": data_size}, copied_from=str(source))
 
@@ -785,7 +786,7 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: s
             if (source / "pipeline.json").is_file():
                 _copy_stage(source, out, stage)
             else:
-                _copy_run(source, out, stage, len(stages.trainer(stage)[0].expert))
+                _copy_run(source, out, stage)
             done.append(stage)
             copied[stage] = str(source)
             if progress:

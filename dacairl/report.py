@@ -164,22 +164,13 @@ def results_section() -> str:
             lines.append(f"| dacairl {arm_of(r)} | {r['seed']} | {at(0.9 * expert)} | {at(280)} "
                          f"| {_fmt((r.get('final_eval') or {}).get('mean'))} |")
         parts.append("\n".join(lines))
-    # a lab sweep stands in (and says so) until the paper-size one exists
-    for size in ("paper", "lab"):
-        hardcore = load_results("augmentation-hardcore", size)
-        if hardcore:
-            parts.append(table2_block(hardcore, size))
-            break
-    for size in ("paper", "lab"):
-        normal = load_results("augmentation-normal", size)
-        if normal:
-            parts.append(fig8_block(normal, expert, size))
-            break
-    for size in ("paper", "lab"):  # the lab sweep stands in (and says so) until the paper-size one exists
-        alpha = load_results("alpha-sweep", size)
-        if alpha:
-            parts.append(fig10_block(alpha, size))
-            break
+    for name, block in (("augmentation-hardcore", table2_block),
+                        ("augmentation-normal", lambda records, size: fig8_block(records, expert, size)),
+                        ("alpha-sweep", fig10_block)):
+        # the paper-size records, or until they exist the lab sweep's (the block names its budget)
+        size = next((size for size in ("paper", "lab") if load_results(name, size)), None)
+        if size is not None:
+            parts.append(block(load_results(name, size), size))
     sanity = load_results("sanity", "paper")
     if sanity:
         lines = ["**Fig. 2 (sanity)**: 50k expert transitions; target 90% of the shipped expert.", "",
@@ -249,6 +240,7 @@ def _pipeline_budget(records: list[dict], size: str) -> str:
     """'`--size lab`: DAC 100k steps, each AIRL run 600k (the paper: 600k each; ...)', from the records."""
     dac = max((r["target_steps"] for r in records if r["algo"] == "dac"), default=None)
     airl = max((r["target_steps"] for r in records if r["algo"] != "dac"), default=None)
+
     def k(n):
         return "?" if n is None else f"{n // 1000}k"
 

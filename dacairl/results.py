@@ -276,8 +276,8 @@ def _arm_order(algo: str, aug: tuple[int, int] | None) -> tuple:
 
 
 def final_table(records: list[dict[str, Any]], threshold: float | None = None) -> list[dict[str, Any]]:
-    """One row per (env, algorithm, learner, alpha, n -> m, absorbing action, finished or not): seeds, steps, and the final
-    returns averaged over seeds. Finished and running runs never share a row (an average over both would
+    """One row per (env, algorithm, learner, alpha, n -> m, absorbing action, finished or not): seeds, steps,
+    and the final returns averaged over seeds. Finished and running runs never share a row (an average over both would
     mix budgets); a row of finished runs comes first.
 
     | column | meaning |
