@@ -76,11 +76,13 @@ class AdversarialConfig:
     """Expert transitions, and as many policy transitions, in each discriminator step."""
     disc_updates_per_round: int = 1
     """Discriminator steps per round: per env step with an off-policy learner, per rollout with PPO."""
-    absorbing_action: str = "policy"
-    """The action an off-policy critic's target takes in the absorbing state s_a: 'policy', the (target)
-    actor's, as Kostrikov et al.'s code does; or 'zero', the zero action that s_a's self-loop stores, so
-    Q(s_a, 0) bootstraps from itself alone, never from an action the critic was not trained on (and SAC
-    pays no entropy bonus where the policy has no choice). No effect with PPO or without absorbing states."""
+    absorbing_action: str = "zero"
+    """The action an off-policy critic's target takes in the absorbing state s_a: 'zero', the zero action
+    that s_a's self-loop stores, so Q(s_a, 0) bootstraps from itself alone, never from an action the critic
+    was not trained on (and SAC pays no entropy bonus where the policy has no choice); or 'policy', the
+    (target) actor's, as Kostrikov et al.'s code does, and this project's default before 2026-12-15
+    (``ABSORBING_ACTION_BEFORE``): with it one of four paper-budget DAC seeds diverged (README). No effect
+    with PPO or without absorbing states."""
 
 
 def rollout_batch(rollout: Rollout) -> DiscBatch:

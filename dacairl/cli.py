@@ -164,10 +164,11 @@ def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
                             "1 trains on DAC's loss alone, 0 on AIRL's alone (both discriminators train either "
                             "way); not SAC's entropy temperature (default 0.5)")
     if algo != "sac":
-        q.add_argument("--absorbing-action", choices=["policy", "zero"], default=None,
-                       help="the action an off-policy critic's target takes in the absorbing state: the actor's "
-                            "(policy, the default, as the DAC paper's code) or the zero action of its self-loop "
-                            "(zero: no action the critic never saw; see dacairl.adversarial)")
+        q.add_argument("--absorbing-action", choices=["zero", "policy"], default=None,
+                       help="the action an off-policy critic's target takes in the absorbing state: the zero "
+                            "action of its self-loop (zero, the default: no action the critic never saw) or the "
+                            "actor's (policy, as the DAC paper's code; one of four paper-budget DAC seeds "
+                            "diverged with it); see dacairl.adversarial")
     q.add_argument("--steps", type=_positive(), required=True, help="environment steps to train for (total, "
                    "counting those already done when resuming)")
     q.add_argument("--out", type=Path, required=True, help="run folder")

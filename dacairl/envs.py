@@ -58,6 +58,12 @@ HARDCORE_MAX_EPISODE_STEPS = 2000
 
 #: Hardcore terrain seeds of the paper's Table 1.
 HARDCORE_SEEDS: tuple[int, ...] = (42, 1126, 1140, 37)
+#: The learners whose critic bootstraps through the absorbing state, where the action it takes there
+#: (``AdversarialConfig.absorbing_action``) matters; PPO's does not.
+OFF_POLICY_LEARNERS: tuple[str, ...] = ("td3", "sac")
+#: ``absorbing_action`` of every run recorded before its default became 'zero' (2026-12-15): a record,
+#: run spec or pipeline setting that does not name it ran with this.
+ABSORBING_ACTION_BEFORE = "policy"
 
 
 def env_info(env_id: str) -> EnvInfo:

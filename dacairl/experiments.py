@@ -86,7 +86,7 @@ from itertools import product
 from pathlib import Path
 from typing import Any, Callable, Iterable, TextIO
 
-from .envs import HARDCORE_SEEDS, env_info
+from .envs import ABSORBING_ACTION_BEFORE, HARDCORE_SEEDS, OFF_POLICY_LEARNERS, env_info
 from .pipeline import ARMS, PAPER_TABLE2, STAGES, PipelineConfig
 
 #: The three sizes of every experiment, smallest first.
@@ -111,6 +111,11 @@ CURVE_COLUMNS: tuple[str, ...] = ("eval/return_mean", "eval/return_std", "eval/h
                                   "charts/episodic_return", "time/wall_s")
 
 Override = tuple[str, Any]
+#: Settings pinned in the overrides of every grid run they matter to (off-policy learners), with the
+#: value the grids use now. A run id hashes the overrides, not the config defaults, so a run recorded
+#: before the pin, whose overrides lack it, keeps its id, and ``RunSpec`` rebuilds it with the setting it
+#: ran with (``ABSORBING_ACTION_BEFORE``); every grid run since hashes the pinned value into its id.
+PINNED: tuple[Override, ...] = (("absorbing_action", "zero"),)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -255,6 +260,8 @@ class RunSpec:
         config = train_algorithm_config(self.algo, self.learner, learner_cfg)
         for key, value in self.overrides:
             config = _set_path(config, key.split("."), value, key)
+        if self.learner in OFF_POLICY_LEARNERS and "absorbing_action" not in dict(self.overrides):
+            config = replace(config, absorbing_action=ABSORBING_ACTION_BEFORE)  # a spec from before ``PINNED``
         return config
 
     def trainer(self, expert):
@@ -492,12 +499,15 @@ class Experiment:
                     specs += self._pipelines(size, env_id, seed, b)
                     continue
                 for (algo, learner), variant in product(self.algos, self.variants):
+                    overrides = b.overrides.get(algo, ()) + variant
+                    if learner in OFF_POLICY_LEARNERS:
+                        overrides += tuple(p for p in PINNED if p[0] not in dict(overrides))
                     specs.append(RunSpec(
                         experiment=self.name, size=size, algo=algo, learner=learner, env_id=env_id,
                         expert_size=b.expert_size, steps=b.steps, seed=seed, eval_every=b.eval_every,
                         eval_episodes=b.eval_episodes, eval_hardcore=self.eval_hardcore, hidden=b.hidden,
                         learning_starts=None if learner == "ppo" else b.learning_starts,
-                        overrides=b.overrides.get(algo, ()) + variant))
+                        overrides=overrides))
         return specs
 
     def _pipelines(self, size: str, env_id: str, seed: int, b: PipelineBudget) -> list[PipelineSpec]:
@@ -1175,7 +1185,7 @@ class _SweepLock:
             self.fd = None
 
 
-__all__ = ["SIZES", "EXPERIMENTS", "TABLE1", "TABLE2", "ALGO_NAMES", "PIPELINE_ALGO", "PIPELINE_ARMS",
+__all__ = ["SIZES", "EXPERIMENTS", "PINNED", "TABLE1", "TABLE2", "ALGO_NAMES", "PIPELINE_ALGO", "PIPELINE_ARMS",
            "AUGMENTATIONS_NORMAL", "AUGMENTATIONS_HARDCORE", "Budget", "PipelineBudget", "Experiment", "RunSpec",
            "PipelineSpec", "Spec", "SweepError", "SweepReport", "augmentation_label", "get_experiment", "grid",
            "select_runs", "spec_from_dict", "sweep", "run_sweep", "run_one", "read_records", "append_record",

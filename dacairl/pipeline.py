@@ -49,7 +49,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from .envs import HARDCORE_SEEDS, env_info
+from .envs import ABSORBING_ACTION_BEFORE, HARDCORE_SEEDS, OFF_POLICY_LEARNERS, env_info
 from .io import atomic_write_bytes, atomic_write_json, provenance
 
 #: The stages, in the order they run.
@@ -147,6 +147,9 @@ class PipelineConfig:
     """Random-action warm-up of the off-policy learners, as ``python -m dacairl train``."""
     checkpoint_every: int = 25_000
     """Checkpoint the training runs every this many env steps (a killed stage resumes from there)."""
+    absorbing_action: str = "zero"
+    """The action DAC's critic target (and AIRL's, with SAC) takes in the absorbing state
+    (``AdversarialConfig.absorbing_action``); settings recorded without it read as 'policy', what they ran."""
     threads: int = 1
     """torch threads (may change between a run and its resumption)."""
 
@@ -177,6 +180,8 @@ class PipelineConfig:
             raise ValueError(f"dac_learner must be 'td3' or 'sac', got {self.dac_learner!r}")
         if self.airl_learner not in ("ppo", "sac"):
             raise ValueError(f"airl_learner must be 'ppo' or 'sac', got {self.airl_learner!r}")
+        if self.absorbing_action not in ("zero", "policy"):
+            raise ValueError(f"absorbing_action must be 'zero' or 'policy', got {self.absorbing_action!r}")
         if not self.deterministic_rollouts and self.dac_learner == "td3":
             raise ValueError("deterministic_rollouts=False samples actions, but a TD3 policy is "
                              "deterministic; use dac_learner='sac'")
@@ -193,7 +198,7 @@ class PipelineConfig:
         unknown = set(d) - {f.name for f in fields(cls)}
         if unknown:
             raise ValueError(f"not PipelineConfig settings: {', '.join(sorted(unknown))}")
-        return cls(**d)
+        return cls(**{"absorbing_action": ABSORBING_ACTION_BEFORE, **d})
 
     # ---- what it builds -----------------------------------------------------------------------------
 
@@ -216,7 +221,7 @@ class PipelineConfig:
         from .discriminators import DACDiscriminatorConfig
 
         return DACConfig(learner=self.dac_learner, disc=DACDiscriminatorConfig(hidden=self.dac_disc_hidden),
-                         disc_batch_size=self.disc_batch_size,
+                         disc_batch_size=self.disc_batch_size, absorbing_action=self.absorbing_action,
                          **{self.dac_learner: self._learner_config(self.dac_learner, self.dac_hidden)})
 
     def airl_config(self):
@@ -227,7 +232,7 @@ class PipelineConfig:
         disc = AIRLDiscriminatorConfig(reward_hidden=self.airl_disc_hidden,
                                        potential_hidden=self.airl_disc_hidden)
         return AIRLConfig(learner=self.airl_learner, disc=disc, disc_batch_size=self.disc_batch_size,
-                          disc_updates_per_round=self.airl_disc_updates,
+                          disc_updates_per_round=self.airl_disc_updates, absorbing_action=self.absorbing_action,
                           **{self.airl_learner: self._learner_config(self.airl_learner, self.airl_hidden)})
 
     def run_config(self, steps: int):
@@ -369,6 +374,8 @@ def same_stage_inputs(a: PipelineConfig, b: PipelineConfig, stage: str) -> bool:
     """Whether stage ``stage`` computes the same thing under settings ``a`` and ``b``: every setting equal
     but ``RESUMABLE_CHANGES``, and for ``SHAREABLE_STAGES`` also but ``AUGMENTATION_SETTINGS``."""
     ignored = set(RESUMABLE_CHANGES) | (set(AUGMENTATION_SETTINGS) if stage in SHAREABLE_STAGES else set())
+    if stage == "expert" or (stage == "airl-only" and a.airl_learner not in OFF_POLICY_LEARNERS):
+        ignored.add("absorbing_action")  # no off-policy critic reads it
     da, db = a.to_dict(), b.to_dict()
     return all(da[k] == db[k] for k in da if k not in ignored)
 
@@ -403,7 +410,7 @@ _RUN_RECORD_IGNORED = {("run", "threads"), ("expert", "source")}
 #: Settings added after runs were recorded, with the value every run recorded before them had: a record
 #: without the field is read with it (a DAC run made before ``absorbing_action`` existed took the actor's
 #: action in s_a, which is 'policy').
-_ADDED_LATER: dict[tuple[str, str], Any] = {("algorithm", "absorbing_action"): "policy"}
+_ADDED_LATER: dict[tuple[str, str], Any] = {("algorithm", "absorbing_action"): ABSORBING_ACTION_BEFORE}
 
 
 def _comparable(record: dict[str, Any]) -> dict[str, Any]:
@@ -414,6 +421,9 @@ def _comparable(record: dict[str, Any]) -> dict[str, Any]:
     for (section, key), value in _ADDED_LATER.items():
         if isinstance(out.get(section), dict) and key not in out[section]:
             out[section] = {**out[section], key: value}
+    algorithm = out.get("algorithm")
+    if isinstance(algorithm, dict) and algorithm.get("learner") not in OFF_POLICY_LEARNERS:
+        algorithm.pop("absorbing_action", None)  # no critic bootstraps through s_a: PPO runs of both agree
     return json.loads(json.dumps(out))
 
 
@@ -862,6 +872,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--learning-starts", type=_nonnegative, default=defaults.learning_starts, metavar="N",
                    help=f"random-action warm-up of the off-policy learners "
                         f"(default {defaults.learning_starts})")
+    p.add_argument("--absorbing-action", choices=["zero", "policy"], default=defaults.absorbing_action,
+                   help="the action DAC's critic target takes in the absorbing state: the zero action of its "
+                        "self-loop (zero, the default) or the actor's (policy, as the DAC paper's code)")
     p.add_argument("--threads", type=_positive(), default=1, help="torch threads (default 1)")
     p.add_argument("--until", choices=STAGES, default=None, metavar="STAGE",
                    help=f"stop after this stage ({', '.join(STAGES)}); rerun without it to continue")
@@ -882,7 +895,8 @@ def cmd_pipeline(args) -> dict[str, Any]:
         eval_episodes=args.eval_episodes, eval_every=args.eval_every, filter_oversample=args.filter,
         deterministic_rollouts=not args.stochastic_rollouts, dac_learner=args.dac_learner,
         airl_learner=args.airl_learner, dac_hidden=args.dac_hidden, airl_hidden=args.airl_hidden,
-        ppo_n_steps=args.ppo_n_steps, learning_starts=args.learning_starts, threads=args.threads)
+        ppo_n_steps=args.ppo_n_steps, learning_starts=args.learning_starts, threads=args.threads,
+        absorbing_action=args.absorbing_action)
     for folder in args.reuse_from:
         if not ((folder / "pipeline.json").is_file() or (folder / "config.json").is_file()):
             raise PipelineError(f"--reuse-from {folder}: neither a pipeline folder (pipeline.json) nor a training "

@@ -38,6 +38,7 @@ import numpy as np
 
 from .experiments import (ALGO_NAMES, PIPELINE_ARMS, PipelineSpec, Spec, _curve, _finite, augmentation_label,
                           read_records)
+from .envs import ABSORBING_ACTION_BEFORE, OFF_POLICY_LEARNERS
 from .io import atomic_write_bytes, provenance
 
 RESULTS_DIR = Path(__file__).resolve().parent.parent / "assets" / "results"
@@ -252,22 +253,31 @@ def augmentation_of(record: dict[str, Any]) -> tuple[int, int] | None:
     return int(record["expert_size"]), int(record["augmented_size"])
 
 
-def absorbing_action_of(record: dict[str, Any]) -> str:
-    """The run's ``absorbing_action`` ('policy' where the record predates the setting, as its runs did)."""
-    return (record.get("algorithm") or {}).get("absorbing_action", "policy")
+def absorbing_action_of(record: dict[str, Any]) -> str | None:
+    """The run's ``absorbing_action`` ('policy' where the record predates the setting, as its runs did);
+    None where it has no effect (PPO: no critic bootstraps through the absorbing state)."""
+    if record.get("learner") not in OFF_POLICY_LEARNERS:
+        return None
+    algorithm, spec = record.get("algorithm") or {}, record.get("spec") or {}
+    if "absorbing_action" in algorithm:
+        return algorithm["absorbing_action"]
+    if "pipeline" in spec:  # a pipeline arm's record
+        return spec["pipeline"].get("absorbing_action", ABSORBING_ACTION_BEFORE)
+    return dict(map(tuple, spec.get("overrides") or ())).get("absorbing_action", ABSORBING_ACTION_BEFORE)
 
 
 def arm_of(record: dict[str, Any]) -> str:
     """A readable name of the record's arm: 'DAC (td3)', 'AIRL (ppo)', 'mixed alpha=0.25 (sac)', and for
     the arms of a DAC-AIRL pipeline its n -> m: 'DAC-AIRL 5k->100k (ppo)', 'AIRL-only 5k->100k (ppo)'. A run
-    whose critic takes the zero action in the absorbing state says so: 'DAC (td3, zero action in s_a)'."""
+    whose critic took the actor's action in the absorbing state (the DAC paper's code, this project's
+    default before 'zero') says so: 'DAC (td3, policy action in s_a)'."""
     alpha = alpha_of(record)
     name = ALGO_NAMES.get(record["algo"], record["algo"].upper()) if alpha is None else f"mixed alpha={alpha:g}"
     aug = augmentation_of(record)
     if aug is not None:
         name += f" {augmentation_label(*aug)}"
-    zero = ", zero action in s_a" if absorbing_action_of(record) == "zero" else ""
-    return f"{name} ({record.get('learner', '')}{zero})"
+    policy = ", policy action in s_a" if absorbing_action_of(record) == "policy" else ""
+    return f"{name} ({record.get('learner', '')}{policy})"
 
 
 def _arm_order(algo: str, aug: tuple[int, int] | None) -> tuple:
@@ -284,7 +294,7 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     |---|---|
     | arm | readable name of the row's algorithm (and alpha, for DAC-regulated AIRL; n -> m, for a pipeline's arms) |
     | augmentation | (n, m) of a DAC-AIRL pipeline's arm (None for the other experiments) |
-    | absorbing_action | the critic target's action in the absorbing state ('policy' or 'zero'): runs of both never share a row |
+    | absorbing_action | the critic target's action in the absorbing state ('zero' or 'policy'; None with PPO): runs of both never share a row |
     | seeds | run seeds that went into the row |
     | complete | how many of them finished their budget (all of them, or none) |
     | steps | steps reached (min over the row's runs) and the budget |
@@ -321,5 +331,6 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
             "steps_to_threshold": None if threshold is None else {r["seed"]: steps_to(r, threshold) for r in recs},
         })
     return sorted(rows, key=lambda row: (row["env_id"], *_arm_order(row["algo"], row["augmentation"]),
-                                         row["alpha"] or 0.0, row["absorbing_action"], row["complete"] == 0))
+                                         row["alpha"] or 0.0, row["absorbing_action"] == ABSORBING_ACTION_BEFORE,
+                                         row["complete"] == 0))
 

@@ -18,8 +18,8 @@ import torch
 
 from cli_helpers import cli
 from dacairl import experiments as ex
-from dacairl.experiments import (EXPERIMENTS, PIPELINE_ARMS, SIZES, PipelineBudget, PipelineSpec, RunSpec, SweepError,
-                                 append_record, get_experiment, grid, make_record, read_records, run_one, run_sweep,
+from dacairl.experiments import (EXPERIMENTS, PINNED, PIPELINE_ARMS, SIZES, PipelineBudget, PipelineSpec, RunSpec,
+                                 SweepError, append_record, get_experiment, grid, make_record, read_records, run_one, run_sweep,
                                  spec_from_dict, sweep)
 from dacairl.pipeline import PAPER_TABLE2, STAGE_OUTPUTS, STAGES, marker_path
 
@@ -82,8 +82,28 @@ def test_run_ids_are_unique_stable_and_readable():
 
 
 def test_other_experiments_keep_their_run_ids():
+    """Only ``PINNED`` changed these ids: without the pin each is its old run, which ran (and rebuilds)
+    with the actor's action in s_a; with it, the grid's runs take the zero action there."""
     for (name, size, i), run_id in OLD_RUN_IDS.items():
-        assert grid(name, size)[i].run_id == run_id
+        spec = grid(name, size)[i]
+        assert dict(spec.overrides)["absorbing_action"] == "zero" and spec.run_id != run_id
+        assert spec.algorithm_config().absorbing_action == "zero"
+        old = replace(spec, overrides=tuple(o for o in spec.overrides if o not in PINNED))
+        assert old.run_id == run_id and old.algorithm_config().absorbing_action == "policy"
+
+
+def test_only_off_policy_runs_pin_the_absorbing_action():
+    """PPO's critic never bootstraps through s_a: AIRL-PPO runs keep their ids (and records)."""
+    for name in EXPERIMENTS:
+        for size in SIZES:
+            for spec in grid(name, size):
+                if isinstance(spec, PipelineSpec):
+                    assert spec.config.absorbing_action == "zero"
+                    continue
+                pinned = "absorbing_action" in dict(spec.overrides)
+                assert pinned == (spec.learner != "ppo"), spec.run_id
+    ppo = next(s for s in grid("domain-shift", "paper") if s.learner == "ppo")
+    assert ppo.run_id == "domain-shift_paper_airl-ppo_BipedalWalker-v3_x30k_t600k_s0_319eca68"
 
 
 def test_paper_size_has_the_papers_budgets():

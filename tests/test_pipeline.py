@@ -278,11 +278,13 @@ def test_a_training_run_with_the_stages_record_is_the_stage(reference, tmp_path)
     for name in ARRAY_NAMES:
         np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name), err_msg=name)
     # a run recorded before absorbing_action existed (its record lacks the field) took the actor's action:
-    # it is the stage of a pipeline with the default, 'policy'
+    # it is the stage of a pipeline with 'policy', not of one with today's default, 'zero'
     config = json.loads((alone / "config.json").read_text())
-    assert config["algorithm"].pop("absorbing_action") == "policy"
+    assert config["algorithm"].pop("absorbing_action") == "zero" == TINY.absorbing_action
     (alone / "config.json").write_text(json.dumps(config))
-    assert run_pipeline(TINY, tmp_path / "r", progress=False, until="dac", reuse_from=[alone]).copied == {
+    assert run_pipeline(TINY, tmp_path / "z", progress=False, until="dac", reuse_from=[alone]).copied == {}
+    policy = replace(TINY, absorbing_action="policy")
+    assert run_pipeline(policy, tmp_path / "r", progress=False, until="dac", reuse_from=[alone]).copied == {
         "dac": str(alone)}
     # an unfinished run is not the stage
     (alone / "result.json").unlink()

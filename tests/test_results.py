@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 
 import pytest
 
@@ -114,13 +115,19 @@ def test_final_table_averages_over_seeds_and_keeps_hardcore_seeds(specs):
 
 def test_final_table_keeps_runs_of_each_absorbing_action_apart(specs):
     dac = next(s for s in specs if s.algo == "dac")
-    old = dict(_record(dac, 2000, 100.0), complete=True, algorithm={"name": "dac"})  # before the setting existed
+    unpinned = replace(dac, overrides=tuple(o for o in dac.overrides if o[0] != "absorbing_action"))
+    old = dict(_record(unpinned, 2000, 100.0), complete=True, algorithm={"name": "dac"})  # before the setting
     policy = dict(_record(dac, 2000, 120.0), complete=True, algorithm={"name": "dac", "absorbing_action": "policy"})
     zero = dict(_record(dac, 2000, 300.0), complete=True, algorithm={"name": "dac", "absorbing_action": "zero"})
-    rows = final_table([zero, old, policy])
-    assert [(r["arm"], r["absorbing_action"], len(r["seeds"])) for r in rows] == [
-        ("DAC (td3)", "policy", 2), ("DAC (td3, zero action in s_a)", "zero", 1)]
-    assert rows[0]["normal_mean"] == pytest.approx(110.0) and rows[1]["normal_mean"] == pytest.approx(300.0)
+    rows = final_table([old, policy, zero])
+    assert [(r["arm"], r["absorbing_action"], len(r["seeds"])) for r in rows] == [  # today's default first
+        ("DAC (td3)", "zero", 1), ("DAC (td3, policy action in s_a)", "policy", 2)]
+    assert rows[0]["normal_mean"] == pytest.approx(300.0) and rows[1]["normal_mean"] == pytest.approx(110.0)
+    # with PPO no critic bootstraps through s_a: the setting names no row
+    airl = next(s for s in specs if s.algo == "airl")
+    ppo = [dict(_record(airl, 2000, 50.0), complete=True, algorithm={"name": "airl", **extra})
+           for extra in ({}, {"absorbing_action": "policy"}, {"absorbing_action": "zero"})]
+    assert [(r["arm"], r["absorbing_action"], len(r["seeds"])) for r in final_table(ppo)] == [("AIRL (ppo)", None, 3)]
 
 
 def test_final_table_last_columns_average_the_last_evaluations(specs):
