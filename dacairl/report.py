@@ -11,7 +11,7 @@ import json
 import re
 from pathlib import Path
 
-from .envs import SUPPORTED_ENVS
+from .envs import ABSORBING_ACTION_BEFORE, SUPPORTED_ENVS
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
@@ -167,10 +167,9 @@ def results_section() -> str:
     for name, block in (("augmentation-hardcore", table2_block),
                         ("augmentation-normal", lambda records, size: fig8_block(records, expert, size)),
                         ("alpha-sweep", fig10_block)):
-        # the paper-size records, or until they exist the lab sweep's (the block names its budget)
-        size = next((size for size in ("paper", "lab") if load_results(name, size)), None)
-        if size is not None:
-            parts.append(block(load_results(name, size), size))
+        for size in ("paper", "lab"):  # each published size in its own block, which names its budget
+            if load_results(name, size):
+                parts.append(block(load_results(name, size), size))
     sanity = load_results("sanity", "paper")
     if sanity:
         lines = ["**Fig. 2 (sanity)**: 50k expert transitions; target 90% of the shipped expert.", "",
@@ -238,6 +237,8 @@ def _pipeline_status(records: list[dict]) -> str:
 
 def _pipeline_budget(records: list[dict], size: str) -> str:
     """'`--size lab`: DAC 100k steps, each AIRL run 600k (the paper: 600k each; ...)', from the records."""
+    from .results import absorbing_action_of
+
     dac = max((r["target_steps"] for r in records if r["algo"] == "dac"), default=None)
     airl = max((r["target_steps"] for r in records if r["algo"] != "dac"), default=None)
 
@@ -247,6 +248,11 @@ def _pipeline_budget(records: list[dict], size: str) -> str:
     text = f"`--size {size}`: DAC {k(dac)} steps, each AIRL run {k(airl)}"
     if (dac, airl) != (600_000, 600_000):
         text += " (the paper: 600k each; a reduced-budget stand-in)"
+    rules = {absorbing_action_of(r) for r in records if r["algo"] == "dac"}
+    if rules == {ABSORBING_ACTION_BEFORE}:
+        text += "; DAC with the actor's action in s_a (the DAC paper's rule, this project's default before 'zero')"
+    elif len(rules) > 1:
+        text += "; DAC runs of both absorbing-state rules"
     return text
 
 

@@ -57,17 +57,22 @@ def load_results(experiment: str, size: str, results_dir: str | os.PathLike | No
 
 
 def spec_for(run_id: str) -> Spec | None:
-    """The spec (``RunSpec`` or ``PipelineSpec``) of any current experiment grid whose ``run_id`` is ``run_id``
-    (None: none is)."""
-    from .experiments import EXPERIMENTS, SIZES
+    """The spec (``RunSpec`` or ``PipelineSpec``) of any current experiment grid whose ``run_id`` is ``run_id``,
+    or of such a training run as it was before ``experiments.PINNED`` (None: none is)."""
+    from dataclasses import replace
+
+    from .experiments import EXPERIMENTS, PINNED, SIZES
 
     for experiment in EXPERIMENTS.values():
         if not run_id.startswith(experiment.name + "_"):
             continue
         for size in SIZES:
             for spec in experiment.grid(size):
-                if spec.run_id == run_id:
-                    return spec
+                before = () if isinstance(spec, PipelineSpec) else (
+                    replace(spec, overrides=tuple(o for o in spec.overrides if o not in PINNED)),)
+                for candidate in (spec, *before):
+                    if candidate.run_id == run_id:
+                        return candidate
     return None
 
 

@@ -47,8 +47,8 @@ def test_results_section_reads_the_published_records(monkeypatch, tmp_path):
     spec = grid("domain-shift", "paper")[0]
     append_record(tmp_path / "domain-shift-paper.jsonl", {
         "run_id": spec.run_id, "experiment": spec.experiment, "size": "paper", "algo": "dac", "learner": "td3",
-        "env_id": spec.env_id, "seed": 0, "steps": 600_000, "complete": True, "target_steps": 600_000,
-        "final_eval": {"mean": 301.25}, "curve": {"step": [10_000, 20_000], "eval/return_mean": [100.0, 290.0]},
+        "env_id": spec.env_id, "seed": 0, "spec": spec.to_dict(), "steps": 600_000, "complete": True,
+        "target_steps": 600_000, "final_eval": {"mean": 301.25}, "curve": {"step": [10_000, 20_000], "eval/return_mean": [100.0, 290.0]},
         "final_hardcore_eval": {"mean": -60.0, "seeds": [42, 1126, 1140, 37], "returns": [-50.0, -55.0, -65.0, -70.0]}})
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     text = report.results_section()
@@ -95,7 +95,7 @@ def test_results_section_shows_the_augmentation_experiments(monkeypatch, tmp_pat
     assert text.index("Table 2") < text.index("Fig. 8")
 
 
-def test_lab_augmentation_results_stand_in_and_name_their_budget(monkeypatch, tmp_path):
+def test_each_size_of_augmentation_results_has_its_block_naming_its_budget(monkeypatch, tmp_path):
     from dacairl import results
     from dacairl.experiments import append_record, grid
 
@@ -108,11 +108,17 @@ def test_lab_augmentation_results_stand_in_and_name_their_budget(monkeypatch, tm
     assert "`--size lab`: DAC 100k steps, each AIRL run 600k (the paper: 600k each; a reduced-budget stand-in)" in text
     assert "| 30k -> 300k | -45.1 | -57.3 | -55.0 | -65.0 | -90.0 | 1 seed, finished |" in text
     paper = grid("augmentation-hardcore", "paper")[2]
-    for arm in paper.arms():  # once a paper-size record exists, it is what the README shows
+    for arm in paper.arms():  # a paper-size record gets its block, first; the lab block stays
         append_record(tmp_path / "augmentation-hardcore-paper.jsonl",
                       _arm(arm, True, 600_000, 100.0, -50.0, ([600_000], [100.0])))
     text = report.results_section()
-    assert "`--size paper`: DAC 600k steps, each AIRL run 600k." in text and "-55.0" not in text
+    assert "`--size paper`: DAC 600k steps, each AIRL run 600k." in text and "-55.0" in text
+    assert text.index("`--size paper`") < text.index("`--size lab`")
+    # a pipeline spec from before the zero-action default (its settings lack the field) ran the old rule
+    old = {**paper.to_dict(), "pipeline": {k: v for k, v in paper.to_dict()["pipeline"].items()
+                                           if k != "absorbing_action"}}
+    assert "actor's action in s_a" in report._pipeline_budget([{**a, "spec": old} for a in paper.arms()], "paper")
+    assert "s_a" not in report._pipeline_budget(paper.arms(), "paper")
 
 
 def test_table2_average_over_the_papers_scales(monkeypatch, tmp_path):

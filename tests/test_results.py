@@ -53,6 +53,18 @@ def test_progress_record_reads_the_curve_so_far(tmp_path, specs):
     assert progress_records(empty) == []  # no evaluation yet: nothing to show
 
 
+def test_progress_of_a_run_made_before_the_absorbing_pin(tmp_path, specs):
+    """A folder of a run from before ``PINNED`` (old run id) still reads, labelled with the rule it ran."""
+    dac = next(s for s in specs if s.algo == "dac")
+    old = replace(dac, overrides=tuple(o for o in dac.overrides if o[0] != "absorbing_action"))
+    assert old.run_id != dac.run_id
+    _write_metrics(tmp_path / old.run_id, [{"step": 1000, "eval/return_mean": 7.0}])
+    (rec,) = progress_records(tmp_path / old.run_id)
+    assert rec["run_id"] == old.run_id and arm_of(rec) == "DAC (td3, policy action in s_a)"
+    _write_metrics(tmp_path / dac.run_id, [{"step": 1000, "eval/return_mean": 7.0}])
+    assert arm_of(progress_records(tmp_path / dac.run_id)[0]) == "DAC (td3)"
+
+
 def test_publish_merges_finished_and_running_runs(tmp_path, specs):
     sweep, results = tmp_path / "sweep", tmp_path / "results"
     (sweep / "runs").mkdir(parents=True)
