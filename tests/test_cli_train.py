@@ -119,10 +119,12 @@ def test_expert_size_subsamples(expert_file, tmp_path):
 
 def test_absorbing_action_flag(expert_file, tmp_path):
     out = tmp_path / "run"
-    code, _, err = cli(["train", "dac", "--env", ENV, "--expert", expert_file, "--absorbing-action", "zero",
-                        "--out", out, "--learning-starts", "100", *QUICK, "--steps", "120", "--eval-episodes", "0"])
-    assert code == 0, err
-    assert json.loads((out / "config.json").read_text())["algorithm"]["absorbing_action"] == "zero"
+    for flag, rule in (([], "zero"), (["--absorbing-action", "policy"], "policy")):  # zero: the default
+        run = out / rule
+        code, _, err = cli(["train", "dac", "--env", ENV, "--expert", expert_file, *flag, "--out", run,
+                            "--learning-starts", "100", *QUICK, "--steps", "120", "--eval-episodes", "0"])
+        assert code == 0, err
+        assert json.loads((run / "config.json").read_text())["algorithm"]["absorbing_action"] == rule
     code, _, err = cli(["train", "dac", "--env", ENV, "--expert", expert_file, "--absorbing-action", "none",
                         "--out", tmp_path / "x", "--steps", "10"])
     assert code == 2 and "invalid choice: 'none'" in err

@@ -353,6 +353,7 @@ def test_not_a_pipeline_folder(tmp_path):
     ({"deterministic_rollouts": False}, "TD3 policy is deterministic"),
     ({"dac_hidden": (0,)}, "dac_hidden"),
     ({"seed": -1}, "seed must be >= 0"),
+    ({"absorbing_action": "none"}, "absorbing_action must be 'zero' or 'policy'"),
 ])
 def test_config_errors(changes, message):
     with pytest.raises(ValueError, match=message):
@@ -363,6 +364,19 @@ def test_config_round_trip():
     assert PipelineConfig.from_dict(json.loads(json.dumps(TINY.to_dict()))) == TINY
     with pytest.raises(ValueError, match="not PipelineConfig settings: bogus"):
         PipelineConfig.from_dict({**TINY.to_dict(), "bogus": 1})
+
+
+def test_absorbing_action_reaches_dac_and_old_settings_read_as_policy():
+    assert TINY.absorbing_action == "zero" and TINY.dac_config().absorbing_action == "zero"
+    policy = replace(TINY, absorbing_action="policy")
+    assert policy.dac_config().absorbing_action == policy.airl_config().absorbing_action == "policy"
+    recorded_before = {k: v for k, v in TINY.to_dict().items() if k != "absorbing_action"}
+    assert PipelineConfig.from_dict(recorded_before) == policy
+    # with PPO the AIRL-only stage reads no absorbing action: pipelines of either rule share it; DAC's they do not
+    assert same_stage_inputs(TINY, policy, "airl-only") and same_stage_inputs(TINY, policy, "expert")
+    assert not same_stage_inputs(TINY, policy, "dac")
+    sac = replace(TINY, airl_learner="sac")
+    assert not same_stage_inputs(sac, replace(sac, absorbing_action="policy"), "airl-only")
 
 
 # ---- command line ----------------------------------------------------------------------------------------
@@ -397,6 +411,7 @@ def test_cli_runs_resumes_and_refuses(tmp_path):
     (["--dac-steps", -3], "must be > 0"),
     (["--env", "Pong-v5"], "unknown environment"),
     (["--filter", 0], "must be > 0"),
+    (["--absorbing-action", "none"], "invalid choice: 'none'"),
 ])
 def test_cli_errors(tmp_path, args, message):
     code, _, err = cli(pipeline_args(tmp_path / "x") + [str(a) for a in args])
