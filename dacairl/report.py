@@ -327,11 +327,15 @@ def fig10_block(records: list[dict], size: str) -> str:
              f"{budget // 1000}k steps per run"
              + (" (the paper: 600k; a reduced-budget stand-in)" if size != "paper" else "")
              + f". The paper: after a large early fluctuation the hardcore return settles near -40. 'Last "
-             f"{LAST_EVALS}' averages each run's last {LAST_EVALS} evaluations.", "",
-             f"| alpha | hardcore | hardcore, last {LAST_EVALS} | normal terrain | normal, last {LAST_EVALS} | runs |",
-             "|---|---|---|---|---|---|"]
+             f"{LAST_EVALS}' averages each run's last {LAST_EVALS} evaluations; 'action in s_a' is the critics' "
+             "target action in the absorbing state (zero: the default; policy: the DAC paper's rule, the "
+             "default before).", "",
+             f"| alpha | action in s_a | hardcore | hardcore, last {LAST_EVALS} | normal terrain | "
+             f"normal, last {LAST_EVALS} | runs |",
+             "|---|---|---|---|---|---|---|"]
     for row in rows:
-        lines.append(f"| {row['alpha']:g} | {_fmt(row['hardcore_mean'])} | {_fmt(row['hardcore_last'])} | "
+        lines.append(f"| {row['alpha']:g} | {row['absorbing_action']} | {_fmt(row['hardcore_mean'])} | "
+                     f"{_fmt(row['hardcore_last'])} | "
                      f"{_fmt(row['normal_mean'])} | {_fmt(row['normal_last'])} | {_status(row)} |")
     return "\n".join(lines)
 

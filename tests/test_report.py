@@ -151,5 +151,5 @@ def test_results_section_shows_the_alpha_sweep_and_its_budget(monkeypatch, tmp_p
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     text = report.results_section()
     assert "**Fig. 10 (alpha sweep)**" in text and "50k steps per run (the paper: 600k; a reduced-budget stand-in)" in text
-    assert "| 0 | -80.0 | -80.0 | 250.0 | 250.0 | 1 seed, finished |" in text
-    assert "| 0.25 | -100.0 | -80.0 | 10.0 | 250.0 | 1 seed, 0 finished; at 20k of 50k steps |" in text
+    assert "| 0 | zero | -80.0 | -80.0 | 250.0 | 250.0 | 1 seed, finished |" in text
+    assert "| 0.25 | zero | -100.0 | -80.0 | 10.0 | 250.0 | 1 seed, 0 finished; at 20k of 50k steps |" in text
