@@ -6,7 +6,7 @@ algorithms, how much expert data, and what to measure. Each comes in three **siz
 | size    | for                          | budget |
 |---|---|---|
 | quick   | CI, nbval, a first look      | seconds per run: 1 seed, ~2k env steps, 1-2k expert transitions, 32x32 networks |
-| lab     | a course lab on 2 cores      | minutes per run: 1 seed, 20k-50k env steps, the paper's expert set size |
+| lab     | a course lab on 2 cores      | minutes per run: 1 seed (alpha-sweep: 2), 20k-50k env steps, the paper's expert set size |
 | paper   | reproducing the paper        | the paper's budgets: 600k env steps (BipedalWalker), 4 seeds; hours per run |
 
 A run of an augmentation experiment is a whole DAC-AIRL pipeline (three training runs, the augmentation
@@ -565,11 +565,12 @@ def _quick(expert_size: int) -> Budget:
                   hidden=(32, 32), learning_starts=500, overrides=_QUICK_OVERRIDES)
 
 
-def _bipedal_budgets() -> dict[str, dict[str, Budget]]:
+def _bipedal_budgets(lab_seeds: tuple[int, ...] = (0,)) -> dict[str, dict[str, Budget]]:
     env = "BipedalWalker-v3"
     return {
         "quick": {env: _quick(2_000)},
-        "lab": {env: Budget(steps=50_000, seeds=(0,), expert_size=30_000, eval_every=5_000, eval_episodes=5)},
+        "lab": {env: Budget(steps=50_000, seeds=lab_seeds, expert_size=30_000, eval_every=5_000,
+                            eval_episodes=5)},
         "paper": {env: Budget(steps=600_000, seeds=_PAPER_SEEDS, expert_size=30_000, eval_every=10_000,
                               eval_episodes=10, learning_starts=10_000)},
     }
@@ -698,8 +699,10 @@ EXPERIMENTS: dict[str, Experiment] = {
         description="DAC-regulated AIRL (policy loss alpha * L_DAC + (1 - alpha) * L_AIRL, SAC learner) at "
                     "alpha 0, 0.25, 0.5, 0.75, 1; BipedalWalker-v3 normal terrain, 30k expert transitions; "
                     "every evaluation also on the hardcore terrain seeds 42, 1126, 1140, 37",
-        envs=("BipedalWalker-v3",), algos=(("mixed", "sac"),), budgets=_bipedal_budgets(), eval_hardcore=True,
-        variants=tuple((("alpha", a),) for a in ALPHAS),
+        # Two seeds at lab size: the sweep's runs differ by one seed's luck as much as by alpha (a 50k-step
+        # mixed run is about 40 minutes on a core; `--seed 0` runs one seed).
+        envs=("BipedalWalker-v3",), algos=(("mixed", "sac"),), budgets=_bipedal_budgets(lab_seeds=(0, 1)),
+        eval_hardcore=True, variants=tuple((("alpha", a),) for a in ALPHAS),
         metric="hardcore learning curve per alpha (record 'curve': step vs eval/hardcore_return_mean) and the "
                "final hardcore return (record 'final_hardcore_eval'.mean, averaged over run seeds)",
         paper_claim="after a large early fluctuation the hardcore return converges near -40, better and more "

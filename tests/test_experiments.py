@@ -31,7 +31,7 @@ RUN_COUNTS = {"sanity": {"quick": 4, "lab": 4, "paper": 16},
               "domain-shift": {"quick": 2, "lab": 2, "paper": 8},
               "augmentation-normal": {"quick": 3, "lab": 3, "paper": 12},
               "augmentation-hardcore": {"quick": 3, "lab": 3, "paper": 12},
-              "alpha-sweep": {"quick": 5, "lab": 5, "paper": 20}}
+              "alpha-sweep": {"quick": 5, "lab": 10, "paper": 20}}
 #: Run ids of the commit before the augmentation experiments: adding them must not change any other run's id.
 OLD_RUN_IDS = {("domain-shift", "paper", 0): "domain-shift_paper_dac-td3_BipedalWalker-v3_x30k_t600k_s0_03df2506",
                ("sanity", "quick", 0): "sanity_quick_dac-td3_InvertedPendulum-v5_x1k_t2k_s0_1e20ac98",
