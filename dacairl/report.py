@@ -322,6 +322,7 @@ def fig10_block(records: list[dict], size: str) -> str:
 
     rows = [row for row in final_table(records) if row["algo"] == "mixed"]
     budget = max(row["target_steps"] for row in rows)
+    by_seed = any(len(row["seeds"]) > 1 for row in rows)  # a mean of two runs hides how far apart they are
     lines = [f"**Fig. 10 (alpha sweep)**: DAC-regulated AIRL (SAC learner), policy loss alpha L_DAC + (1 - alpha) "
              f"L_AIRL, BipedalWalker-v3 trained on normal terrain (30k expert transitions), `--size {size}`: "
              f"{budget // 1000}k steps per run"
@@ -329,14 +330,18 @@ def fig10_block(records: list[dict], size: str) -> str:
              + f". The paper: after a large early fluctuation the hardcore return settles near -40. 'Last "
              f"{LAST_EVALS}' averages each run's last {LAST_EVALS} evaluations; 'action in s_a' is the critics' "
              "target action in the absorbing state (zero: the default; policy: the DAC paper's rule, the "
-             "default before).", "",
+             "default before)." + (" Columns 3-6 average the row's seeds; 'per seed' gives each run's final "
+                                   "evaluations." if by_seed else ""), "",
              f"| alpha | action in s_a | hardcore | hardcore, last {LAST_EVALS} | normal terrain | "
-             f"normal, last {LAST_EVALS} | runs |",
-             "|---|---|---|---|---|---|---|"]
+             f"normal, last {LAST_EVALS} |" + (" per seed: hardcore / normal |" if by_seed else "") + " runs |",
+             "|---|---|---|---|---|---|" + ("---|" if by_seed else "") + "---|"]
     for row in rows:
+        per_run = "; ".join(f"s{seed} {_fmt(row['hardcore_by_run'][seed])} / {_fmt(row['normal_by_run'][seed])}"
+                            for seed in row["seeds"])
         lines.append(f"| {row['alpha']:g} | {row['absorbing_action']} | {_fmt(row['hardcore_mean'])} | "
                      f"{_fmt(row['hardcore_last'])} | "
-                     f"{_fmt(row['normal_mean'])} | {_fmt(row['normal_last'])} | {_status(row)} |")
+                     f"{_fmt(row['normal_mean'])} | {_fmt(row['normal_last'])} |"
+                     + (f" {per_run} |" if by_seed else "") + f" {_status(row)} |")
     return "\n".join(lines)
 
 

@@ -306,6 +306,7 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     | normal_mean | mean over seeds of each run's last normal-terrain evaluation mean |
     | hardcore_mean | the same on the hardcore seeds (None if not evaluated) |
     | hardcore_per_seed | terrain seed -> mean over runs (finished runs only, which keep each episode) |
+    | hardcore_by_run, normal_by_run | run seed -> that run's last hardcore / normal-terrain evaluation mean |
     | normal_last, hardcore_last | mean over seeds of each run's mean over its last ``LAST_EVALS`` evaluations |
     | steps_to_threshold | per run seed: first step with eval mean >= ``threshold`` (if given) |
     """
@@ -331,6 +332,8 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
             "normal_mean": _mean((r.get("final_eval") or {}).get("mean") for r in recs),
             "hardcore_mean": _mean((r.get("final_hardcore_eval") or {}).get("mean") for r in recs),
             "hardcore_per_seed": {k: float(np.mean(v)) for k, v in per_seed.items()},
+            "hardcore_by_run": {r["seed"]: (r.get("final_hardcore_eval") or {}).get("mean") for r in recs},
+            "normal_by_run": {r["seed"]: (r.get("final_eval") or {}).get("mean") for r in recs},
             "normal_last": _mean(_last_evals(r, "eval/return_mean") for r in recs),
             "hardcore_last": _mean(_last_evals(r, "eval/hardcore_return_mean") for r in recs),
             "steps_to_threshold": None if threshold is None else {r["seed"]: steps_to(r, threshold) for r in recs},

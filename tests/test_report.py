@@ -153,3 +153,23 @@ def test_results_section_shows_the_alpha_sweep_and_its_budget(monkeypatch, tmp_p
     assert "**Fig. 10 (alpha sweep)**" in text and "50k steps per run (the paper: 600k; a reduced-budget stand-in)" in text
     assert "| 0 | zero | -80.0 | -80.0 | 250.0 | 250.0 | 1 seed, finished |" in text
     assert "| 0.25 | zero | -100.0 | -80.0 | 10.0 | 250.0 | 1 seed, 0 finished; at 20k of 50k steps |" in text
+
+
+def test_alpha_sweep_with_two_seeds_shows_each_run_beside_the_mean(monkeypatch, tmp_path):
+    from dacairl import results
+    from dacairl.experiments import grid
+
+    specs = [s for s in grid("alpha-sweep", "lab") if s.algorithm_config().alpha == 0.75]
+    assert [s.seed for s in specs] == [0, 1]
+    lines = [json.dumps({
+        "run_id": spec.run_id, "experiment": spec.experiment, "size": "lab", "algo": "mixed", "learner": "sac",
+        "env_id": spec.env_id, "seed": spec.seed, "spec": spec.to_dict(), "steps": 50_000, "complete": True,
+        "target_steps": 50_000, "final_eval": {"mean": normal}, "final_hardcore_eval": {"mean": hardcore},
+        "curve": {"step": [50_000], "eval/return_mean": [normal], "eval/hardcore_return_mean": [hardcore]}})
+        for spec, normal, hardcore in zip(specs, (300.0, -100.0), (-40.0, -110.0))]
+    (tmp_path / "alpha-sweep-lab.jsonl").write_text("\n".join(lines) + "\n")
+    monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
+    text = report.results_section()
+    assert "| per seed: hardcore / normal | runs |" in text
+    assert "| 0.75 | zero | -75.0 | -75.0 | 100.0 | 100.0 | s0 -40.0 / 300.0; s1 -110.0 / -100.0 | 2 seeds, finished |" \
+        in text

@@ -119,6 +119,7 @@ def test_final_table_averages_over_seeds_and_keeps_hardcore_seeds(specs):
     assert finished["steps"] == 2000 and finished["target_steps"] == 2000
     assert finished["normal_mean"] == pytest.approx(150.0) and finished["hardcore_mean"] == pytest.approx(-40.0)
     assert finished["hardcore_per_seed"] == {"42": -30.0, "37": -50.0}
+    assert finished["hardcore_by_run"] == {0: -50.0, 1: -30.0} and finished["normal_by_run"] == {0: 100.0, 1: 200.0}
     assert finished["steps_to_threshold"] == {0: 2000, 1: 1000}
     assert running["seeds"] == [2] and running["complete"] == 0 and running["steps"] == 1000
     assert running["normal_mean"] == pytest.approx(300.0) and running["hardcore_per_seed"] == {}
