@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -83,6 +83,37 @@ def record_curves(
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=7)
     return ax
+
+
+def record_panels(
+    records: Sequence[Mapping],
+    panel_of: Callable[[Mapping], object],
+    key: str = "eval/return_mean",
+    title: str | None = None,
+    lines: Mapping[str, float] | None = None,
+    panel_title: Callable[[object], str] = str,
+):
+    """``record_curves`` in one panel per value of ``panel_of(record)`` (sorted), side by side, one y scale.
+
+    For a sweep with several seeds per setting, e.g. ``panel_of=results.alpha_of`` and
+    ``panel_title=lambda a: f"alpha {a:g}"``: ten curves on one axis hide which seed is which alpha.
+    Returns the array of axes.
+    """
+    values = sorted({panel_of(r) for r in records})
+    if not values:
+        raise ValueError("record_panels needs at least one record")
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(values), figsize=(3.0 * len(values) + 1.0, 3.6), sharey=True, squeeze=False)
+    for ax, value in zip(axes[0], values):
+        record_curves([r for r in records if panel_of(r) == value], key=key, ax=ax, title=panel_title(value),
+                      lines=lines)
+        ax.legend(loc="best", fontsize=6)
+        if ax is not axes[0][0]:
+            ax.set_ylabel("")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return axes[0]
 
 
 def return_bars(

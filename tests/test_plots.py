@@ -44,3 +44,23 @@ def test_augmentation_bars_draw_the_mean_per_arm_and_scale_and_the_papers_values
 def test_augmentation_bars_refuse_an_unknown_key():
     with pytest.raises(ValueError, match="key must be one of hardcore_mean, normal_mean, got 'bogus'"):
         plots.augmentation_bars(_records(), key="bogus")
+
+
+def test_record_panels_draw_one_panel_per_value_with_every_seed():
+    from dacairl.results import alpha_of
+
+    recs = []
+    for spec in grid("alpha-sweep", "lab"):
+        alpha = spec.algorithm_config().alpha
+        if alpha in (0.0, 0.75):
+            recs.append({"run_id": spec.run_id, "algo": "mixed", "learner": "sac", "seed": spec.seed,
+                         "spec": spec.to_dict(), "steps": 50_000, "complete": True,
+                         "curve": {"step": [25_000, 50_000], "eval/hardcore_return_mean": [-90.0, -40.0 - spec.seed]}})
+    axes = plots.record_panels(recs, alpha_of, key="eval/hardcore_return_mean", panel_title=lambda a: f"alpha {a:g}",
+                               lines={"paper": -40.0})
+    assert [ax.get_title() for ax in axes] == ["alpha 0", "alpha 0.75"]
+    for ax in axes:  # two seeds per panel, plus the reference line
+        curves = [ln for ln in ax.get_lines() if len(ln.get_xdata()) == 2 and ln.get_label().endswith(("seed 0", "seed 1"))]
+        assert sorted(ln.get_ydata()[-1] for ln in curves) == [-41.0, -40.0]
+    with pytest.raises(ValueError, match="at least one record"):
+        plots.record_panels([], alpha_of)
