@@ -287,7 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "paper, what it runs, and how many runs each size (quick, lab, paper) has.")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
 
-    p = sub.add_parser("sweep", help="run an experiment's grid of runs on a local process pool (resumable)",
+    p = sub.add_parser("sweep", help="run an experiment's grid of runs on a local process pool or Ray (resumable)",
                        description="Run every run of an experiment at one size into OUT: expert datasets in "
                                    "OUT/data/ (collected once from the shipped experts), run folders in "
                                    "OUT/runs/<run_id>/, one JSON line per finished run appended to "
@@ -302,7 +302,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="quick (seconds per run), lab (minutes per run) or paper (the paper's budgets); "
                         "default quick")
     p.add_argument("--workers", type=_positive(), default=1, help="parallel runs, one process and one torch "
-                   "thread each (default 1)")
+                   "thread each (default 1); with --backend ray and no --ray-address, the CPUs of the local Ray")
+    p.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="local: a process pool on this machine (default); ray: one Ray task (1 CPU) per run, "
+                        "needs `pip install ray` (optional; the version environment.txt pins)")
+    p.add_argument("--ray-address", metavar="ADDR", default=None,
+                   help="with --backend ray: join this Ray cluster ('auto' for the one `ray start` runs here, "
+                        "or ray://HOST:10001) instead of starting a local one; every node must see --out at the "
+                        "same path and have dacairl installed")
     p.add_argument("--out", type=Path, required=True, help="sweep folder (data/, runs/, records.jsonl)")
     p.add_argument("--env", type=_env_id, action="append", default=None, metavar="ENV",
                    help="only the runs on this environment (repeatable)")
@@ -617,10 +624,13 @@ def cmd_sweep(args) -> dict:
                      or (spec.algo == PIPELINE_ALGO
                          and (spec.expert_size, spec.augmented_size) in args.augmentations)))
 
+    if args.ray_address is not None and args.backend != "ray":
+        raise CLIError("--ray-address needs --backend ray")
     try:
         report = run_sweep(args.experiment, args.size, args.out, workers=args.workers,
                            progress=not args.no_progress, only_env=args.env, select=select,
-                           file=sys.stderr if args.json else sys.stdout, reuse_from=args.reuse_from)
+                           file=sys.stderr if args.json else sys.stdout, reuse_from=args.reuse_from,
+                           backend=args.backend, ray_address=args.ray_address)
     except SweepError as exc:
         raise CLIError(str(exc)) from None
     if not args.json:

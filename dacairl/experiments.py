@@ -57,9 +57,11 @@ The sweep (``sweep(name, size, out_dir)``)::
    ignores; rerunning the same sweep skips what is recorded and resumes what is not.
 
 Beyond one machine: ``run_one(spec, out_dir)`` is the whole unit of work (it collects the expert
-dataset itself when it is missing, trains, and returns the run's records), so a Ray task (the
-optional ``ray`` extra) is ``ray.remote(run_one).remote(spec, out_dir)`` on a shared ``out_dir``,
-with the driver appending the returned records. Ray is not needed for, nor used by, this module.
+dataset itself when it is missing, trains, and returns the run's records), and ``backend='ray'``
+(``sweep --backend ray [--ray-address ADDR]``) runs each as a Ray task of one CPU instead of a pool
+worker, on a local Ray or a cluster whose nodes share ``out_dir``; the driver still appends every
+record and holds the lock, so resuming and skipping work as with the pool. Ray is optional: only that
+backend imports it.
 
 Example::
 
@@ -82,6 +84,7 @@ import time
 import traceback
 import warnings
 from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
+from functools import partial
 from itertools import product
 from pathlib import Path
 from typing import Any, Callable, Iterable, TextIO
@@ -104,6 +107,8 @@ ALGO_NAMES: dict[str, str] = {"dac": "DAC", "airl": "AIRL", "mixed": "mixed", "d
 #: Version of the record format written to ``records.jsonl``.
 RECORD_VERSION = 1
 RECORDS_FILE = "records.jsonl"
+#: Where a sweep's runs execute: a local process pool, or Ray tasks (``run_sweep(backend=...)``).
+BACKENDS: tuple[str, ...] = ("local", "ray")
 #: Columns of a run's metrics.csv that make up a record's learning curve (rows with an evaluation).
 #: ``charts/episodic_return`` is the training episodes' return (the exploring policy) beside the
 #: deterministic evaluation: for PPO the two can differ by hundreds.
@@ -1038,7 +1043,8 @@ def select_runs(name: str, size: str, only_env: str | Iterable[str] | None = Non
 
 def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
               only_env: str | Iterable[str] | None = None, select: Callable[[Spec], bool] | None = None,
-              file: TextIO | None = None, reuse_from: Iterable[str | os.PathLike] = ()) -> SweepReport:
+              file: TextIO | None = None, reuse_from: Iterable[str | os.PathLike] = (),
+              backend: str = "local", ray_address: str | None = None) -> SweepReport:
     """``sweep``, returning a ``SweepReport`` (records, and which runs ran, were skipped or failed).
     ``reuse_from``: other sweep folders whose finished runs a pipeline may copy (``run_one``).
 
@@ -1046,6 +1052,10 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if ray_address is not None and backend != "ray":
+        raise ValueError("ray_address is for backend='ray'")
     specs = select_runs(name, size, only_env, select)
     missing = missing_experts(s.env_id for s in specs)
     if missing:
@@ -1066,8 +1076,10 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
         todo = [s for s in specs if not done.issuperset(s.record_ids)]
         skipped = [s.run_id for s in specs if done.issuperset(s.record_ids)]
         n_workers = min(workers, len(todo)) if todo else 0
+        where = (f"{n_workers} worker(s)" if backend == "local" else
+                 f"Ray ({ray_address or f'a local cluster of {n_workers} CPU(s)'})")
         say(f"sweep {name} ({size}): {len(specs)} runs, {len(skipped)} already recorded in {records_path}, "
-            f"{len(todo)} to run on {n_workers} worker(s)")
+            f"{len(todo)} to run on {where}")
         failed: dict[str, str] = {}
         ran: list[str] = []
         if todo:
@@ -1084,8 +1096,8 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
                     ensure_dataset(out_dir, *key, progress=progress)
             finally:
                 torch.set_num_threads(threads)
-            ran, failed = _run_pool(todo, out_dir, n_workers, records_path, done, say,
-                                    [str(p) for p in reuse_from])
+            run = _run_pool if backend == "local" else partial(_run_ray, address=ray_address)
+            ran, failed = run(todo, out_dir, n_workers, records_path, done, say, [str(p) for p in reuse_from])
     by_id = {r["run_id"]: r for r in read_records(records_path)}
     report = SweepReport([by_id[i] for s in specs for i in s.record_ids if i in by_id], ran, skipped, failed,
                          str(records_path))
@@ -1101,28 +1113,87 @@ def _run_pool(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Pat
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    ran: list[str] = []
-    failed: dict[str, str] = {}
-    t0 = time.perf_counter()
+    collect = _Collector(len(todo), records_path, recorded, say)
     with ProcessPoolExecutor(max_workers=n_workers, mp_context=multiprocessing.get_context("spawn"),
                              initializer=_init_worker) as pool:
         futures = {pool.submit(run_one, spec, str(out_dir), False, reuse_from): spec for spec in todo}
-        for k, future in enumerate(as_completed(futures), 1):
-            spec = futures[future]
-            try:
-                records = future.result()
-            except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others' records
-                failed[spec.run_id] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
-                say(f"[{k}/{len(todo)}] FAILED {spec.run_id}: {failed[spec.run_id]}")
-                continue
-            for record in records:
-                if record["run_id"] not in recorded:  # a crash may have left some of a pipeline's records
-                    append_record(records_path, record)
-            ran.append(spec.run_id)
-            described = (_describe(records[0]) if len(records) == 1 else
-                         "; ".join(f"{ALGO_NAMES[r['algo']]} {_describe(r)}" for r in records))
-            say(f"[{k}/{len(todo)}] {spec.run_id}: {described} ({time.perf_counter() - t0:.0f} s into the sweep)")
-    return ran, failed
+        for future in as_completed(futures):
+            collect(futures[future], future.result)
+    return collect.ran, collect.failed
+
+
+def _ray_run_one(spec: Spec, out_dir: str, reuse_from: list[str]) -> list[dict[str, Any]]:
+    """A Ray task: ``run_one`` with one torch thread (as a pool worker has)."""
+    _init_worker()
+    return run_one(spec, out_dir, False, reuse_from)
+
+
+def _run_ray(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Path, recorded: set[str],
+             say: Callable[[str], None], reuse_from: list[str], address: str | None = None
+             ) -> tuple[list[str], dict[str, str]]:
+    """The runs as Ray tasks of one CPU each; this process (only it) appends their records, as with the pool.
+
+    ``address`` None starts a local Ray of ``n_workers`` CPUs for the sweep; otherwise this process joins that
+    cluster ('auto': the one ``ray start`` runs here), whose nodes must see ``out_dir`` at the same path and
+    import the same ``dacairl`` (and shipped experts). A Ray this process had already started is used as is.
+    """
+    try:
+        import ray
+    except ImportError:
+        raise SweepError("backend 'ray' needs Ray, which is not installed: pip install 'ray==2.61.0' (the version "
+                         "environment.txt pins)") from None
+    own = not ray.is_initialized()
+    if own:
+        # include_dashboard=False: the dashboard needs ray[default]; log_to_driver=False: runs report here
+        ray.init(address=address, num_cpus=None if address else n_workers, include_dashboard=False,
+                 log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(_ray_run_one)
+        pending = {task.remote(spec, str(out_dir), reuse_from): spec for spec in todo}
+        collect = _Collector(len(todo), records_path, recorded, say)
+        while pending:
+            (ref,), _ = ray.wait(list(pending), num_returns=1)
+            collect(pending.pop(ref), partial(_ray_result, ray, ref))
+    finally:
+        if own:
+            ray.shutdown()
+    return collect.ran, collect.failed
+
+
+def _ray_result(ray, ref) -> list[dict[str, Any]]:
+    """``ray.get(ref)``, raising the task's own exception rather than Ray's wrapper of it."""
+    try:
+        return ray.get(ref)
+    except ray.exceptions.RayTaskError as exc:
+        cause = getattr(exc, "cause", None)
+        raise (cause if isinstance(cause, Exception) else exc) from None
+
+
+class _Collector:
+    """The sweep's bookkeeping as runs finish: append each run's records (once), say what it did, note failures."""
+
+    def __init__(self, total: int, records_path: Path, recorded: set[str], say: Callable[[str], None]):
+        self.total, self.records_path, self.recorded, self.say = total, records_path, recorded, say
+        self.ran: list[str] = []
+        self.failed: dict[str, str] = {}
+        self.t0 = time.perf_counter()
+
+    def __call__(self, spec: Spec, result: Callable[[], list[dict[str, Any]]]) -> None:
+        k = len(self.ran) + len(self.failed) + 1
+        try:
+            records = result()
+        except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others' records
+            self.failed[spec.run_id] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+            self.say(f"[{k}/{self.total}] FAILED {spec.run_id}: {self.failed[spec.run_id]}")
+            return
+        for record in records:
+            if record["run_id"] not in self.recorded:  # a crash may have left some of a pipeline's records
+                append_record(self.records_path, record)
+        self.ran.append(spec.run_id)
+        described = (_describe(records[0]) if len(records) == 1 else
+                     "; ".join(f"{ALGO_NAMES[r['algo']]} {_describe(r)}" for r in records))
+        self.say(f"[{k}/{self.total}] {spec.run_id}: {described} "
+                 f"({time.perf_counter() - self.t0:.0f} s into the sweep)")
 
 
 def _describe(record: dict[str, Any]) -> str:
@@ -1137,7 +1208,8 @@ def _describe(record: dict[str, Any]) -> str:
 
 def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
           only_env: str | Iterable[str] | None = None, select: Callable[[Spec], bool] | None = None,
-          file: TextIO | None = None, reuse_from: Iterable[str | os.PathLike] = ()) -> list[dict[str, Any]]:
+          file: TextIO | None = None, reuse_from: Iterable[str | os.PathLike] = (), backend: str = "local",
+          ray_address: str | None = None) -> list[dict[str, Any]]:
     """Run the grid of experiment ``name`` at ``size`` into ``out_dir``; returns the grid's records.
 
     | argument | meaning |
@@ -1150,6 +1222,8 @@ def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, pr
     | only_env | only the runs on this environment (or these) |
     | select   | only the runs for which ``select(spec)`` is true |
     | reuse_from | other sweep folders: a pipeline stage that one of their runs already trained with the same record is copied (``run_one``) |
+    | backend  | 'local' (a process pool of ``workers``) or 'ray' (one Ray task per run; the optional ``ray`` dependency) |
+    | ray_address | with 'ray': the cluster to join ('auto', 'ray://host:10001'); None starts a local Ray of ``workers`` CPUs |
 
     Runs already in ``records.jsonl`` are skipped; the others train with ``resume=True`` (a pipeline
     resumes at its first unfinished stage). The grid's
@@ -1158,7 +1232,7 @@ def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, pr
     Returns the records of the selected runs (from this call and earlier ones), in grid order.
     """
     return run_sweep(name, size, out_dir, workers, progress, only_env=only_env, select=select, file=file,
-                     reuse_from=reuse_from).records
+                     reuse_from=reuse_from, backend=backend, ray_address=ray_address).records
 
 
 class _SweepLock:
@@ -1188,7 +1262,7 @@ class _SweepLock:
             self.fd = None
 
 
-__all__ = ["SIZES", "EXPERIMENTS", "PINNED", "TABLE1", "TABLE2", "ALGO_NAMES", "PIPELINE_ALGO", "PIPELINE_ARMS",
+__all__ = ["SIZES", "BACKENDS", "EXPERIMENTS", "PINNED", "TABLE1", "TABLE2", "ALGO_NAMES", "PIPELINE_ALGO", "PIPELINE_ARMS",
            "AUGMENTATIONS_NORMAL", "AUGMENTATIONS_HARDCORE", "Budget", "PipelineBudget", "Experiment", "RunSpec",
            "PipelineSpec", "Spec", "SweepError", "SweepReport", "augmentation_label", "get_experiment", "grid",
            "select_runs", "spec_from_dict", "sweep", "run_sweep", "run_one", "read_records", "append_record",

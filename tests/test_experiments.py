@@ -10,6 +10,7 @@ import io
 import json
 import re
 import shutil
+import sys
 import warnings
 from dataclasses import replace
 
@@ -385,6 +386,58 @@ def test_second_sweep_on_the_same_folder_is_refused(swept):
             run_sweep("sanity", "quick", out, only_env=IP, progress=False)
 
 
+def test_a_sweep_on_ray_trains_the_same_runs_as_the_pool(swept, tmp_path):
+    """backend='ray' (a local Ray of 2 CPUs, started and stopped by the sweep): the same records, to the bit."""
+    out, records, _ = swept
+    log = io.StringIO()
+    on_ray = sweep("sanity", "quick", tmp_path / "ray", workers=2, only_env=IP, file=log, backend="ray")
+    assert "Ray (a local cluster of 2 CPU(s))" in log.getvalue()
+    assert [r["run_id"] for r in on_ray] == [r["run_id"] for r in records]
+    for pool_record, ray_record in zip(records, on_ray):
+        assert ray_record["final_eval"] == pool_record["final_eval"]
+        untimed = [{k: v for k, v in r["curve"].items() if not k.startswith("time/")} for r in (pool_record, ray_record)]
+        assert untimed[0] == untimed[1] and len(untimed[0]["step"]) == 2
+        assert ray_record["machine"]["torch_threads"] == 1
+    assert len(read_records(tmp_path / "ray" / "records.jsonl")) == 2
+    import ray
+
+    assert not ray.is_initialized()  # the sweep's own Ray is shut down
+
+
+def test_a_failed_ray_task_reports_its_own_error_and_the_rest_are_recorded(swept, tmp_path):
+    import ray
+
+    out, records, _ = swept
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    dac_id = next(r["run_id"] for r in records if r["algo"] == "dac")
+    (copy / "records.jsonl").write_text("")  # nothing recorded: both runs are to do; AIRL's folder finished
+    (copy / "runs" / dac_id / "result.json").unlink()  # DAC's is not, and resumes from a corrupt checkpoint
+    (copy / "runs" / dac_id / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)  # a Ray already running is used as is
+    try:
+        with pytest.raises(SweepError, match=rf"1 of 2 runs failed.*{dac_id}: ValueError: .*not a readable"):
+            run_sweep("sanity", "quick", copy, only_env=IP, progress=False, backend="ray")
+        assert ray.is_initialized()
+    finally:
+        ray.shutdown()
+    (kept,) = read_records(copy / "records.jsonl")  # the other run is recorded (from its finished folder)
+    assert kept["algo"] == "airl"
+
+
+def test_ray_backend_errors(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed
+    with pytest.raises(SweepError, match=r"backend 'ray' needs Ray.*pip install 'ray==2.61.0'"):
+        run_sweep("sanity", "quick", tmp_path / "s", only_env=IP, progress=False, backend="ray")
+    with pytest.raises(ValueError, match="backend must be one of local, ray, got 'slurm'"):
+        run_sweep("sanity", "quick", tmp_path / "s", only_env=IP, progress=False, backend="slurm")
+    code, _, err = cli(["sweep", "sanity", "--ray-address", "auto", "--out", tmp_path / "t"])
+    one_line_error(code, err, "--ray-address needs --backend ray")
+    code, _, err = cli(["sweep", "sanity", "--backend", "slurm", "--out", tmp_path / "t"])
+    one_line_error(code, err, "--backend", "invalid choice: 'slurm'")
+    assert not (tmp_path / "t").exists()
+
+
 def test_missing_shipped_expert_is_a_clear_error(tmp_path, monkeypatch):
     """With only the InvertedPendulum expert shipped, the full sanity grid stops before running anything."""
     import dacairl.expert as expert
@@ -443,7 +496,7 @@ def test_cli_sweep_errors(argv, needles, tmp_path):
 def test_cli_sweep_alpha_selects_the_mixed_runs_of_those_alphas(monkeypatch, tmp_path):
     chosen = {}
 
-    def fake_run_sweep(name, size, out, workers, progress, only_env, select, file, reuse_from):
+    def fake_run_sweep(name, size, out, workers, progress, only_env, select, file, reuse_from, **backend):
         chosen["alphas"] = [s.algorithm_config().alpha for s in grid(name, size) if select(s)]
         return ex.SweepReport([], [], [], {}, str(out))
 
@@ -456,7 +509,7 @@ def test_cli_sweep_alpha_selects_the_mixed_runs_of_those_alphas(monkeypatch, tmp
 def test_cli_sweep_augmentation_selects_those_pipelines(monkeypatch, tmp_path):
     chosen = {}
 
-    def fake_run_sweep(name, size, out, workers, progress, only_env, select, file, reuse_from):
+    def fake_run_sweep(name, size, out, workers, progress, only_env, select, file, reuse_from, **backend):
         chosen["pairs"] = [(s.expert_size, s.augmented_size) for s in grid(name, size) if select(s)]
         return ex.SweepReport([], [], [], {}, str(out))
 
