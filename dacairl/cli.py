@@ -163,6 +163,10 @@ def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
                        help="weight of DAC in the policy loss alpha * L_DAC + (1 - alpha) * L_AIRL, in [0, 1]: "
                             "1 trains on DAC's loss alone, 0 on AIRL's alone (both discriminators train either "
                             "way); not SAC's entropy temperature (default 0.5)")
+    if algo in ("dac", "airl"):
+        q.add_argument("--no-absorbing", dest="absorbing", action="store_false", default=None,
+                       help="the ablation: a true termination ends the episode's value (0 after it) instead of "
+                            "leading to an absorbing state whose reward D learns")
     if algo != "sac":
         q.add_argument("--absorbing-action", choices=["zero", "policy"], default=None,
                        help="the action an off-policy critic's target takes in the absorbing state: the zero "
@@ -493,13 +497,19 @@ def train_learner_config(learner: str, hidden: tuple[int, ...] | None = None,
 
 
 def train_algorithm_config(algo: str, learner: str, learner_cfg: Any, expert_size: int | None = None,
-                           alpha: float | None = None, absorbing_action: str | None = None) -> Any:
+                           alpha: float | None = None, absorbing_action: str | None = None,
+                           absorbing: bool | None = None) -> Any:
     """``DACConfig``, ``AIRLConfig`` or ``MixedConfig`` for ``train dac|airl|mixed``: the learner's settings
     under its name; ``alpha`` (mixed only; None: ``MixedConfig``'s default) is DAC's weight in the loss;
-    ``absorbing_action`` (None: the config's default) the critic target's action in the absorbing state."""
+    ``absorbing_action`` (None: the config's default) the critic target's action in the absorbing state;
+    ``absorbing`` (dac and airl; None: the default, True) whether terminations lead to absorbing states."""
     if alpha is not None and algo != "mixed":
         raise ValueError(f"alpha is a setting of mixed (DAC-regulated AIRL), not of {algo}")
+    if absorbing is not None and algo not in ("dac", "airl"):
+        raise ValueError(f"absorbing is a setting of dac and airl, not of {algo} (which always uses absorbing states)")
     extra: dict[str, Any] = {} if absorbing_action is None else {"absorbing_action": absorbing_action}
+    if absorbing is not None:
+        extra["absorbing"] = absorbing
     if algo == "mixed":
         from .mixed import MixedConfig
 
@@ -535,7 +545,7 @@ def cmd_train(args) -> dict:
     learner_cfg = train_learner_config(learner, hidden=args.hidden, learning_starts=args.learning_starts)
     config = None if algo == "sac" else train_algorithm_config(  # bad settings (--alpha) fail here
         algo, learner, learner_cfg, expert_size=args.expert_size, alpha=getattr(args, "alpha", None),
-        absorbing_action=getattr(args, "absorbing_action", None))
+        absorbing_action=getattr(args, "absorbing_action", None), absorbing=getattr(args, "absorbing", None))
     _check_run_folder(args, learner, tuple(learner_cfg.hidden))
 
     expert = None

@@ -20,7 +20,8 @@ absorbing state, its value is learned from the discriminator like any other.
 
 The learner sees ``obs_dim + 1`` features (the indicator). The exported policy file says
 ``absorbing=True``, so ``dacairl.load_policy(run_dir / "policy.pt").act(raw_obs)`` appends the zero
-indicator itself.
+indicator itself. ``DACConfig(absorbing=False)`` (``train dac --no-absorbing``) is the ablation: raw
+observations, and a termination's value fixed at 0.
 
 Example::
 
@@ -37,6 +38,8 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+
+import torch
 
 from .adversarial import AdversarialConfig, AdversarialTrainer
 from .data import TransitionDataset
@@ -57,6 +60,9 @@ class DACConfig(AdversarialConfig):
     """SAC settings (used when learner='sac')."""
     disc: DACDiscriminatorConfig = field(default_factory=DACDiscriminatorConfig)
     """Discriminator D(s, a): network, learning rate, gradient penalty."""
+    absorbing: bool = True
+    """Wrap true terminations with absorbing states (the DAC paper). False: the ablation, where a
+    termination ends bootstrapping (its value is fixed at 0) and nothing after it is scored by D."""
 
 
 class DAC(AdversarialTrainer):
@@ -72,15 +78,24 @@ class DAC(AdversarialTrainer):
 
     algo = "dac"
     learners = ("td3", "sac")
-    learner_absorbing = True
     config: DACConfig
 
     def __init__(self, expert: TransitionDataset | str | os.PathLike, config: DACConfig | None = None):
         super().__init__(expert, config or DACConfig())
 
+    @property
+    def learner_absorbing(self) -> bool:
+        """The learner, the replay and D see the absorbing-state representation (``config.absorbing``)."""
+        return self.config.absorbing
+
     def build_discriminator(self, obs_dim: int, act_dim: int) -> DACDiscriminator:
         return DACDiscriminator(obs_dim, act_dim, self.config.disc)
 
     def expert_transitions(self) -> DiscBatch:
-        """The expert data wrapped with absorbing states; ``terminated`` is 0 everywhere after wrapping."""
-        return self.wrapped_expert_transitions()
+        """The expert data wrapped with absorbing states (``terminated`` is 0 everywhere after wrapping);
+        without them, the raw transitions (D reads only s and a)."""
+        if self.config.absorbing:
+            return self.wrapped_expert_transitions()
+        ds = self.expert
+        return DiscBatch(*(torch.as_tensor(a, dtype=torch.float32)
+                           for a in (ds.obs, ds.actions, ds.next_obs, ds.terminated)))

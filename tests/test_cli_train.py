@@ -130,6 +130,20 @@ def test_absorbing_action_flag(expert_file, tmp_path):
     assert code == 2 and "invalid choice: 'none'" in err
 
 
+@pytest.mark.parametrize("algo", ["dac", "airl"])
+def test_no_absorbing_flag(algo, expert_file, tmp_path):
+    for flag, absorbing in (([], True), (["--no-absorbing"], False)):
+        run = tmp_path / f"{algo}-{absorbing}"
+        code, _, err = cli(["train", algo, "--env", ENV, "--expert", expert_file, *flag, "--out", run, *QUICK,
+                            "--steps", "120", "--eval-episodes", "0"]
+                           + (["--learning-starts", "100"] if algo == "dac" else []))
+        assert code == 0, err
+        assert json.loads((run / "config.json").read_text())["algorithm"]["absorbing"] is absorbing
+    code, _, err = cli(["train", "mixed", "--env", ENV, "--expert", expert_file, "--no-absorbing",
+                        "--out", tmp_path / "x", "--steps", "10"])
+    assert code == 2 and "unrecognized arguments: --no-absorbing" in err
+
+
 def test_resume_continues(dac_run, expert_file, tmp_path):
     import shutil
 

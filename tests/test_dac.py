@@ -86,6 +86,22 @@ def test_expert_data_is_wrapped_with_absorbing_states(falling):
     assert torch.all(e.terminated == 0)
 
 
+def test_without_absorbing_states_terminations_stop_bootstrapping(falling, tmp_path):
+    """The ablation (``absorbing=False``): raw observations everywhere, terminations kept as flags."""
+    dac = DAC(falling, tiny(absorbing=False))
+    result = dac.train(RUN, run_dir=tmp_path / "run", progress=False)
+    e = dac.expert_data
+    assert e.obs.shape == (len(falling), 4) and dac.learner.obs_dim == 4 and dac.disc.obs_dim == 4
+    assert torch.equal(e.terminated, torch.as_tensor(falling.terminated, dtype=torch.float32))
+    b = dac.buffer.all()
+    assert len(dac.buffer) == STEPS and b.obs.shape[1] == 4  # no absorbing rows
+    assert int(b.terminated.sum()) == int(result.history[-1]["charts/episodes"]) > 5
+    policy = dacairl.load_policy(tmp_path / "run" / "policy.pt")
+    assert not policy.absorbing and policy.act(np.zeros(4, np.float32)).shape == (1,)
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["algorithm"]["absorbing"] is False
+
+
 def test_policy_replay_holds_absorbing_states(finished):
     dac, result, _ = finished
     b = dac.buffer.all()
