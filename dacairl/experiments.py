@@ -808,6 +808,17 @@ def _curve(metrics_path: Path) -> dict[str, list]:
     return curve
 
 
+def _train_commit(config: dict[str, Any], result: dict[str, Any]) -> str | None:
+    """The commit whose code trained the run: config.json's, written when training started (a process runs
+    the code it imported then; result.json's is the commit checked out when it ended). A resumed run
+    lists every commit it ran under, e.g. 'abc123 (resumed under def456)'."""
+    start = (config.get("provenance") or {}).get("commit")
+    if start is None:
+        return (result.get("provenance") or {}).get("commit")
+    later = [c for r in config.get("resumed") or [] if (c := (r.get("provenance") or {}).get("commit")) != start]
+    return start if not later else f"{start} (resumed under {', '.join(dict.fromkeys(later))})"
+
+
 def make_record(spec: RunSpec, run_dir: str | os.PathLike, out_dir: str | os.PathLike | None = None,
                 dataset_path: str | os.PathLike | None = None) -> dict[str, Any]:
     """The record of a finished run folder: its spec, config, provenance, final evaluations and curve."""
@@ -835,7 +846,7 @@ def make_record(spec: RunSpec, run_dir: str | os.PathLike, out_dir: str | os.Pat
         "algorithm": config.get("algorithm"), "learner_config": config.get("learner"), "run": config.get("run"),
         "expert": {**(config.get("expert") or {}), "dataset": rel(dataset_path) if dataset_path else None},
         "commit": prov["commit"], "versions": prov["versions"], "machine": prov["machine"],
-        "train_commit": (result.get("provenance") or {}).get("commit"), "time_utc": prov["time_utc"],
+        "train_commit": _train_commit(config, result), "time_utc": prov["time_utc"],
         "steps": result["steps"], "wall_time_s": result["wall_time_s"],
         "final_eval": final or None, "final_hardcore_eval": hardcore,
         "best_eval_mean": result.get("best_eval_mean"),
@@ -876,7 +887,7 @@ def make_pipeline_records(spec: PipelineSpec, run_dir: str | os.PathLike,
             "algorithm": config.get("algorithm"), "learner_config": config.get("learner"), "run": config.get("run"),
             "expert": {**(config.get("expert") or {}), "dataset": rel(run_dir / arm["data"])},
             "commit": prov["commit"], "versions": prov["versions"], "machine": prov["machine"],
-            "train_commit": (result.get("provenance") or {}).get("commit"), "time_utc": prov["time_utc"],
+            "train_commit": _train_commit(config, result), "time_utc": prov["time_utc"],
             "steps": result["steps"], "wall_time_s": result["wall_time_s"], "stage_wall_time_s": stage_wall,
             "final_eval": ev["normal"], "final_hardcore_eval": ev["hardcore"],
             "best_eval_mean": result.get("best_eval_mean"),

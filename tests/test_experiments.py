@@ -317,6 +317,13 @@ def test_record_of_a_hardcore_run(tmp_path):
     assert record["curve"] == {"step": [1000, 2000], "eval/return_mean": [-50.0, -20.0],
                                "eval/hardcore_return_mean": [-120.0, -100.0]}
     assert record["run_dir"] == f"runs/{spec.run_id}" and record["train_commit"] == "abc"
+    # the commit that trained it is config.json's (written at the start), not the one checked out at the end
+    config = {"algorithm": {"name": "dac"}, "run": {"total_steps": 2000}, "provenance": {"commit": "start"}}
+    (run / "config.json").write_text(json.dumps(config))
+    assert make_record(spec, run, tmp_path)["train_commit"] == "start"
+    config["resumed"] = [{"at_step": 1000, "provenance": {"commit": c}} for c in ("start", "later", "later")]
+    (run / "config.json").write_text(json.dumps(config))
+    assert make_record(spec, run, tmp_path)["train_commit"] == "start (resumed under later)"
 
 
 # ---- a real sweep ---------------------------------------------------------------------------------
