@@ -161,6 +161,12 @@ class AdversarialTrainer:
         """All expert transitions as float tensors, in the learner's representation (before ``prepare``)."""
         raise NotImplementedError
 
+    def raw_expert_transitions(self) -> DiscBatch:
+        """The expert data as float tensors, unwrapped; ``terminated`` is the dataset's true termination."""
+        ds = self.expert
+        return DiscBatch(*(torch.as_tensor(a, dtype=torch.float32)
+                           for a in (ds.obs, ds.actions, ds.next_obs, ds.terminated)))
+
     def wrapped_expert_transitions(self) -> DiscBatch:
         """The expert data wrapped with absorbing states (``data.to_absorbing``); ``terminated`` is 0."""
         wrapped = to_absorbing(self.expert)

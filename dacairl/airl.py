@@ -207,9 +207,7 @@ class AIRL(AdversarialTrainer):
         ``data.to_absorbing`` does for DAC; with SAC the rows are wrapped as DAC's are."""
         if self.learner_absorbing:
             return self.wrapped_expert_transitions()
-        ds = self.expert
-        batch = DiscBatch(*(torch.as_tensor(a, dtype=torch.float32)
-                            for a in (ds.obs, ds.actions, ds.next_obs, ds.terminated)))
+        batch = self.raw_expert_transitions()
         return with_absorbing_rows(batch) if self.config.absorbing else batch
 
     def sample_policy(self, n: int, recent: int | None = None) -> DiscBatch:

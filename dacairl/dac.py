@@ -39,8 +39,6 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 
-import torch
-
 from .adversarial import AdversarialConfig, AdversarialTrainer
 from .data import TransitionDataset
 from .discriminators import DACDiscriminator, DACDiscriminatorConfig, DiscBatch
@@ -94,8 +92,4 @@ class DAC(AdversarialTrainer):
     def expert_transitions(self) -> DiscBatch:
         """The expert data wrapped with absorbing states (``terminated`` is 0 everywhere after wrapping);
         without them, the raw transitions (D reads only s and a)."""
-        if self.config.absorbing:
-            return self.wrapped_expert_transitions()
-        ds = self.expert
-        return DiscBatch(*(torch.as_tensor(a, dtype=torch.float32)
-                           for a in (ds.obs, ds.actions, ds.next_obs, ds.terminated)))
+        return self.wrapped_expert_transitions() if self.config.absorbing else self.raw_expert_transitions()
