@@ -147,6 +147,10 @@ class AIRLConfig(AdversarialConfig):
     """SAC only: the discriminator's policy transitions come from the last N replay transitions (None: the
     whole replay). Its logit scores them with the *current* policy's log pi, which fits the actions of
     recent policies better than those of old ones (an option to try; not measured to help yet)."""
+    entropy_weight: float = 1.0
+    """Weight w of the entropy term in the learner's reward ``f - w log pi`` (``entropy_from_learner``
+    False). 1 is ``log D - log(1 - D)`` exactly; inverse_rl's AIRL weighs it 0.1. The discriminator's logit
+    keeps ``f - log pi`` whatever w is."""
     absorbing: bool | None = None
     """A true termination leads to an absorbing state that the discriminator scores and the return
     keeps (see "Terminations" in the module docstring); False: h(s') is dropped and nothing follows
@@ -159,6 +163,8 @@ class AIRLConfig(AdversarialConfig):
             self.absorbing = True
         if self.entropy_from_learner is None:
             self.entropy_from_learner = self.learner != "ppo"
+        if not self.entropy_weight >= 0:
+            raise ValueError(f"entropy_weight must be >= 0, got {self.entropy_weight}")
         if self.sac_temperature is not None:
             if not self.sac_temperature > 0:
                 raise ValueError(f"sac_temperature must be > 0 (or None), got {self.sac_temperature}")
@@ -243,8 +249,9 @@ class AIRL(AdversarialTrainer):
         return DiscBatch(obs, actions, next_obs, torch.zeros(n), log_prob)
 
     def reward(self, batch: DiscBatch) -> torch.Tensor:
-        """``f`` (``entropy_from_learner``) or ``f - log pi``, from the current discriminator and policy."""
-        return self.disc.reward(self.prepare(batch), entropy_from_learner=self.config.entropy_from_learner)
+        """``f`` (``entropy_from_learner``) or ``f - w log pi``, from the current discriminator and policy."""
+        return self.disc.reward(self.prepare(batch), entropy_from_learner=self.config.entropy_from_learner,
+                                entropy_weight=self.config.entropy_weight)
 
     def rollout_reward(self, rollout: Rollout) -> torch.Tensor:
         """PPO's rewards ``(T, N)``; with absorbing states a termination also earns the absorbing state's

@@ -312,10 +312,16 @@ class AIRLDiscriminator(Discriminator):
         return self.f(batch) - batch.log_prob
 
     @torch.no_grad()
-    def reward(self, batch: DiscBatch, entropy_from_learner: bool = False) -> torch.Tensor:
-        """``f - log pi`` (= log D - log(1 - D)); ``f`` alone when the learner's entropy bonus
-        supplies ``-log pi`` (PPO, as in ``imitation``). See the class docstring."""
-        return self.f(batch) if entropy_from_learner else self.logits(batch)
+    def reward(self, batch: DiscBatch, entropy_from_learner: bool = False,
+               entropy_weight: float = 1.0) -> torch.Tensor:
+        """``f - w log pi`` (w = ``entropy_weight``; w = 1 is log D - log(1 - D)); ``f`` alone when the
+        learner's entropy bonus supplies ``-log pi`` (PPO, as in ``imitation``). See the class docstring."""
+        if entropy_from_learner:
+            return self.f(batch)
+        if entropy_weight == 1.0:
+            return self.logits(batch)
+        logit = self.logits(batch)  # f - log pi (checks that the batch carries log pi)
+        return logit + (1.0 - entropy_weight) * batch.log_prob
 
     def regulariser(self, expert: DiscBatch, policy: DiscBatch,
                     generator: torch.Generator | None = None) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:

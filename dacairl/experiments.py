@@ -563,6 +563,14 @@ _PAPER_SEEDS = (0, 1, 2, 3)
 _DAC_VS_AIRL = (("dac", "td3"), ("airl", "ppo"))
 #: The alpha values of the alpha sweep (Fig. 10): AIRL (SAC) alone, three mixes, DAC (SAC) alone.
 ALPHAS: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
+_SMALL_AIRL_DISC: tuple[Override, ...] = (("disc.reward_hidden", (32, 32)), ("disc.potential_hidden", (32, 32)))
+#: The AIRL (PPO) settings that airl-tuning compares (each against the default, domain-shift's AIRL rows).
+AIRL_TUNING: tuple[tuple[Override, ...], ...] = (
+    (("entropy_weight", 0.1),),
+    (("entropy_from_learner", True), ("ppo.ent_coef", 0.002)),
+    _SMALL_AIRL_DISC,
+    (("entropy_weight", 0.1),) + _SMALL_AIRL_DISC,
+)
 
 
 def _quick(expert_size: int) -> Budget:
@@ -698,6 +706,21 @@ EXPERIMENTS: dict[str, Experiment] = {
         paper_claim="DAC-AIRL beats AIRL-only at every scale (-52.5 vs -60.0 on average), most at 30k->300k; "
                     "under domain shift the augmented size matters more than the ratio m / n",
         paper_reference=TABLE2,
+    ),
+    "airl-tuning": Experiment(
+        name="airl-tuning", paper="(beyond the paper)",
+        description="AIRL (PPO) settings that may make it reach the expert on normal terrain and hold it: the "
+                    "entropy weight of the reward f - w log pi (inverse_rl: 0.1), imitation's reward f with PPO's "
+                    "entropy bonus 0.002, a 32x32 discriminator; trained as domain-shift (BipedalWalker-v3, 30k "
+                    "expert transitions, every evaluation also on the hardcore seeds); the default's runs are "
+                    "domain-shift's AIRL rows",
+        envs=("BipedalWalker-v3",), algos=(("airl", "ppo"),),
+        budgets={**_bipedal_budgets(), "paper": {"BipedalWalker-v3": Budget(
+            steps=600_000, seeds=(0, 1), expert_size=30_000, eval_every=10_000, eval_episodes=10)}},
+        eval_hardcore=True, variants=AIRL_TUNING,
+        metric="normal-terrain return at 600k steps and the mean of the last 5 evaluations (target: >= 280 and "
+               ">= 250 in most seeds), and the hardcore return",
+        paper_claim="(not in the paper) AIRL with PPO reaches the expert's return on normal terrain",
     ),
     "alpha-sweep": Experiment(
         name="alpha-sweep", paper="Fig. 10",

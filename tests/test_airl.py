@@ -433,3 +433,18 @@ def test_disc_recent_draws_the_discriminators_policy_data_from_the_newest_replay
     monkeypatch.setattr(airl.disc, "train_step", lambda e, p, g: seen.append(p) or {})
     airl.after_step(1)
     assert seen[0].obs[:, 0].min() >= n - 10  # only the 10 newest transitions
+
+
+def test_entropy_weight_scales_log_pi_in_the_reward_only():
+    """reward = f - w log pi; the discriminator's logit stays f - log pi."""
+    from dacairl.discriminators import AIRLDiscriminator, DiscBatch
+
+    torch.manual_seed(0)
+    disc = AIRLDiscriminator(3, 2, 0.99)
+    batch = DiscBatch(torch.randn(5, 3), torch.randn(5, 2), torch.randn(5, 3), torch.zeros(5), torch.randn(5))
+    f = disc.f(batch).detach()
+    for w in (0.0, 0.1, 1.0):
+        torch.testing.assert_close(disc.reward(batch, entropy_weight=w), f - w * batch.log_prob)
+    torch.testing.assert_close(disc.logits(batch).detach(), f - batch.log_prob)
+    with pytest.raises(ValueError, match="entropy_weight"):
+        AIRLConfig(entropy_weight=-1.0)
