@@ -52,7 +52,7 @@ def cb(step, row):
 """
 
 _DAC = _PRELUDE + """
-from dacairl.dac import DAC, DACConfig
+from dacairl.algorithms.dac import DAC, DACConfig
 from dacairl.learners.td3 import TD3Config
 cfg = DACConfig(td3=TD3Config(hidden=(256, 256), batch_size=256, learning_starts=1000, compile={compile}))
 warmup, steps = 1200, {steps}
@@ -83,8 +83,8 @@ print(json.dumps({{"env_steps_per_s": (end - warmup) / wall, "timed_env_steps": 
 """
 
 _AIRL = _PRELUDE + """
-from dacairl.airl import AIRL, AIRLConfig
-from dacairl.discriminators import AIRLDiscriminatorConfig
+from dacairl.algorithms.airl import AIRL, AIRLConfig
+from dacairl.algorithms.discriminators import AIRLDiscriminatorConfig
 from dacairl.learners.ppo import PPOConfig
 cfg = AIRLConfig(ppo=PPOConfig(compile={compile}), disc_batch_size=1024, disc_updates_per_round=4,
                  disc=AIRLDiscriminatorConfig(state_only=False, reward_hidden=(32,), potential_hidden=(32, 32)))

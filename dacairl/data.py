@@ -28,7 +28,7 @@ Episode ``i`` of a collection with ``seed=s`` resets its environment with
 seeds ``[30_000_000, 1_000_030_000_000)``. These seeds never meet the evaluation seeds
 (``10_000_000 + i``), the expert-card seeds (``20_000_000 + i``), the training seeds (below
 ``10_000_000``, ``dacairl.evaluate.train_reset_seed``) or the rollouts of a DAC policy that
-augment a dataset (``dacairl.augment.AUGMENT_SEED_BASE + s * 1_000_000 + i``, from
+augment a dataset (``dacairl.algorithms.augment.AUGMENT_SEED_BASE + s * 1_000_000 + i``, from
 ``1_100_000_000_000``: ``collect_dataset(..., seed_base=...)``). An episode depends
 only on its reset seed and the (deterministic) policy, and the cut keeps the first ``size``
 transitions in episode order. So the same seed gives the same dataset, and a smaller dataset is a
@@ -44,7 +44,7 @@ a temporary file, then ``os.replace``. It holds seven arrays over ``N`` transiti
 ``next_obs`` ``(N, obs_dim)`` float32, ``actions`` ``(N, act_dim)`` float32, ``rewards`` ``(N,)``
 float32, ``terminated``, ``truncated`` ``(N,)`` bool, ``episode_ids`` ``(N,)`` int64
 (non-decreasing), and an optional eighth, ``source`` ``(N,)`` uint8: where each transition came
-from, ``0`` the expert and ``1`` a DAC policy's rollout (``SOURCES``; ``dacairl.augment`` writes
+from, ``0`` the expert and ``1`` a DAC policy's rollout (``SOURCES``; ``dacairl.algorithms.augment`` writes
 the ``1``). All transitions of one episode share their source. A file without ``source`` (every file
 written before it existed) loads as all-expert, and a reader that does not know it ignores it, so
 the format version stays 1. A ``meta`` array (uint8) holds a UTF-8 JSON object: ``format``
@@ -69,8 +69,8 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from tqdm.auto import tqdm
 
-from .envs import AbsorbingTransitions, env_info, make_env, wrap_absorbing
-from .io import jsonable, atomic_write_bytes, provenance
+from dacairl.envs import AbsorbingTransitions, env_info, make_env, wrap_absorbing
+from dacairl.io import jsonable, atomic_write_bytes, provenance
 
 FORMAT = "dacairl-dataset"
 FORMAT_VERSION = 1
@@ -520,8 +520,8 @@ def collect_expert_dataset(
     ``meta["expert_card"]``) or the policy file ``policy_path``. Its kind, metadata and (for a file)
     path go into ``meta["policy"]``.
     """
-    from .expert import card_path, expert_path, load_card, load_expert
-    from .policy import load_policy
+    from dacairl.expert import card_path, expert_path, load_card, load_expert
+    from dacairl.policy import load_policy
 
     info = env_info(env_id)
     if policy_path is None:
@@ -606,7 +606,7 @@ def take_episodes(ds: TransitionDataset, order: Sequence[int] | np.ndarray, size
     ``truncated``, and its id goes into ``cut_episodes``). The result keeps the episodes in id order.
     ``order`` must hold each id at most once and enough episodes to reach ``size``; ids of ``ds``
     that it leaves out are not taken. ``meta`` replaces the metadata (default: ``ds.meta``).
-    ``subsample`` takes episodes in id order or in a random order; ``dacairl.augment`` in the order
+    ``subsample`` takes episodes in id order or in a random order; ``dacairl.algorithms.augment`` in the order
     of a discriminator's score.
     """
     if ds.meta["layout"] != "episodes":

@@ -210,7 +210,7 @@ def save_gif(frames: list[np.ndarray], path: str | os.PathLike, fps: int = 25, s
         images = [im.resize((int(w * scale), int(h * scale))) for im in images]
     import io
 
-    from .io import atomic_write_bytes
+    from dacairl.io import atomic_write_bytes
 
     buf = io.BytesIO()
     images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)

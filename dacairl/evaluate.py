@@ -18,7 +18,7 @@ training                 ``train_reset_seed(seed, i)``                   ``[0, 1
 evaluation (default)     ``EVAL_SEED_BASE + i``                          ``[10M, 20M)``
 expert cards             ``dacairl.expert.CARD_SEED_BASE + i``           ``[20M, 30M)``
 expert datasets          ``dacairl.data.reset_seed(seed, i)``            ``[30M, 1,000,030M)``
-augmentation rollouts    ``dacairl.augment.AUGMENT_SEED_BASE + ...``     ``[1.1e12, 2.1e12)``
+augmentation rollouts    ``dacairl.algorithms.augment.AUGMENT_SEED_BASE + ...``     ``[1.1e12, 2.1e12)``
 =======================  ==============================================  =======================
 """
 
@@ -29,7 +29,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .envs import HARDCORE_SEEDS, make_env
+from dacairl.envs import HARDCORE_SEEDS, make_env
 
 #: Default first evaluation seed: far from every training seed range.
 EVAL_SEED_BASE = 10_000_000

@@ -14,13 +14,13 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from .envs import env_info, make_env
-from .evaluate import evaluate
-from .io import atomic_write_json, provenance, safe_torch_load
-from .learners.offpolicy import RunConfig, TrainResult, seed_everything, train_off_policy
-from .learners.replay import ReplayBuffer
-from .learners.sac import SAC, SACConfig
-from .policy import load_policy
+from dacairl.envs import env_info, make_env
+from dacairl.evaluate import evaluate
+from dacairl.io import atomic_write_json, provenance, safe_torch_load
+from dacairl.learners.offpolicy import RunConfig, TrainResult, seed_everything, train_off_policy
+from dacairl.learners.replay import ReplayBuffer
+from dacairl.learners.sac import SAC, SACConfig
+from dacairl.policy import load_policy
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 EXPERTS_DIR = ASSETS / "experts"
@@ -124,7 +124,7 @@ def make_card(
         ckpt = safe_torch_load(run_dir / "checkpoint.pt")
         train_result = {"steps": int(ckpt["step"]), "wall_time_s": float(ckpt["wall_time_s"])}
         if (run_dir / "metrics.csv").exists():
-            from .io import read_metrics
+            from dacairl.io import read_metrics
 
             cols = read_metrics(run_dir / "metrics.csv")
             if cols.get("step") and cols["step"][-1] > train_result["steps"]:
@@ -171,7 +171,7 @@ def make_card(
 
 def _eval_history(metrics_path: Path) -> dict[str, list[float]]:
     """Training-time evaluations (step, mean return) from a run's metrics.csv, for the card's curve."""
-    from .io import read_metrics
+    from dacairl.io import read_metrics
 
     if not metrics_path.exists():
         return {"step": [], "return_mean": []}

@@ -16,8 +16,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from .io import atomic_torch_save, safe_torch_load
-from .nets import DeterministicActor, DiagGaussianActor, SquashedGaussianActor
+from dacairl.io import atomic_torch_save, safe_torch_load
+from dacairl.nets import DeterministicActor, DiagGaussianActor, SquashedGaussianActor
 
 FORMAT = "dacairl-policy"
 KINDS = ("gaussian", "deterministic", "diag_gaussian")

@@ -7,7 +7,7 @@ import io
 
 import torch
 
-from dacairl.cli import main
+from dacairl.ui.cli import main
 
 
 def cli(argv) -> tuple[int, str, str]:

@@ -1,4 +1,4 @@
-"""Tests of dacairl.airl: the logit f - log pi with the current policy's log pi, the shared observation
+"""Tests of dacairl.algorithms.airl: the logit f - log pi with the current policy's log pi, the shared observation
 normaliser, h(s') dropped at true terminations only, the reward conventions, the D schedule per
 rollout, the exported reward g, the run folder, resume and determinism (PPO and SAC learners)."""
 
@@ -13,8 +13,8 @@ import pytest
 import torch
 
 import dacairl
-from dacairl.airl import AIRL, AIRLConfig, load_reward
-from dacairl.discriminators import AIRLDiscriminatorConfig, DiscBatch
+from dacairl.algorithms.airl import AIRL, AIRLConfig, load_reward
+from dacairl.algorithms.discriminators import AIRLDiscriminatorConfig, DiscBatch
 from dacairl.io import read_metrics, safe_torch_load
 from dacairl.learners import PPOConfig, RunConfig, SACConfig
 from dacairl.learners.ppo import Rollout
@@ -170,8 +170,8 @@ def test_reward_conventions_and_per_learner_defaults(expert):
 
 
 def test_gradient_penalty_default_is_per_learner():
-    from dacairl.discriminators import SAC_GRAD_PENALTY
-    from dacairl.mixed import MixedConfig
+    from dacairl.algorithms.discriminators import SAC_GRAD_PENALTY
+    from dacairl.algorithms.mixed import MixedConfig
 
     assert AIRLConfig().disc.grad_penalty == 0.0  # PPO: AIRL as published
     assert AIRLConfig(learner="sac").disc.grad_penalty == SAC_GRAD_PENALTY == 10.0
@@ -297,7 +297,7 @@ def test_airl_learns_inverted_pendulum(expert):
     """~10 s: AIRL-PPO with reward f - log pi balances from 2,000 expert transitions.
 
     Reward f alone (entropy_from_learner=True, entropy from ent_coef) learns to fall here: see the termination
-    bias in the dacairl.airl docstring.
+    bias in the dacairl.algorithms.airl docstring.
     """
     config = AIRLConfig(ppo=PPOConfig(n_steps=1024, ent_coef=0.0), entropy_from_learner=False,
                         disc=AIRLDiscriminatorConfig(reward_hidden=(32,), potential_hidden=(32, 32)),
@@ -437,7 +437,7 @@ def test_disc_recent_draws_the_discriminators_policy_data_from_the_newest_replay
 
 def test_entropy_weight_scales_log_pi_in_the_reward_only():
     """reward = f - w log pi; the discriminator's logit stays f - log pi."""
-    from dacairl.discriminators import AIRLDiscriminator, DiscBatch
+    from dacairl.algorithms.discriminators import AIRLDiscriminator, DiscBatch
 
     torch.manual_seed(0)
     disc = AIRLDiscriminator(3, 2, 0.99)

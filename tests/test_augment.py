@@ -1,4 +1,4 @@
-"""Tests of dacairl.augment: exactly m transitions, the expert part bit for bit, source tags, the
+"""Tests of dacairl.algorithms.augment: exactly m transitions, the expert part bit for bit, source tags, the
 augmentation seed range, determinism, the discriminator filter (by score, never by reward) and errors."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from dacairl.augment import AUGMENT_SEED_BASE, augment, episode_scores, load_dac_score, rank_episodes
-from dacairl.dac import DAC, DACConfig
+from dacairl.algorithms.augment import AUGMENT_SEED_BASE, augment, episode_scores, load_dac_score, rank_episodes
+from dacairl.algorithms.dac import DAC, DACConfig
 from dacairl.data import (
     ARRAY_NAMES,
     EPISODES_PER_SEED,
@@ -21,7 +21,7 @@ from dacairl.data import (
     reset_seed,
     subsample,
 )
-from dacairl.discriminators import DACDiscriminatorConfig, DiscBatch
+from dacairl.algorithms.discriminators import DACDiscriminatorConfig, DiscBatch
 from dacairl.envs import make_env
 from dacairl.evaluate import EVAL_SEED_BASE
 from dacairl.learners import RunConfig, TD3Config

@@ -1,4 +1,4 @@
-"""Tests of dacairl.cli (``python -m dacairl``): help, evaluate, and clear errors with exit status 2."""
+"""Tests of dacairl.ui.cli (``python -m dacairl``): help, evaluate, and clear errors with exit status 2."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from dacairl.cli import build_parser, main
+from dacairl.ui.cli import build_parser, main
 
 SUPPORTED = ("BipedalWalker-v3", "Hopper-v5", "InvertedPendulum-v5")
 

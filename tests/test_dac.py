@@ -1,4 +1,4 @@
-"""Tests of dacairl.dac (and the shared dacairl.adversarial machinery): rewards from the current
+"""Tests of dacairl.algorithms.dac (and the shared dacairl.algorithms.adversarial machinery): rewards from the current
 discriminator at sample time, absorbing states in expert and policy data, one D step per env step,
 the run folder, resume, determinism and clear errors."""
 
@@ -13,9 +13,9 @@ import pytest
 import torch
 
 import dacairl
-from dacairl.dac import DAC, DACConfig
+from dacairl.algorithms.dac import DAC, DACConfig
 from dacairl.data import subsample
-from dacairl.discriminators import DACDiscriminatorConfig, DiscBatch
+from dacairl.algorithms.discriminators import DACDiscriminatorConfig, DiscBatch
 from dacairl.evaluate import evaluate
 from dacairl.io import read_metrics, safe_torch_load
 from dacairl.learners import RunConfig, SACConfig, TD3Config

@@ -8,10 +8,10 @@ import json
 import pytest
 from PIL import Image
 
-import dacairl.demo
-from dacairl.cli import main
-from dacairl.demo import PARTS, format_table, run_demo
-from dacairl.pipeline import PipelineConfig
+import dacairl.ui.demo
+from dacairl.ui.cli import main
+from dacairl.ui.demo import PARTS, format_table, run_demo
+from dacairl.lab.pipeline import PipelineConfig
 
 TINY = PipelineConfig(
     env_id="InvertedPendulum-v5", expert_size=200, augmented_size=400, dac_steps=150, airl_steps=128,
@@ -58,7 +58,7 @@ def test_demo_runs_both_parts_in_order_and_the_workflow_resumes(tmp_path, capsys
 
 def test_cli_demo_parts(monkeypatch, tmp_path):
     calls = []
-    monkeypatch.setattr(dacairl.demo, "run_demo", lambda **kw: calls.append(kw) or {})
+    monkeypatch.setattr(dacairl.ui.demo, "run_demo", lambda **kw: calls.append(kw) or {})
     assert main(["demo", "--only", "workflow", "--out", str(tmp_path), "--no-progress"]) == 0
     assert main(["demo", "--out", str(tmp_path), "--seed", "2"]) == 0
     assert calls[0]["parts"] == ("workflow",) and calls[0]["progress"] is False

@@ -1,4 +1,4 @@
-"""Tests of dacairl.discriminators against hand computations: the BCE, the gradient penalty, AIRL's
+"""Tests of dacairl.algorithms.discriminators against hand computations: the BCE, the gradient penalty, AIRL's
 f and logit, the termination mask, the reward conventions; and a toy DAC problem that must be learned."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 import torch
 from torch.nn import functional as F
 
-from dacairl.discriminators import (
+from dacairl.algorithms.discriminators import (
     AIRLDiscriminator,
     AIRLDiscriminatorConfig,
     DACDiscriminator,

@@ -1,4 +1,4 @@
-"""Tests of ``dacairl.experiments`` and ``python -m dacairl experiments|sweep``: the presets' grids and
+"""Tests of ``dacairl.lab.experiments`` and ``python -m dacairl experiments|sweep``: the presets' grids and
 run ids, the records file, one real quick sweep of the sanity experiment on InvertedPendulum-v5
 (two runs of seconds each, one spawned worker), and one real sweep of a tiny augmentation-hardcore
 pipeline (one DAC-AIRL pipeline on BipedalWalker-v3, about 15 s) with its per-arm records, publishing
@@ -18,11 +18,11 @@ import pytest
 import torch
 
 from cli_helpers import cli
-from dacairl import experiments as ex
-from dacairl.experiments import (EXPERIMENTS, PINNED, PIPELINE_ARMS, SIZES, PipelineBudget, PipelineSpec, RunSpec,
+from dacairl.lab import experiments as ex
+from dacairl.lab.experiments import (EXPERIMENTS, PINNED, PIPELINE_ARMS, SIZES, PipelineBudget, PipelineSpec, RunSpec,
                                  SweepError, append_record, get_experiment, grid, make_record, read_records, run_one, run_sweep,
                                  spec_from_dict, sweep)
-from dacairl.pipeline import PAPER_TABLE2, STAGE_OUTPUTS, STAGES, marker_path
+from dacairl.lab.pipeline import PAPER_TABLE2, STAGE_OUTPUTS, STAGES, marker_path
 
 IP = "InvertedPendulum-v5"
 BIPEDAL = ("sample-efficiency", "domain-shift")
@@ -141,7 +141,7 @@ def test_quick_and_lab_are_small():
 
 
 def test_specs_build_the_train_commands_configs():
-    from dacairl.cli import TRAIN_LEARNING_STARTS
+    from dacairl.ui.cli import TRAIN_LEARNING_STARTS
 
     dac, airl = grid("domain-shift", "lab")
     cfg = dac.algorithm_config()
@@ -175,7 +175,7 @@ def test_unknown_names_and_bad_specs():
 
 
 def test_alpha_sweep_grid():
-    from dacairl.mixed import MixedConfig
+    from dacairl.algorithms.mixed import MixedConfig
 
     alphas = [0.0, 0.25, 0.5, 0.75, 1.0]
     assert EXPERIMENTS["alpha-sweep"].paper == "Fig. 10" and EXPERIMENTS["alpha-sweep"].eval_hardcore
@@ -210,7 +210,7 @@ def test_alpha_sweep_grid():
 
 def test_alpha_sweep_spec_builds_a_mixed_trainer(tmp_path):
     from dacairl.data import collect_expert_dataset
-    from dacairl.mixed import Mixed
+    from dacairl.algorithms.mixed import Mixed
 
     spec = replace(grid("alpha-sweep", "quick")[1], env_id=IP, eval_hardcore=False)
     trainer = spec.trainer(collect_expert_dataset(IP, 200, progress=False))
@@ -684,7 +684,7 @@ def test_a_sweep_reuses_a_matching_run_of_another_sweep(aug_swept, tiny, tmp_pat
 def test_a_failed_try_does_not_block_the_pipeline_folder(tmp_path, monkeypatch):
     """A try that failed before the pipeline wrote anything left only error.txt in the folder: the next try
     opens it all the same (here it stops after stage expert, so run_one refuses to make records of it)."""
-    from dacairl import pipeline
+    from dacairl.lab import pipeline
 
     (spec,) = tiny_experiment().grid("quick")
     folder = tmp_path / "runs" / spec.run_id
@@ -699,8 +699,8 @@ def test_a_failed_try_does_not_block_the_pipeline_folder(tmp_path, monkeypatch):
 
 
 def test_pipeline_sweep_publishes_and_reports(aug_swept, tiny, tmp_path):
-    from dacairl import report
-    from dacairl.results import final_table, load_results, publish
+    from dacairl.ui import report
+    from dacairl.lab.results import final_table, load_results, publish
 
     out, spec, records, _ = aug_swept
     results = tmp_path / "results"

@@ -1,4 +1,4 @@
-"""Tests of dacairl.mixed (DAC-regulated AIRL): alpha = 1 / 0 are exactly the DAC-SAC / AIRL-SAC actor
+"""Tests of dacairl.algorithms.mixed (DAC-regulated AIRL): alpha = 1 / 0 are exactly the DAC-SAC / AIRL-SAC actor
 losses, the gradient is the mix of the two, AIRL on absorbing-state transitions, rewards from
 the current discriminators, both discriminators on the same data, the run folder, resume, determinism,
 and ``python -m dacairl train mixed``."""
@@ -16,13 +16,13 @@ import torch
 
 import dacairl
 from cli_helpers import cli
-from dacairl.airl import load_reward
+from dacairl.algorithms.airl import load_reward
 from dacairl.data import to_absorbing
-from dacairl.discriminators import AIRLDiscriminatorConfig, DACDiscriminatorConfig
+from dacairl.algorithms.discriminators import AIRLDiscriminatorConfig, DACDiscriminatorConfig
 from dacairl.io import read_metrics, safe_torch_load
 from dacairl.learners import RunConfig, SAC, SACConfig
 from dacairl.learners.replay import Batch
-from dacairl.mixed import Mixed, MixedConfig
+from dacairl.algorithms.mixed import Mixed, MixedConfig
 
 ENV = "InvertedPendulum-v5"
 STEPS, STARTS = 300, 150

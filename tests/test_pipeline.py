@@ -1,4 +1,4 @@
-"""Tests of dacairl.pipeline: the DAC-AIRL workflow end to end at a tiny size, its folder, resuming after a
+"""Tests of dacairl.lab.pipeline: the DAC-AIRL workflow end to end at a tiny size, its folder, resuming after a
 kill at every stage (same results as an uninterrupted run), refusing inconsistent folders, and the CLI."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from cli_helpers import cli
 from PIL import Image
 
 from dacairl.data import ARRAY_NAMES, load_dataset
-from dacairl.pipeline import (
+from dacairl.lab.pipeline import (
     SHAREABLE_STAGES,
     STAGE_OUTPUTS,
     STAGES,
@@ -258,7 +258,7 @@ def test_what_is_not_copied(reference, started, tmp_path):
 def test_a_training_run_with_the_stages_record_is_the_stage(reference, tmp_path):
     """A DAC run trained on its own (as `train dac` or a sweep trains one) with the settings, expert data and
     seed of a pipeline's DAC stage is that stage: the same policy, bit for bit; the pipeline copies it."""
-    from dacairl.dac import DAC
+    from dacairl.algorithms.dac import DAC
 
     expert = load_dataset(reference[0] / "expert.npz")
     alone = tmp_path / "dac-alone"
@@ -431,7 +431,7 @@ def test_bipedalwalker_is_compared_on_the_paper_hardcore_seeds(tmp_path):
 
 
 def test_results_publish_ships_a_finished_pipeline_and_refuses_an_unfinished_one(reference, started, tmp_path):
-    from dacairl.results import load_pipeline_results, publish
+    from dacairl.lab.results import load_pipeline_results, publish
 
     out, result = reference
     written = publish(out, tmp_path / "results")

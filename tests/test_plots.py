@@ -1,4 +1,4 @@
-"""Tests of dacairl.plots: the figures draw what their records hold."""
+"""Tests of dacairl.ui.plots: the figures draw what their records hold."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ matplotlib.use("Agg")
 import numpy as np
 import pytest
 
-from dacairl import plots
-from dacairl.experiments import grid
-from dacairl.pipeline import PAPER_TABLE2
+from dacairl.ui import plots
+from dacairl.lab.experiments import grid
+from dacairl.lab.pipeline import PAPER_TABLE2
 
 
 def _records():
@@ -47,7 +47,7 @@ def test_augmentation_bars_refuse_an_unknown_key():
 
 
 def test_record_panels_draw_one_panel_per_value_with_every_seed():
-    from dacairl.results import alpha_of
+    from dacairl.lab.results import alpha_of
 
     recs = []
     for spec in grid("alpha-sweep", "lab"):

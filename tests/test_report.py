@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from dacairl import report
+from dacairl.ui import report
 
 
 def test_readme_is_current_with_assets():
@@ -41,8 +41,8 @@ def test_speed_section_shows_the_update_profile_when_recorded(monkeypatch, tmp_p
 
 
 def test_results_section_reads_the_published_records(monkeypatch, tmp_path):
-    from dacairl import results
-    from dacairl.experiments import append_record, grid
+    from dacairl.lab import results
+    from dacairl.lab.experiments import append_record, grid
 
     spec = grid("domain-shift", "paper")[0]
     append_record(tmp_path / "domain-shift-paper.jsonl", {
@@ -65,8 +65,8 @@ def _arm(arm, complete, steps, final, hardcore, curve):
 
 def test_results_section_shows_the_augmentation_experiments(monkeypatch, tmp_path):
     """Table 2 beside the paper's (one scale finished, one running, one not run) and Fig. 8's normal-terrain finals."""
-    from dacairl import results
-    from dacairl.experiments import append_record, grid
+    from dacairl.lab import results
+    from dacairl.lab.experiments import append_record, grid
 
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     assert "Table 2" not in report.results_section() and "Fig. 8" not in report.results_section()
@@ -96,8 +96,8 @@ def test_results_section_shows_the_augmentation_experiments(monkeypatch, tmp_pat
 
 
 def test_each_size_of_augmentation_results_has_its_block_naming_its_budget(monkeypatch, tmp_path):
-    from dacairl import results
-    from dacairl.experiments import append_record, grid
+    from dacairl.lab import results
+    from dacairl.lab.experiments import append_record, grid
 
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     lab = grid("augmentation-hardcore", "lab")[2]  # 30k -> 300k: DAC 100k steps, AIRL 600k
@@ -122,7 +122,7 @@ def test_each_size_of_augmentation_results_has_its_block_naming_its_budget(monke
 
 
 def test_table2_average_over_the_papers_scales(monkeypatch, tmp_path):
-    from dacairl.experiments import grid
+    from dacairl.lab.experiments import grid
 
     records = [_arm(arm, True, 600_000, 0.0, hc, ([600_000], [0.0]))
                for spec, (dac_airl, airl_only) in zip(grid("augmentation-hardcore", "paper")[:3],
@@ -134,8 +134,8 @@ def test_table2_average_over_the_papers_scales(monkeypatch, tmp_path):
 
 
 def test_results_section_shows_the_alpha_sweep_and_its_budget(monkeypatch, tmp_path):
-    from dacairl import results
-    from dacairl.experiments import grid
+    from dacairl.lab import results
+    from dacairl.lab.experiments import grid
 
     lines = []
     for spec in grid("alpha-sweep", "lab")[:2]:  # alpha 0 finished, alpha 0.25 running
@@ -156,8 +156,8 @@ def test_results_section_shows_the_alpha_sweep_and_its_budget(monkeypatch, tmp_p
 
 
 def test_alpha_sweep_with_two_seeds_shows_each_run_beside_the_mean(monkeypatch, tmp_path):
-    from dacairl import results
-    from dacairl.experiments import grid
+    from dacairl.lab import results
+    from dacairl.lab.experiments import grid
 
     specs = [s for s in grid("alpha-sweep", "lab") if s.algorithm_config().alpha == 0.75]
     assert [s.seed for s in specs] == [0, 1]

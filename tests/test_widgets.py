@@ -11,10 +11,10 @@ from pathlib import Path
 import ipywidgets as widgets
 import pytest
 
-from dacairl import pipeline
-from dacairl import widgets as panels
-from dacairl.pipeline import STAGES, PipelineConfig
-from dacairl.widgets import Panel, dataset_panel, field_doc, training_panel
+from dacairl.lab import pipeline
+from dacairl.ui import widgets as panels
+from dacairl.lab.pipeline import STAGES, PipelineConfig
+from dacairl.ui.widgets import Panel, dataset_panel, field_doc, training_panel
 
 #: Tiny runs: 32x32 networks everywhere, short warm-up, short PPO rollouts.
 TINY = {"hidden": (32, 32), "reward_hidden": (32, 32), "potential_hidden": (32, 32), "learning_starts": 100,
@@ -102,7 +102,7 @@ def test_dataset_panel_collects_from_the_shipped_expert():
 
 
 def test_field_doc_reads_the_docstring_under_a_field_also_from_a_base_class():
-    from dacairl.dac import DACConfig
+    from dacairl.algorithms.dac import DACConfig
     from dacairl.learners import RunConfig
 
     assert field_doc(RunConfig, "total_steps") == "Environment steps to train for."
@@ -229,17 +229,17 @@ def test_an_error_inside_the_training_callback_is_shown(expert, monkeypatch):
 
 
 def test_mixed_that_cannot_be_imported_says_so_instead_of_crashing(expert, monkeypatch):
-    monkeypatch.setitem(sys.modules, "dacairl.mixed", None)  # as before dacairl/mixed.py existed
+    monkeypatch.setitem(sys.modules, "dacairl.algorithms.mixed", None)  # as before dacairl/mixed.py existed
     panel = tiny_panel(expert=expert)
     panel.controls["algo"].value = "mixed"
     run(panel)
     text = output_text(panel)
-    assert "DAC-regulated AIRL (mixed) is not available: dacairl.mixed cannot be imported" in text
+    assert "DAC-regulated AIRL (mixed) is not available: dacairl.algorithms.mixed cannot be imported" in text
     assert "error" in panel.status.value and not panel.run_button.disabled
 
 
 def test_mixed_trains_with_the_alpha_of_the_slider(expert):
-    mixed = pytest.importorskip("dacairl.mixed")
+    mixed = pytest.importorskip("dacairl.algorithms.mixed")
     panel = tiny_panel(expert=expert)
     assert panel.controls["alpha"].value == mixed.MixedConfig().alpha
     assert panel.controls["alpha"].tooltip == field_doc(mixed.MixedConfig, "alpha")
@@ -257,7 +257,7 @@ def test_mixed_trains_with_the_alpha_of_the_slider(expert):
 
 
 def test_workflow_sliders_are_enabled_for_the_workflow_only_and_keep_a_value_per_mode():
-    from dacairl.demo import DEMO_WORKFLOW
+    from dacairl.ui.demo import DEMO_WORKFLOW
 
     panel = training_panel()  # the default workflow: the demo's, which finishes in a minute or two
     c, stages_bar = panel.controls, panel.children[2].children[3]

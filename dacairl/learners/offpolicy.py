@@ -18,11 +18,11 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from ..envs import HARDCORE_SEEDS, absorbing_state, env_info, make_env
-from ..evaluate import EVAL_SEED_BASE, evaluate, train_reset_seed
-from ..io import MetricsCSV, atomic_write_json, atomic_torch_save, provenance, safe_torch_load
-from ..policy import save_policy
-from .replay import ReplayBuffer
+from dacairl.envs import HARDCORE_SEEDS, absorbing_state, env_info, make_env
+from dacairl.evaluate import EVAL_SEED_BASE, evaluate, train_reset_seed
+from dacairl.io import MetricsCSV, atomic_write_json, atomic_torch_save, provenance, safe_torch_load
+from dacairl.policy import save_policy
+from dacairl.learners.replay import ReplayBuffer
 
 
 @dataclass

@@ -38,12 +38,12 @@ from torch import nn
 from torch.nn import functional as F
 from tqdm.auto import tqdm
 
-from ..envs import env_info, make_env
-from ..evaluate import train_reset_seed
-from ..io import MetricsCSV, atomic_torch_save, safe_torch_load
-from ..nets import DiagGaussianActor, mlp, orthogonal_init
-from ..policy import save_policy
-from .offpolicy import AgentPolicy, RunConfig, TrainResult, evaluation_row, finish_run, write_config
+from dacairl.envs import env_info, make_env
+from dacairl.evaluate import train_reset_seed
+from dacairl.io import MetricsCSV, atomic_torch_save, safe_torch_load
+from dacairl.nets import DiagGaussianActor, mlp, orthogonal_init
+from dacairl.policy import save_policy
+from dacairl.learners.offpolicy import AgentPolicy, RunConfig, TrainResult, evaluation_row, finish_run, write_config
 
 
 class RunningMeanStd:

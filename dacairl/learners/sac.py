@@ -28,8 +28,8 @@ from typing import Callable
 import torch
 from torch import nn
 
-from ..nets import SquashedGaussianActor, TwinQ, polyak_update
-from .replay import Batch, absorbing_rows
+from dacairl.nets import SquashedGaussianActor, TwinQ, polyak_update
+from dacairl.learners.replay import Batch, absorbing_rows
 
 RewardFn = Callable[[Batch], torch.Tensor]
 

@@ -32,8 +32,8 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from ..nets import DeterministicActor, TwinQ, polyak_update
-from .replay import Batch, absorbing_rows
+from dacairl.nets import DeterministicActor, TwinQ, polyak_update
+from dacairl.learners.replay import Batch, absorbing_rows
 
 RewardFn = Callable[[Batch], torch.Tensor]
 

@@ -1,4 +1,4 @@
-"""Browser check of ``dacairl.widgets.training_panel``: render it in a real JupyterLab, press Run, look.
+"""Browser check of ``dacairl.ui.widgets.training_panel``: render it in a real JupyterLab, press Run, look.
 
 Not a pytest test (no ``test_`` prefix, never collected): it needs Chromium and Playwright, which the
 project does not depend on, and takes about a minute. It checks what a headless widget test cannot:
@@ -44,7 +44,7 @@ import urllib.request
 from pathlib import Path
 
 PANEL_CELL = """\
-from dacairl.widgets import training_panel
+from dacairl.ui.widgets import training_panel
 TINY = {"hidden": (32, 32), "learning_starts": 300, "disc_batch_size": 64, "batch_size": 64}
 panel = training_panel(algos=("dac", "airl", "mixed"), steps=3_000, max_steps=10_000, expert_size=1_000,
                        max_expert_size=10_000, evals=6, eval_episodes=2, settings=TINY)
@@ -55,7 +55,7 @@ bar = panel.progress
 print(f"kernel: {len(panel.history)} rows, {len(evals)} evaluations, progress {bar.value}/{bar.max}")"""
 WORKFLOW_CELL = """\
 from dataclasses import replace
-from dacairl.demo import DEMO_WORKFLOW
+from dacairl.ui.demo import DEMO_WORKFLOW
 TINY_WORKFLOW = replace(DEMO_WORKFLOW, expert_size=200, augmented_size=1_000, dac_steps=1_000,
                         airl_steps=2_048, ppo_n_steps=512, learning_starts=300)
 workflow = training_panel(algos=("dac-airl", "dac"), workflow=TINY_WORKFLOW, evals=4, eval_episodes=2,

@@ -31,7 +31,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .nets import mlp
+from dacairl.nets import mlp
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
@@ -48,7 +48,7 @@ class DiscBatch(NamedTuple):
     #: (AIRL needs it; DAC ignores it).
     log_prob: torch.Tensor | None = None
     #: 1.0 on an absorbing state's self-loop row (s_a, 0, s_a) that AIRL adds after a termination
-    #: (``dacairl.airl``, absorbing=True); None: no such rows.
+    #: (``dacairl.algorithms.airl``, absorbing=True); None: no such rows.
     absorbing: torch.Tensor | None = None
 
     @classmethod
@@ -244,7 +244,7 @@ class AIRLDiscriminatorConfig:
     grad_penalty: float | None = None
     """Weight of a gradient penalty on f over (s, a, s') interpolates. 0: off, as in AIRL; None: the
     learner's default (``airl.AIRLConfig``, ``mixed.MixedConfig``): off with PPO, ``SAC_GRAD_PENALTY``
-    with SAC, where without it D diverges (see ``dacairl.airl``); a discriminator built alone reads None as 0."""
+    with SAC, where without it D diverges (see ``dacairl.algorithms.airl``); a discriminator built alone reads None as 0."""
 
 
 #: The default gradient penalty of AIRL's discriminator with an off-policy SAC learner (DAC's lambda).
@@ -271,7 +271,7 @@ class AIRLDiscriminator(Discriminator):
     entropy term of its own (this project's PPO default). With ``entropy_from_learner=True`` the
     reward is ``f`` alone and the learner's entropy term plays the role of ``-log pi`` (in expectation
     over ``a ~ pi``, ``-log pi(a|s)`` is the entropy ``H(pi(.|s))``): SAC's soft backup, which pays it at
-    the policy's own actions (the SAC default, see ``dacairl.airl``), or PPO's bonus as in ``imitation``
+    the policy's own actions (the SAC default, see ``dacairl.algorithms.airl``), or PPO's bonus as in ``imitation``
     (per state and weighted by ``ent_coef``, so only approximately the same objective). The caller
     says which one it wants.
     """

@@ -11,9 +11,9 @@ import json
 import re
 from pathlib import Path
 
-from .envs import ABSORBING_ACTION_BEFORE, SUPPORTED_ENVS
+from dacairl.envs import ABSORBING_ACTION_BEFORE, SUPPORTED_ENVS
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
 ASSETS = ROOT / "assets"
 
@@ -121,9 +121,9 @@ def _status(row: dict) -> str:
 
 
 def results_section() -> str:
-    from .envs import HARDCORE_SEEDS
-    from .experiments import EXPERIMENTS
-    from .results import LAST_EVALS, final_table, load_results
+    from dacairl.envs import HARDCORE_SEEDS
+    from dacairl.lab.experiments import EXPERIMENTS
+    from dacairl.lab.results import LAST_EVALS, final_table, load_results
 
     parts = []
     ds = load_results("domain-shift", "paper")
@@ -155,7 +155,7 @@ def results_section() -> str:
         lines += ["", f"**Fig. 6 (sample efficiency)**, the same runs on normal terrain: first evaluation at or above "
                       f"90% of the expert ({0.9 * expert:.1f}) and at or above 280 (the issue's target for DAC):", "",
                   "| | seed | steps to 90% of expert | steps to 280 | latest return |", "|---|---|---|---|---|"]
-        from .results import arm_of, steps_to
+        from dacairl.lab.results import arm_of, steps_to
 
         for r in sorted(ds, key=lambda r: (r["algo"], r["seed"])):
             def at(t, r=r):
@@ -179,7 +179,7 @@ def results_section() -> str:
             lines.append(f"| {row['env_id']} | {row['arm']} | {_fmt(row['normal_mean'])} | "
                          f"{100 * row['normal_mean'] / exp_ret:.0f}% | {_status(row)} |")
         parts.append("\n".join(lines))
-    from .results import RESULTS_DIR, load_pipeline_results
+    from dacairl.lab.results import RESULTS_DIR, load_pipeline_results
 
     for name, res in load_pipeline_results().items():
         c = res["config"]
@@ -199,7 +199,7 @@ def results_section() -> str:
 
 def _pipeline_rows(records: list[dict]) -> dict[tuple[int, int], dict[str, dict]]:
     """``final_table`` rows of DAC-AIRL pipeline records: (n, m) -> arm algo -> row."""
-    from .results import final_table
+    from dacairl.lab.results import final_table
 
     out: dict[tuple[int, int], dict[str, dict]] = {}
     for row in final_table(records):
@@ -210,7 +210,7 @@ def _pipeline_rows(records: list[dict]) -> dict[tuple[int, int], dict[str, dict]
 
 def _of(records: list[dict], pair: tuple[int, int]) -> list[dict]:
     """The records of the pipelines of (n, m) ``pair``."""
-    from .results import augmentation_of
+    from dacairl.lab.results import augmentation_of
 
     return [r for r in records if augmentation_of(r) == pair]
 
@@ -218,7 +218,7 @@ def _of(records: list[dict], pair: tuple[int, int]) -> list[dict]:
 def _pipeline_status(records: list[dict]) -> str:
     """Run status of the pipelines of one n -> m: how many seeds, how many finished (every arm's record
     complete), and for each other seed its latest arm and the steps it reached."""
-    from .experiments import ALGO_NAMES, PIPELINE_ARMS
+    from dacairl.lab.experiments import ALGO_NAMES, PIPELINE_ARMS
 
     by_seed: dict[int, dict[str, dict]] = {}
     for r in records:
@@ -237,7 +237,7 @@ def _pipeline_status(records: list[dict]) -> str:
 
 def _pipeline_budget(records: list[dict], size: str) -> str:
     """'`--size lab`: DAC 100k steps, each AIRL run 600k (the paper: 600k each; ...)', from the records."""
-    from .results import absorbing_action_of
+    from dacairl.lab.results import absorbing_action_of
 
     dac = max((r["target_steps"] for r in records if r["algo"] == "dac"), default=None)
     airl = max((r["target_steps"] for r in records if r["algo"] != "dac"), default=None)
@@ -259,7 +259,7 @@ def _pipeline_budget(records: list[dict], size: str) -> str:
 def table2_block(records: list[dict], size: str = "paper") -> str:
     """The README's Table 2 block: the paper's DAC-AIRL and AIRL-only hardcore averages per n -> m beside
     this project's (and its DAC arm's), from ``augmentation-hardcore`` records of one size."""
-    from .experiments import AUGMENTATIONS_HARDCORE, EXPERIMENTS, augmentation_label
+    from dacairl.lab.experiments import AUGMENTATIONS_HARDCORE, EXPERIMENTS, augmentation_label
 
     ref = EXPERIMENTS["augmentation-hardcore"].paper_reference
     rows = _pipeline_rows(records)
@@ -292,8 +292,8 @@ def table2_block(records: list[dict], size: str = "paper") -> str:
 def fig8_block(records: list[dict], expert: float, size: str = "paper") -> str:
     """The README's Fig. 8 block: final normal-terrain return of DAC, DAC-AIRL and AIRL-only per n -> m, and
     per seed when DAC-AIRL and AIRL-only first reached 90% of the expert, from ``augmentation-normal`` records."""
-    from .experiments import augmentation_label
-    from .results import steps_to
+    from dacairl.lab.experiments import augmentation_label
+    from dacairl.lab.results import steps_to
 
     def reached(algo: str, pair: tuple[int, int]) -> str:
         recs = sorted((r for r in _of(records, pair) if r["algo"] == algo), key=lambda r: r["seed"])
@@ -318,7 +318,7 @@ def fig8_block(records: list[dict], expert: float, size: str = "paper") -> str:
 def fig10_block(records: list[dict], size: str) -> str:
     """The README's Fig. 10 block: DAC-regulated AIRL's hardcore and normal returns per alpha, from
     ``alpha-sweep`` records of one size (the budget is named: lab runs are far shorter than the paper's)."""
-    from .results import LAST_EVALS, final_table
+    from dacairl.lab.results import LAST_EVALS, final_table
 
     rows = [row for row in final_table(records) if row["algo"] == "mixed"]
     budget = max(row["target_steps"] for row in rows)
@@ -360,7 +360,7 @@ def render(text: str) -> str:
 
 def update_readme(check: bool = False, path: Path = README) -> bool:
     """Rewrite the generated sections; with ``check``, only report whether they are current."""
-    from .io import atomic_write_bytes
+    from dacairl.io import atomic_write_bytes
 
     text = path.read_text()
     new = render(text)

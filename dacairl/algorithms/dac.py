@@ -25,7 +25,7 @@ observations, and a termination's value fixed at 0.
 
 Example::
 
-    from dacairl.dac import DAC, DACConfig
+    from dacairl.algorithms.dac import DAC, DACConfig
     from dacairl.data import collect_expert_dataset
     from dacairl.learners import RunConfig
 
@@ -39,11 +39,11 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 
-from .adversarial import AdversarialConfig, AdversarialTrainer
-from .data import TransitionDataset
-from .discriminators import DACDiscriminator, DACDiscriminatorConfig, DiscBatch
-from .learners.sac import SACConfig
-from .learners.td3 import TD3Config
+from dacairl.algorithms.adversarial import AdversarialConfig, AdversarialTrainer
+from dacairl.data import TransitionDataset
+from dacairl.algorithms.discriminators import DACDiscriminator, DACDiscriminatorConfig, DiscBatch
+from dacairl.learners.sac import SACConfig
+from dacairl.learners.td3 import TD3Config
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """Adversarial Inverse Reinforcement Learning (Fu et al., 2018), with PPO (default) or SAC.
 
 The discriminator is ``D(s, a, s') = sigmoid(f(s, a, s') - log pi(a|s))`` with the shaped reward
-``f = g(s) + gamma (1 - terminated) h(s') - h(s)`` (``dacairl.discriminators.AIRLDiscriminator``;
+``f = g(s) + gamma (1 - terminated) h(s') - h(s)`` (``dacairl.algorithms.discriminators.AIRLDiscriminator``;
 state-only g by default, the reward that transfers to new dynamics). Pseudocode with PPO::
 
     for each rollout of pi (n_steps x n_envs transitions):
@@ -104,14 +104,14 @@ from typing import Any
 import numpy as np
 import torch
 
-from .adversarial import AdversarialConfig, AdversarialTrainer, rollout_batch
-from .data import TransitionDataset
-from .discriminators import ACTIVATIONS, AIRLDiscriminator, AIRLDiscriminatorConfig, DiscBatch, with_default_penalty
-from .io import atomic_torch_save, safe_torch_load
-from .learners.ppo import PPO, PPOConfig, Rollout, RunningMeanStd
-from .learners.replay import absorbing_rows
-from .learners.sac import SACConfig
-from .nets import mlp
+from dacairl.algorithms.adversarial import AdversarialConfig, AdversarialTrainer, rollout_batch
+from dacairl.data import TransitionDataset
+from dacairl.algorithms.discriminators import ACTIVATIONS, AIRLDiscriminator, AIRLDiscriminatorConfig, DiscBatch, with_default_penalty
+from dacairl.io import atomic_torch_save, safe_torch_load
+from dacairl.learners.ppo import PPO, PPOConfig, Rollout, RunningMeanStd
+from dacairl.learners.replay import absorbing_rows
+from dacairl.learners.sac import SACConfig
+from dacairl.nets import mlp
 
 REWARD_FORMAT = "dacairl-airl-reward"
 

@@ -1,6 +1,6 @@
 """DAC augmentation: the expert set E (``n`` transitions) plus rollouts of a trained DAC policy, ``m`` in all.
 
-The first phase of the DAC-AIRL workflow (paper section 5.1; ``dacairl.pipeline`` runs it all):
+The first phase of the DAC-AIRL workflow (paper section 5.1; ``dacairl.lab.pipeline`` runs it all):
 DAC learns from little expert data, so its policy can *make* more expert-like data, which then feeds
 AIRL (5.2). ``augment(E, dac_policy, m)`` returns::
 
@@ -31,7 +31,7 @@ dataset as in every dataset, and nothing here reads them.
 Example::
 
     from dacairl import load_policy
-    from dacairl.augment import augment, load_dac_score
+    from dacairl.algorithms.augment import augment, load_dac_score
     from dacairl.data import load_dataset
 
     expert = load_dataset("data/bw-30k.npz")
@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from .data import (
+from dacairl.data import (
     EPISODES_PER_SEED,
     SOURCE_DAC,
     TransitionDataset,
@@ -59,10 +59,10 @@ from .data import (
     concatenate,
     take_episodes,
 )
-from .discriminators import DACDiscriminator, DACDiscriminatorConfig
-from .envs import env_info
-from .io import safe_torch_load
-from .policy import Policy, load_policy
+from dacairl.algorithms.discriminators import DACDiscriminator, DACDiscriminatorConfig
+from dacairl.envs import env_info
+from dacairl.io import safe_torch_load
+from dacairl.policy import Policy, load_policy
 
 #: First reset seed of augmentation rollouts (see the module docstring).
 AUGMENT_SEED_BASE = 1_100_000_000_000

@@ -20,7 +20,7 @@ ratios m / n; lab, the paper's (n, m) with 100k DAC steps and the paper's 600k s
 ``Experiment.grid(size)`` expands an experiment into its runs, one frozen spec each, with a stable
 ``run_id`` (readable fields + a hash of every setting, so a changed preset never reuses an old run's
 results). A spec is a ``RunSpec`` (one training run) or, for the augmentation experiments, a
-``PipelineSpec`` (one DAC-AIRL workflow of ``dacairl.pipeline``: DAC, DAC-AIRL and AIRL-only).
+``PipelineSpec`` (one DAC-AIRL workflow of ``dacairl.lab.pipeline``: DAC, DAC-AIRL and AIRL-only).
 
 | name                  | paper            | runs (quick / lab / paper) |
 |---|---|---|
@@ -65,7 +65,7 @@ backend imports it.
 
 Example::
 
-    from dacairl.experiments import EXPERIMENTS, read_records, sweep
+    from dacairl.lab.experiments import EXPERIMENTS, read_records, sweep
 
     print(EXPERIMENTS["domain-shift"].paper_reference["average"])   # {'dac': -77.2, 'airl': -56.6}
     records = sweep("sanity", "quick", "runs/sweeps", only_env="InvertedPendulum-v5")
@@ -89,17 +89,17 @@ from itertools import product
 from pathlib import Path
 from typing import Any, Callable, Iterable, TextIO
 
-from .envs import ABSORBING_ACTION_BEFORE, HARDCORE_SEEDS, OFF_POLICY_LEARNERS, env_info
-from .pipeline import ARMS, PAPER_TABLE2, STAGES, PipelineConfig
+from dacairl.envs import ABSORBING_ACTION_BEFORE, HARDCORE_SEEDS, OFF_POLICY_LEARNERS, env_info
+from dacairl.lab.pipeline import ARMS, PAPER_TABLE2, STAGES, PipelineConfig
 
 #: The three sizes of every experiment, smallest first.
 SIZES: tuple[str, ...] = ("quick", "lab", "paper")
 #: Learners each imitation algorithm accepts (the first is the default, as in ``python -m dacairl train``).
 ALGO_LEARNERS: dict[str, tuple[str, ...]] = {"dac": ("td3", "sac"), "airl": ("ppo", "sac"), "mixed": ("sac",)}
-#: The algorithm of a pipeline run (``PipelineSpec``): the DAC-AIRL workflow of ``dacairl.pipeline``.
+#: The algorithm of a pipeline run (``PipelineSpec``): the DAC-AIRL workflow of ``dacairl.lab.pipeline``.
 PIPELINE_ALGO = "dac-airl"
 #: The ``algo`` of each compared arm's record of a pipeline run, in the pipeline's order; each is also
-#: the arm's run folder inside the pipeline folder (``dacairl.pipeline.ARMS``).
+#: the arm's run folder inside the pipeline folder (``dacairl.lab.pipeline.ARMS``).
 PIPELINE_ARMS: tuple[str, ...] = tuple(folder for _, folder, _ in ARMS if folder is not None)
 #: How records and tables name each algorithm.
 ALGO_NAMES: dict[str, str] = {"dac": "DAC", "airl": "AIRL", "mixed": "mixed", "dac-airl": "DAC-AIRL",
@@ -158,7 +158,7 @@ class RunSpec:
     size: str
     """Size of the grid it came from: 'quick', 'lab' or 'paper'."""
     algo: str
-    """Imitation algorithm: 'dac', 'airl' or 'mixed' (DAC-regulated AIRL, ``dacairl.mixed``)."""
+    """Imitation algorithm: 'dac', 'airl' or 'mixed' (DAC-regulated AIRL, ``dacairl.algorithms.mixed``)."""
     learner: str
     """Policy optimiser: 'td3' or 'sac' for DAC, 'ppo' or 'sac' for AIRL, 'sac' for mixed."""
     env_id: str
@@ -251,7 +251,7 @@ class RunSpec:
 
     def run_config(self):
         """The ``RunConfig`` of this run (normal terrain, one torch thread)."""
-        from .learners import RunConfig
+        from dacairl.learners import RunConfig
 
         return RunConfig(env_id=self.env_id, total_steps=self.steps, seed=self.seed, eval_every=self.eval_every,
                          eval_episodes=self.eval_episodes, eval_hardcore=self.eval_hardcore, threads=1)
@@ -259,7 +259,7 @@ class RunSpec:
     def algorithm_config(self):
         """``DACConfig`` / ``AIRLConfig`` / ``MixedConfig``, built as ``python -m dacairl train`` builds it,
         plus ``overrides``."""
-        from .cli import train_algorithm_config, train_learner_config
+        from dacairl.ui.cli import train_algorithm_config, train_learner_config
 
         learner_cfg = train_learner_config(self.learner, hidden=self.hidden, learning_starts=self.learning_starts)
         config = train_algorithm_config(self.algo, self.learner, learner_cfg)
@@ -272,14 +272,14 @@ class RunSpec:
     def trainer(self, expert):
         """A ``DAC``, ``AIRL`` or ``Mixed`` trainer on ``expert`` (a ``TransitionDataset`` or its file)."""
         if self.algo == "dac":
-            from .dac import DAC
+            from dacairl.algorithms.dac import DAC
 
             return DAC(expert, self.algorithm_config())
         if self.algo == "mixed":
-            from .mixed import Mixed
+            from dacairl.algorithms.mixed import Mixed
 
             return Mixed(expert, self.algorithm_config())
-        from .airl import AIRL
+        from dacairl.algorithms.airl import AIRL
 
         return AIRL(expert, self.algorithm_config())
 
@@ -295,7 +295,7 @@ def _set_path(config: Any, path: list[str], value: Any, key: str) -> Any:
 
 @dataclass(frozen=True)
 class PipelineSpec:
-    """One DAC-AIRL workflow run of an experiment grid (``dacairl.pipeline.run_pipeline``): n expert
+    """One DAC-AIRL workflow run of an experiment grid (``dacairl.lab.pipeline.run_pipeline``): n expert
     transitions -> DAC -> augmented to m -> AIRL, beside AIRL-only on the n, all evaluated on both terrains.
 
     The same contract as ``RunSpec``: ``run_id`` (readable fields and a hash of every setting),
@@ -629,7 +629,7 @@ def _augmentation_budgets(paper_pairs: tuple[tuple[int, int], ...],
 
 
 #: Table 2 of the paper: average hardcore return after 600k steps per augmentation scale n -> m, and the
-#: printed average (from ``dacairl.pipeline.PAPER_TABLE2``).
+#: printed average (from ``dacairl.lab.pipeline.PAPER_TABLE2``).
 TABLE2 = {
     "source": "Table 2",
     "metric": "average hardcore return after 600k steps, per augmentation scale n -> m, and their average",
@@ -818,7 +818,7 @@ def append_record(path: str | os.PathLike, record: dict[str, Any]) -> None:
 
 def _curve(metrics_path: Path) -> dict[str, list]:
     """Rows of metrics.csv with an evaluation: step and ``CURVE_COLUMNS`` (absent columns are left out)."""
-    from .io import read_metrics
+    from dacairl.io import read_metrics
 
     if not metrics_path.exists():
         return {"step": []}
@@ -845,7 +845,7 @@ def _train_commit(config: dict[str, Any], result: dict[str, Any]) -> str | None:
 def make_record(spec: RunSpec, run_dir: str | os.PathLike, out_dir: str | os.PathLike | None = None,
                 dataset_path: str | os.PathLike | None = None) -> dict[str, Any]:
     """The record of a finished run folder: its spec, config, provenance, final evaluations and curve."""
-    from .io import provenance
+    from dacairl.io import provenance
 
     run_dir = Path(run_dir)
     result = json.loads((run_dir / "result.json").read_text())
@@ -889,8 +889,8 @@ def make_pipeline_records(spec: PipelineSpec, run_dir: str | os.PathLike,
     on normal terrain, ``final_hardcore_eval`` on the hardcore seeds), plus the arm's identity from
     ``PipelineSpec.arms()`` (``augmented_size``, ``data``, ``data_size``, ``pipeline_run_id``, ...).
     """
-    from .io import provenance
-    from .pipeline import marker_path
+    from dacairl.io import provenance
+    from dacairl.lab.pipeline import marker_path
 
     run_dir = Path(run_dir)
     if not marker_path(run_dir, STAGES[-1]).exists():
@@ -934,7 +934,7 @@ def dataset_path(out_dir: str | os.PathLike, env_id: str, size: int, seed: int =
 
 def missing_experts(env_ids: Iterable[str]) -> list[str]:
     """The environments among ``env_ids`` without a shipped expert in ``assets/experts/``."""
-    from .expert import expert_path
+    from dacairl.expert import expert_path
 
     return [env for env in dict.fromkeys(env_ids) if not expert_path(env).exists()]
 
@@ -942,7 +942,7 @@ def missing_experts(env_ids: Iterable[str]) -> list[str]:
 def ensure_dataset(out_dir: str | os.PathLike, env_id: str, size: int, seed: int = 0,
                    progress: bool = False) -> Path:
     """The cached expert dataset file, collected from the shipped expert first if it is not there yet."""
-    from .data import collect_expert_dataset, load_dataset
+    from dacairl.data import collect_expert_dataset, load_dataset
 
     path = dataset_path(out_dir, env_id, size, seed)
     if path.exists():
@@ -976,8 +976,8 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
     checkpoint and yields one record; a ``PipelineSpec`` runs (or resumes at its first unfinished stage)
     the DAC-AIRL pipeline in that folder, whose expert stage collects its own data, and yields one
     record per arm; a stage that another pipeline folder of the sweep finished with the same inputs
-    (``dacairl.pipeline.same_stage_inputs``), or that a run folder of one of the sweep folders
-    ``reuse_from`` trained with the same record (``dacairl.pipeline.same_run``), is copied from there
+    (``dacairl.lab.pipeline.same_stage_inputs``), or that a run folder of one of the sweep folders
+    ``reuse_from`` trained with the same record (``dacairl.lab.pipeline.same_run``), is copied from there
     instead of trained again. It does not write ``records.jsonl`` (the caller appends the returned records). A
     finished folder is not trained again. On an error, the traceback is also written to
     ``run_dir/error.txt``.
@@ -989,7 +989,7 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
     run_dir = out_dir / "runs" / spec.run_id
     try:
         if isinstance(spec, PipelineSpec):
-            from .pipeline import run_pipeline
+            from dacairl.lab.pipeline import run_pipeline
 
             # a pipeline folder must hold only what the pipeline writes: drop a failed try's traceback first
             (run_dir / "error.txt").unlink(missing_ok=True)
@@ -1002,7 +1002,7 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
         data = ensure_dataset(out_dir, spec.env_id, spec.expert_size, spec.data_seed)
         if not _finished(spec, run_dir):
             run_dir.mkdir(parents=True, exist_ok=True)
-            from .data import load_dataset
+            from dacairl.data import load_dataset
 
             trainer = spec.trainer(load_dataset(data, env_id=spec.env_id))
             trainer.train(spec.run_config(), run_dir=run_dir, resume=True, progress=progress)

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any, Callable
 
-from .envs import SUPPORTED_ENVS
+from dacairl.envs import SUPPORTED_ENVS
 
 EPILOG = """examples:
   python -m dacairl demo
@@ -172,7 +172,7 @@ def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
                        help="the action an off-policy critic's target takes in the absorbing state: the zero "
                             "action of its self-loop (zero, the default: no action the critic never saw) or the "
                             "actor's (policy, as the DAC paper's code; one of four paper-budget DAC seeds "
-                            "diverged with it); see dacairl.adversarial")
+                            "diverged with it); see dacairl.algorithms.adversarial")
     q.add_argument("--steps", type=_positive(), required=True, help="environment steps to train for (total, "
                    "counting those already done when resuming)")
     q.add_argument("--out", type=Path, required=True, help="run folder")
@@ -287,7 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
         _train_flags(q, algo)
 
     p = sub.add_parser("experiments", help="list the paper's experiments, their paper reference and run counts",
-                       description="List the experiment presets of dacairl.experiments: where each is in the "
+                       description="List the experiment presets of dacairl.lab.experiments: where each is in the "
                                    "paper, what it runs, and how many runs each size (quick, lab, paper) has.")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
 
@@ -350,7 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--no-policies", action="store_true", help="do not copy the finished runs' policies")
     q.add_argument("--json", action="store_true", help="print one final JSON line of results")
 
-    from .pipeline import add_parser as add_pipeline_parser
+    from dacairl.lab.pipeline import add_parser as add_pipeline_parser
 
     add_pipeline_parser(sub)
     return parser
@@ -360,14 +360,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_demo(args) -> dict:
-    from .demo import run_demo
+    from dacairl.ui.demo import run_demo
 
     return run_demo(episodes=args.episodes, out=args.out, video=not args.no_video, seed=args.seed,
                     progress=not args.no_progress, parts=(args.only,) if args.only else ("expert", "workflow"))
 
 
 def cmd_expert(args) -> dict:
-    from . import expert
+    from dacairl import expert
 
     if args.expert_command == "train":
         overrides = {"compile": False} if args.no_compile else None
@@ -393,7 +393,7 @@ def cmd_expert(args) -> dict:
                   f"{'met' if card['meets_target'] else 'NOT met'}")
         return card
     if args.expert_command == "collect":
-        from .data import collect_expert_dataset
+        from dacairl.data import collect_expert_dataset
 
         ds = collect_expert_dataset(args.env, args.size, seed=args.seed, policy_path=args.policy,
                                     n_envs=args.envs, progress=not args.no_progress)
@@ -407,9 +407,9 @@ def cmd_expert(args) -> dict:
 
 
 def cmd_evaluate(args) -> dict:
-    from .envs import HARDCORE_SEEDS
-    from .evaluate import evaluate
-    from .policy import load_policy
+    from dacairl.envs import HARDCORE_SEEDS
+    from dacairl.evaluate import evaluate
+    from dacairl.policy import load_policy
 
     policy = load_policy(args.policy)
     env_id = args.env or policy.env_id
@@ -427,14 +427,14 @@ def cmd_evaluate(args) -> dict:
 
 
 def cmd_notebooks(args) -> dict:
-    from .notebooks import execute_all
+    from dacairl.ui.notebooks import execute_all
 
     done = execute_all(args.names, timeout=args.timeout)
     return {"executed": [str(p) for p in done]}
 
 
 def cmd_report(args) -> dict:
-    from .report import update_readme
+    from dacairl.ui.report import update_readme
 
     current = update_readme(check=args.check)
     if args.check and not current:
@@ -481,11 +481,11 @@ def train_learner_config(learner: str, hidden: tuple[int, ...] | None = None,
     """The learner settings ``train`` uses: the config's defaults, then ``--hidden`` if given and, for the
     off-policy learners (sac, td3), ``--learning-starts`` (default ``TRAIN_LEARNING_STARTS``).
 
-    Shared with ``dacairl.experiments``, so a sweep run is built exactly as ``train`` builds one.
+    Shared with ``dacairl.lab.experiments``, so a sweep run is built exactly as ``train`` builds one.
     """
     from dataclasses import replace
 
-    from .learners import PPOConfig, SACConfig, TD3Config
+    from dacairl.learners import PPOConfig, SACConfig, TD3Config
 
     learner_cfg = {"sac": SACConfig, "td3": TD3Config, "ppo": PPOConfig}[learner]()
     overrides: dict[str, Any] = {}
@@ -511,16 +511,16 @@ def train_algorithm_config(algo: str, learner: str, learner_cfg: Any, expert_siz
     if absorbing is not None:
         extra["absorbing"] = absorbing
     if algo == "mixed":
-        from .mixed import MixedConfig
+        from dacairl.algorithms.mixed import MixedConfig
 
         weight = {} if alpha is None else {"alpha": alpha}
         return MixedConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg}, **weight, **extra)
     if algo == "dac":
-        from .dac import DACConfig
+        from dacairl.algorithms.dac import DACConfig
 
         return DACConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg}, **extra)
     if algo == "airl":
-        from .airl import AIRLConfig
+        from dacairl.algorithms.airl import AIRLConfig
 
         return AIRLConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg}, **extra)
     raise ValueError(f"unknown imitation algorithm {algo!r}; expected dac, airl or mixed")
@@ -529,8 +529,8 @@ def train_algorithm_config(algo: str, learner: str, learner_cfg: Any, expert_siz
 def cmd_train(args) -> dict:
     import torch
 
-    from .envs import env_info
-    from .learners import RunConfig
+    from dacairl.envs import env_info
+    from dacairl.learners import RunConfig
 
     torch.set_num_threads(args.threads)
     algo = args.algo
@@ -550,7 +550,7 @@ def cmd_train(args) -> dict:
 
     expert = None
     if algo != "sac":
-        from .data import load_dataset
+        from dacairl.data import load_dataset
 
         try:
             expert = load_dataset(args.expert, env_id=args.env)
@@ -565,10 +565,10 @@ def cmd_train(args) -> dict:
     common = dict(run_dir=args.out, resume=args.resume, progress=not args.no_progress)
     args.out.mkdir(parents=True, exist_ok=True)
     if algo == "sac":
-        from .envs import make_env
-        from .learners import SAC, train_off_policy
-        from .learners.offpolicy import seed_everything
-        from .learners.replay import ReplayBuffer
+        from dacairl.envs import make_env
+        from dacairl.learners import SAC, train_off_policy
+        from dacairl.learners.offpolicy import seed_everything
+        from dacairl.learners.replay import ReplayBuffer
 
         seed_everything(args.seed)
         env = make_env(args.env)
@@ -578,15 +578,15 @@ def cmd_train(args) -> dict:
         buffer = ReplayBuffer(info.obs_dim, info.act_dim, learner_cfg.buffer_size)
         result = train_off_policy(agent, run, buffer, algo="sac", **common)
     elif algo == "dac":
-        from .dac import DAC
+        from dacairl.algorithms.dac import DAC
 
         result = DAC(expert, config).train(run, **common)
     elif algo == "airl":
-        from .airl import AIRL
+        from dacairl.algorithms.airl import AIRL
 
         result = AIRL(expert, config).train(run, **common)
     else:
-        from .mixed import Mixed
+        from dacairl.algorithms.mixed import Mixed
 
         result = Mixed(expert, config).train(run, **common)
 
@@ -605,7 +605,7 @@ def cmd_train(args) -> dict:
 
 
 def cmd_experiments(args) -> dict:
-    from .experiments import ALGO_NAMES, EXPERIMENTS, SIZES
+    from dacairl.lab.experiments import ALGO_NAMES, EXPERIMENTS, SIZES
 
     out = {"experiments": [e.summary() for e in EXPERIMENTS.values()]}
     if not args.json:
@@ -620,7 +620,7 @@ def cmd_experiments(args) -> dict:
 
 
 def cmd_sweep(args) -> dict:
-    from .experiments import PIPELINE_ALGO, SweepError, get_experiment, run_sweep
+    from dacairl.lab.experiments import PIPELINE_ALGO, SweepError, get_experiment, run_sweep
 
     get_experiment(args.experiment)  # an unknown name fails before anything else
     for folder in args.reuse_from:
@@ -652,7 +652,7 @@ def cmd_sweep(args) -> dict:
 
 
 def cmd_results(args) -> dict:
-    from .results import publish
+    from dacairl.lab.results import publish
 
     try:
         written = publish(args.sweep_dir, include_progress=not args.no_progress_records,
@@ -666,7 +666,7 @@ def cmd_results(args) -> dict:
 
 
 def cmd_pipeline(args) -> dict:
-    from .pipeline import cmd_pipeline
+    from dacairl.lab.pipeline import cmd_pipeline
 
     return cmd_pipeline(args)
 

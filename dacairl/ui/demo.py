@@ -4,7 +4,7 @@ Part 1 (``expert``, seconds): the shipped BipedalWalker-v3 expert on normal and 
 table of returns on both terrains (the paper's domain shift in one glance: a walker that solves normal
 terrain falls on stumps and pits), and a GIF and a PNG filmstrip of it walking.
 
-Part 2 (``workflow``, a minute or two): the DAC-AIRL workflow of ``dacairl.pipeline``, end to end, at a
+Part 2 (``workflow``, a minute or two): the DAC-AIRL workflow of ``dacairl.lab.pipeline``, end to end, at a
 size that finishes on one core: InvertedPendulum-v5, 200 expert transitions (a fifth of one expert
 episode) augmented to 5,000 by a DAC policy, AIRL trained on the 5,000 and, as the baseline, AIRL on the
 200 with the same budget; the table adds when each run's evaluation first reached 90% of the expert's
@@ -20,10 +20,10 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from .envs import HARDCORE_SEEDS, filmstrip, rollout_frames, save_gif
-from .evaluate import evaluate
-from .expert import CARD_SEED_BASE, load_expert
-from .pipeline import REACHED_SHARE, PipelineConfig, format_table, run_pipeline
+from dacairl.envs import HARDCORE_SEEDS, filmstrip, rollout_frames, save_gif
+from dacairl.evaluate import evaluate
+from dacairl.expert import CARD_SEED_BASE, load_expert
+from dacairl.lab.pipeline import REACHED_SHARE, PipelineConfig, format_table, run_pipeline
 
 ENV_ID = "BipedalWalker-v3"
 #: A return above this means the walker reached the far end (a fall costs 100; a full walk earns ~300).
@@ -116,7 +116,7 @@ def _stats(ev) -> dict:
 def _save_strips(frames_n, ret_n, seed_n, frames_h, ret_h, seed_h, path: Path) -> str:
     from matplotlib.figure import Figure
 
-    from .plots import save_figure
+    from dacairl.ui.plots import save_figure
 
     fig = Figure(figsize=(12, 4.5))
     axes = fig.subplots(2, 1)

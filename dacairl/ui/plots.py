@@ -50,13 +50,13 @@ def record_curves(
     lines: Mapping[str, float] | None = None,
     xlabel: str = "environment steps",
 ):
-    """Learning curves of published run records (``dacairl.results``): one colour per arm (algorithm, and alpha for the mixed one), one line per seed.
+    """Learning curves of published run records (``dacairl.lab.results``): one colour per arm (algorithm, and alpha for the mixed one), one line per seed.
 
     Every seed is drawn (no mean band): with the few seeds a CPU allows, the spread is the result.
     A run still training is drawn dashed and labelled with the steps it has reached. ``lines`` adds
     labelled horizontal references, e.g. ``{"expert": 307.9, "paper AIRL (Table 1)": -56.6}``.
     """
-    from .results import arm_of
+    from dacairl.lab.results import arm_of
 
     plt = _plt()
     if ax is None:
@@ -151,12 +151,12 @@ def augmentation_bars(
     ax=None,
     title: str | None = None,
 ):
-    """Final return of each arm of DAC-AIRL pipeline records (``dacairl.results``) per scale n -> m: one bar
+    """Final return of each arm of DAC-AIRL pipeline records (``dacairl.lab.results``) per scale n -> m: one bar
     per arm (DAC, DAC-AIRL, AIRL-only; the mean over seeds), each seed a dot, and the paper's DAC-AIRL and
-    AIRL-only values (``paper``: (n, m) -> (DAC-AIRL, AIRL-only), as ``dacairl.pipeline.PAPER_TABLE2``) as
+    AIRL-only values (``paper``: (n, m) -> (DAC-AIRL, AIRL-only), as ``dacairl.lab.pipeline.PAPER_TABLE2``) as
     black ticks. ``key``: 'hardcore_mean' (Table 2) or 'normal_mean' (Fig. 8)."""
-    from .experiments import PIPELINE_ARMS, augmentation_label
-    from .results import augmentation_of
+    from dacairl.lab.experiments import PIPELINE_ARMS, augmentation_label
+    from dacairl.lab.results import augmentation_of
 
     finals = {"hardcore_mean": "final_hardcore_eval", "normal_mean": "final_eval"}
     if key not in finals:
@@ -194,7 +194,7 @@ def augmentation_bars(
 
 def show_frames(frames: Sequence[np.ndarray], n: int = 5, title: str | None = None, ax=None):
     """``n`` evenly spaced frames of an episode as one strip."""
-    from .envs import filmstrip
+    from dacairl.envs import filmstrip
 
     plt = _plt()
     if ax is None:

@@ -26,11 +26,11 @@ from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 import ipywidgets as widgets
 
-from .envs import SUPPORTED_ENVS
+from dacairl.envs import SUPPORTED_ENVS
 
 if TYPE_CHECKING:
-    from .data import TransitionDataset
-    from .pipeline import PipelineConfig
+    from dacairl.data import TransitionDataset
+    from dacairl.lab.pipeline import PipelineConfig
 
 
 def field_doc(cls: type, name: str) -> str:
@@ -109,8 +109,8 @@ def dataset_panel(default_env: str = "BipedalWalker-v3", default_size: int = 5_0
     """Pick an env and a data size, collect expert transitions, show their statistics."""
     from IPython.display import display
 
-    from .data import collect_expert_dataset
-    from .expert import expert_path
+    from dacairl.data import collect_expert_dataset
+    from dacairl.expert import expert_path
 
     shipped = [e for e in SUPPORTED_ENVS if expert_path(e).exists()] or list(SUPPORTED_ENVS)
     env = widgets.Dropdown(options=shipped, value=default_env, description="env")
@@ -169,7 +169,7 @@ def curve_png(curve: Mapping[str, Sequence[float]], title: str = "") -> bytes:
     """
     from matplotlib.figure import Figure
 
-    from .plots import learning_curve
+    from dacairl.ui.plots import learning_curve
 
     fig = Figure(figsize=(10, 3.4))
     axes = fig.subplots(1, 2)
@@ -286,9 +286,9 @@ class TrainingPanel(Panel):
 
 #: Imitation algorithms a training panel offers: module, and the label shown in the dropdown.
 ALGORITHMS = {
-    "dac": ("dacairl.dac", "DAC"),
-    "airl": ("dacairl.airl", "AIRL"),
-    "mixed": ("dacairl.mixed", "DAC-regulated AIRL (mixed)"),
+    "dac": ("dacairl.algorithms.dac", "DAC"),
+    "airl": ("dacairl.algorithms.airl", "AIRL"),
+    "mixed": ("dacairl.algorithms.mixed", "DAC-regulated AIRL (mixed)"),
 }
 
 
@@ -335,7 +335,7 @@ def with_fields(config: Any, values: Mapping[str, Any]) -> Any:
     return replace(config, **changes)
 
 
-#: The dropdown entry of ``training_panel`` that runs the DAC-AIRL workflow (``dacairl.pipeline``): its key
+#: The dropdown entry of ``training_panel`` that runs the DAC-AIRL workflow (``dacairl.lab.pipeline``): its key
 #: in ``algos``, and its label.
 WORKFLOW = "dac-airl"
 WORKFLOW_LABEL = "DAC-AIRL workflow"
@@ -360,7 +360,7 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
     | argument      | meaning |
     |---|---|
     | env_id        | environment to train and evaluate on (normal terrain) |
-    | algos         | dropdown entries: ``ALGORITHMS`` keys ("mixed": ``dacairl.mixed``), "dac-airl" |
+    | algos         | dropdown entries: ``ALGORITHMS`` keys ("mixed": ``dacairl.algorithms.mixed``), "dac-airl" |
     | expert        | ``TransitionDataset`` or file to train on; None: the shipped expert's rollouts (below) |
     | expert_size   | initial value of the expert-size slider (``max_expert_size`` its maximum) |
     | steps         | initial value of the env-steps slider (``max_steps`` its maximum, also of AIRL steps) |
@@ -379,15 +379,15 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
 
     A notebook writes ``training_panel()`` or ``training_panel(env_id="BipedalWalker-v3",
     algos=("dac", "mixed"), eval_hardcore=True)``. The alpha slider (the weight of DAC's actor loss in
-    ``alpha * L_DAC + (1 - alpha) * L_AIRL``) is enabled for "mixed" only; if ``dacairl.mixed`` cannot be
+    ``alpha * L_DAC + (1 - alpha) * L_AIRL``) is enabled for "mixed" only; if ``dacairl.algorithms.mixed`` cannot be
     imported, choosing it and pressing Run says so in the output area. After a run, ``panel.result``
     is the ``TrainResult`` and ``panel.trainer`` the trainer (also after Stop: its learner holds the
     policy as it was).
 
     The workflow entry ("dac-airl", in the default ``algos``; ``training_panel(algos=("dac-airl",))``
-    for it alone) runs ``dacairl.pipeline.run_pipeline``: expert data (n) -> DAC -> augmented set (m >
+    for it alone) runs ``dacairl.lab.pipeline.run_pipeline``: expert data (n) -> DAC -> augmented set (m >
     n) -> AIRL on it, and AIRL-only on the n with the same AIRL steps -> evaluation -> table. Its
-    settings are ``workflow`` (None: ``dacairl.demo.DEMO_WORKFLOW``, a minute or two on
+    settings are ``workflow`` (None: ``dacairl.ui.demo.DEMO_WORKFLOW``, a minute or two on
     InvertedPendulum-v5) with the sliders' n, m, DAC steps and AIRL steps, the seed, ``data_seed`` and
     ``eval_episodes``. Its sliders, enabled for it only, are the augmented size m and the AIRL steps;
     expert size is n and steps are DAC's. The expert-size and steps sliders keep one value per mode:
@@ -400,9 +400,9 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
     with ``eval_episodes`` every ``max(DAC steps, AIRL steps) // evals`` steps, and on BipedalWalker-v3
     also on the hardcore seeds.
     """
-    from .adversarial import AdversarialConfig
-    from .cli import TRAIN_LEARNING_STARTS
-    from .learners import RunConfig
+    from dacairl.algorithms.adversarial import AdversarialConfig
+    from dacairl.ui.cli import TRAIN_LEARNING_STARTS
+    from dacairl.learners import RunConfig
 
     for name in algos:
         if name not in ALGORITHMS and name != WORKFLOW:
@@ -434,8 +434,8 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
                                   tooltip=alpha_doc, continuous_update=False)
     base, sizes, budgets = None, [expert_size], [steps]  # base: the workflow's settings, if offered
     if WORKFLOW in algos:
-        from .demo import DEMO_WORKFLOW
-        from .pipeline import STAGES, PipelineConfig
+        from dacairl.ui.demo import DEMO_WORKFLOW
+        from dacairl.lab.pipeline import STAGES, PipelineConfig
 
         base = workflow if workflow is not None else DEMO_WORKFLOW
         sizes, budgets = sizes + [base.expert_size], budgets + [base.dac_steps, base.airl_steps]
@@ -496,13 +496,13 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
     def expert_data(size: int, panel: TrainingPanel):
         if expert is not None:
             if not datasets:
-                from .data import TransitionDataset, load_dataset
+                from dacairl.data import TransitionDataset, load_dataset
 
                 given = isinstance(expert, TransitionDataset)
                 datasets[0] = expert if given else load_dataset(expert, env_id=env_id)
             return datasets[0]
         if size not in datasets:
-            from .data import collect_expert_dataset
+            from dacairl.data import collect_expert_dataset
 
             panel.output.append_stdout(f"collecting {size:,} transitions of the shipped {env_id} expert\n")
             datasets[size] = collect_expert_dataset(env_id, size, seed=data_seed, progress=False)
@@ -537,7 +537,7 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
         import base64
         import tempfile
 
-        from .pipeline import describe_stage, run_pipeline
+        from dacairl.lab.pipeline import describe_stage, run_pipeline
 
         panel.result = panel.trainer = panel.out_dir = None
         stages_w.value = 0

@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-NOTEBOOKS_DIR = Path(__file__).resolve().parent.parent / "notebooks"
+NOTEBOOKS_DIR = Path(__file__).resolve().parents[2] / "notebooks"
 
 
 def execute_notebook(path: str | Path, timeout: int = 900, quick: bool = True) -> Path:
@@ -19,7 +19,7 @@ def execute_notebook(path: str | Path, timeout: int = 900, quick: bool = True) -
     import nbformat
     from nbclient import NotebookClient
 
-    from .io import atomic_write_bytes
+    from dacairl.io import atomic_write_bytes
 
     path = Path(path)
     nb = nbformat.read(path, as_version=4)

@@ -4,7 +4,7 @@ The shape is ``imitation``'s ``AdversarialTrainer``: this base class owns the co
 each algorithm is a thin subclass that says which discriminator, which learners, how a batch is
 built for the discriminator and how the reward is computed:
 
-| hook                    | DAC (``dacairl.dac``)              | AIRL (``dacairl.airl``) |
+| hook                    | DAC (``dacairl.algorithms.dac``)              | AIRL (``dacairl.algorithms.airl``) |
 |---|---|---|
 | ``build_discriminator`` | ``DACDiscriminator``, D(s, a)      | ``AIRLDiscriminator``, D(s, a, s') |
 | ``learners``            | TD3 (default), SAC                 | PPO (default), SAC |
@@ -44,14 +44,14 @@ from typing import Any, Callable, ClassVar
 import numpy as np
 import torch
 
-from .data import TransitionDataset, load_dataset, subsample, to_absorbing
-from .discriminators import DiscBatch, Discriminator
-from .envs import env_info, make_env
-from .learners.offpolicy import RunConfig, TrainResult, seed_everything, train_off_policy
-from .learners.ppo import PPO, Rollout, train_ppo
-from .learners.replay import Batch, ReplayBuffer
-from .learners.sac import SAC
-from .learners.td3 import TD3
+from dacairl.data import TransitionDataset, load_dataset, subsample, to_absorbing
+from dacairl.algorithms.discriminators import DiscBatch, Discriminator
+from dacairl.envs import env_info, make_env
+from dacairl.learners.offpolicy import RunConfig, TrainResult, seed_everything, train_off_policy
+from dacairl.learners.ppo import PPO, Rollout, train_ppo
+from dacairl.learners.replay import Batch, ReplayBuffer
+from dacairl.learners.sac import SAC
+from dacairl.learners.td3 import TD3
 
 Learner = SAC | TD3 | PPO
 #: The learner class of each ``config.learner`` name; its settings are the config field of that name.

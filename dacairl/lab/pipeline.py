@@ -49,8 +49,8 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from .envs import ABSORBING_ACTION_BEFORE, HARDCORE_SEEDS, OFF_POLICY_LEARNERS, env_info
-from .io import atomic_write_bytes, atomic_write_json, provenance
+from dacairl.envs import ABSORBING_ACTION_BEFORE, HARDCORE_SEEDS, OFF_POLICY_LEARNERS, env_info
+from dacairl.io import atomic_write_bytes, atomic_write_json, provenance
 
 #: The stages, in the order they run.
 STAGES: tuple[str, ...] = ("expert", "dac", "augment", "dac-airl", "airl-only", "evaluate", "report")
@@ -203,7 +203,7 @@ class PipelineConfig:
     # ---- what it builds -----------------------------------------------------------------------------
 
     def _learner_config(self, learner: str, hidden: tuple[int, ...] | None) -> Any:
-        from .learners import PPOConfig, SACConfig, TD3Config
+        from dacairl.learners import PPOConfig, SACConfig, TD3Config
 
         cfg = {"td3": TD3Config, "sac": SACConfig, "ppo": PPOConfig}[learner]()
         changes: dict[str, Any] = {} if hidden is None else {"hidden": hidden}
@@ -217,8 +217,8 @@ class PipelineConfig:
 
     def dac_config(self):
         """The ``DACConfig`` of stage dac."""
-        from .dac import DACConfig
-        from .discriminators import DACDiscriminatorConfig
+        from dacairl.algorithms.dac import DACConfig
+        from dacairl.algorithms.discriminators import DACDiscriminatorConfig
 
         return DACConfig(learner=self.dac_learner, disc=DACDiscriminatorConfig(hidden=self.dac_disc_hidden),
                          disc_batch_size=self.disc_batch_size, absorbing_action=self.absorbing_action,
@@ -226,8 +226,8 @@ class PipelineConfig:
 
     def airl_config(self):
         """The ``AIRLConfig`` of stages dac-airl and airl-only."""
-        from .airl import AIRLConfig
-        from .discriminators import AIRLDiscriminatorConfig
+        from dacairl.algorithms.airl import AIRLConfig
+        from dacairl.algorithms.discriminators import AIRLDiscriminatorConfig
 
         disc = AIRLDiscriminatorConfig(reward_hidden=self.airl_disc_hidden,
                                        potential_hidden=self.airl_disc_hidden)
@@ -237,7 +237,7 @@ class PipelineConfig:
 
     def run_config(self, steps: int):
         """The ``RunConfig`` of a training stage: normal terrain, evaluations only for learning curves."""
-        from .learners import RunConfig
+        from dacairl.learners import RunConfig
 
         curves = self.eval_every > 0
         return RunConfig(env_id=self.env_id, total_steps=steps, seed=self.seed, eval_every=self.eval_every,
@@ -507,12 +507,12 @@ class _Stages:
         self.config, self.out, self.progress, self.callback = config, out, progress, callback
 
     def _dataset(self, name: str):
-        from .data import load_dataset
+        from dacairl.data import load_dataset
 
         return load_dataset(self.out / name, env_id=self.config.env_id)
 
     def expert(self) -> dict[str, Any]:
-        from .data import collect_expert_dataset
+        from dacairl.data import collect_expert_dataset
 
         c = self.config
         ds = collect_expert_dataset(c.env_id, c.expert_size, seed=c.data_seed, progress=self.progress)
@@ -521,8 +521,8 @@ class _Stages:
 
     def trainer(self, stage: str) -> tuple[Any, int]:
         """The trainer of training stage ``stage`` (on its data) and its steps."""
-        from .airl import AIRL
-        from .dac import DAC
+        from dacairl.algorithms.airl import AIRL
+        from dacairl.algorithms.dac import DAC
 
         c = self.config
         if stage == "dac":
@@ -551,8 +551,8 @@ class _Stages:
         return self._train("dac")
 
     def augment(self) -> dict[str, Any]:
-        from .augment import augment, load_dac_score
-        from .policy import load_policy
+        from dacairl.algorithms.augment import augment, load_dac_score
+        from dacairl.policy import load_policy
 
         c = self.config
         filtered = c.filter_oversample > 1
@@ -571,9 +571,9 @@ class _Stages:
         return self._train("airl-only")
 
     def evaluate(self) -> dict[str, Any]:
-        from .evaluate import EVAL_SEED_BASE, evaluate
-        from .expert import load_expert
-        from .policy import load_policy
+        from dacairl.evaluate import EVAL_SEED_BASE, evaluate
+        from dacairl.expert import load_expert
+        from dacairl.policy import load_policy
 
         c = self.config
         hardcore = env_info(c.env_id).has_hardcore
@@ -620,7 +620,7 @@ class _Stages:
 
     def _curves(self) -> dict[str, dict[str, list[float]]]:
         """The training-time evaluations (metrics.csv columns) of each trained arm."""
-        from .io import read_metrics
+        from dacairl.io import read_metrics
 
         return {name: read_metrics(self.out / folder / "metrics.csv") for name, folder, _ in ARMS if folder}
 
@@ -704,8 +704,8 @@ def save_comparison_figure(arms: list[dict[str, Any]], out: Path, config: Pipeli
     from matplotlib.figure import Figure
     from matplotlib.ticker import FuncFormatter
 
-    from .io import read_metrics
-    from .plots import return_bars, save_figure
+    from dacairl.io import read_metrics
+    from dacairl.ui.plots import return_bars, save_figure
 
     terrains = ["normal"] + (["hardcore"] if arms[0]["hardcore"] is not None else [])
     panels = len(terrains) + (1 if config.eval_every > 0 else 0)
@@ -830,7 +830,7 @@ example (the paper's main case, 30k -> 300k, hours):
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``pipeline`` on the CLI's subparsers."""
-    from .cli import _common, _env_id, _hidden, _nonnegative, _positive
+    from dacairl.ui.cli import _common, _env_id, _hidden, _nonnegative, _positive
 
     defaults = PipelineConfig()
     p = subparsers.add_parser(

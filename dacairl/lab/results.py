@@ -1,6 +1,6 @@
 """The project's stored results: sweep records published to ``assets/results/``, and their summaries.
 
-A sweep (``dacairl.experiments.sweep``) writes big things into its own folder (expert datasets,
+A sweep (``dacairl.lab.experiments.sweep``) writes big things into its own folder (expert datasets,
 run folders with checkpoints and replay buffers) and one small record per finished run into its
 ``records.jsonl``. The repository ships only the records::
 
@@ -18,7 +18,7 @@ Nothing in a record is typed by hand: every field comes from the run folder or t
 
 Reading::
 
-    from dacairl.results import load_results, final_table
+    from dacairl.lab.results import load_results, final_table
     records = load_results("domain-shift", "paper")
     for row in final_table(records):
         print(row["algo"], row["seeds"], row["hardcore_mean"])
@@ -36,12 +36,12 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from .experiments import (ALGO_NAMES, PIPELINE_ARMS, PipelineSpec, Spec, _curve, _finite, augmentation_label,
+from dacairl.lab.experiments import (ALGO_NAMES, PIPELINE_ARMS, PipelineSpec, Spec, _curve, _finite, augmentation_label,
                           read_records)
-from .envs import ABSORBING_ACTION_BEFORE, OFF_POLICY_LEARNERS
-from .io import atomic_write_bytes, provenance
+from dacairl.envs import ABSORBING_ACTION_BEFORE, OFF_POLICY_LEARNERS
+from dacairl.io import atomic_write_bytes, provenance
 
-RESULTS_DIR = Path(__file__).resolve().parent.parent / "assets" / "results"
+RESULTS_DIR = Path(__file__).resolve().parents[2] / "assets" / "results"
 
 
 def results_path(experiment: str, size: str, results_dir: str | os.PathLike | None = None) -> Path:
@@ -61,7 +61,7 @@ def spec_for(run_id: str) -> Spec | None:
     or of such a training run as it was before ``experiments.PINNED`` (None: none is)."""
     from dataclasses import replace
 
-    from .experiments import EXPERIMENTS, PINNED, SIZES
+    from dacairl.lab.experiments import EXPERIMENTS, PINNED, SIZES
 
     for experiment in EXPERIMENTS.values():
         if not run_id.startswith(experiment.name + "_"):
@@ -168,7 +168,7 @@ def publish_pipeline(pipeline_dir: str | os.PathLike, results_dir: str | os.Path
     Its ``results.json`` (table, settings, wall times, provenance), ``comparison.txt`` and
     ``comparison.png`` are copied; an unfinished pipeline is refused (its stages say where it is).
     """
-    from .pipeline import STAGES, done_stages
+    from dacairl.lab.pipeline import STAGES, done_stages
 
     pipeline_dir = Path(pipeline_dir)
     done = done_stages(pipeline_dir)
@@ -205,7 +205,7 @@ def _ship_policies(run_dir: Path, run_id: str, dest: Path) -> dict[str, str]:
 
 def shipped_policy(record: dict[str, Any], results_dir: str | os.PathLike | None = None):
     """The shipped final policy of a published finished run (``load_policy``), or None if none was shipped."""
-    from .policy import load_policy
+    from dacairl.policy import load_policy
 
     rel = (record.get("shipped") or {}).get("policy")
     return None if rel is None else load_policy(Path(results_dir or RESULTS_DIR) / rel)

@@ -4,7 +4,7 @@ The paper trains one policy on ``Loss = alpha * loss_DAC + (1 - alpha) * loss_AI
 that algorithm's own actor loss with SAC as the shared learner: one squashed-Gaussian actor pi, two
 twin critics, each trained on its own algorithm's reward, and each half's own entropy temperature:
 ``temp_DAC`` is SAC's auto-tuned "alpha" (renamed so it is not confused with the mixing weight) and
-``temp_AIRL`` is 1, the weight AIRL's objective has (``dacairl.airl`` measured why it matters). Pseudocode (one
+``temp_AIRL`` is 1, the weight AIRL's objective has (``dacairl.algorithms.airl`` measured why it matters). Pseudocode (one
 learner step and one step of each discriminator per env step; B = ``disc_batch_size``)::
 
     wrap the expert transitions with absorbing states                        (data.to_absorbing)
@@ -26,8 +26,8 @@ learner step and one step of each discriminator per env step; B = ``disc_batch_s
 
 So ``alpha = 1`` is exactly the DAC (SAC) actor loss and ``alpha = 0`` exactly the AIRL (SAC) actor loss
 on the same batch (``tests/test_mixed.py`` checks both, and the gradient of the mix). ``r_AIRL`` is
-``dacairl.airl``'s default with SAC: f, since the critics' soft backup already pays ``-temp log pi`` at
-the policy's own actions (``dacairl.airl`` explains why ``f - log pi`` of replay actions collapses the
+``dacairl.algorithms.airl``'s default with SAC: f, since the critics' soft backup already pays ``-temp log pi`` at
+the policy's own actions (``dacairl.algorithms.airl`` explains why ``f - log pi`` of replay actions collapses the
 policy). Both discriminators and both
 critics train at every alpha: the weight only says which critic the actor follows, and the
 ``losses/actor_loss_dac`` / ``losses/actor_loss_airl`` columns show how the policy fares under each.
@@ -38,15 +38,15 @@ indicator feature, 0 in every state it acts in.)
 **One representation for everything: DAC's absorbing states.** A true termination leads to the
 absorbing state ``s_a = [0..0, 1]``, which loops to itself with the zero action; the replay, the expert
 data, the actor, both critics and both discriminators see the same ``obs_dim + 1`` features, and every
-row bootstraps (``terminated`` is 0 in wrapped data). DAC needs this (``dacairl.dac``), and so does
+row bootstraps (``terminated`` is 0 in wrapped data). DAC needs this (``dacairl.algorithms.dac``), and so does
 AIRL: its rewards are mostly negative where the discriminator wins, so with Fu et al.'s
 ending (h(s') dropped, nothing after a termination) falling early is the best a policy can do.
-``dacairl.airl`` measured that termination bias and uses absorbing states with PPO and SAC alike; here
-AIRL reads the wrapped rows as ``dacairl.airl`` with SAC does: f on the wrapped observations, so the
+``dacairl.algorithms.airl`` measured that termination bias and uses absorbing states with PPO and SAC alike; here
+AIRL reads the wrapped rows as ``dacairl.algorithms.airl`` with SAC does: f on the wrapped observations, so the
 absorbing state is worth ``f(s_a, 0, s_a) = g(s_a) + (gamma - 1) h(s_a)`` per step, learned like any
 other reward. The discriminator's ``log pi(a|s)`` is the current actor's, and 0 in the self-loop
 ``(s_a, 0, s_a)`` (the policy has no choice there). g is exported as ``run_dir/reward_g.pt`` exactly as
-``dacairl.airl`` does (``load_reward`` reads raw observations and appends the indicator).
+``dacairl.algorithms.airl`` does (``load_reward`` reads raw observations and appends the indicator).
 The entropy temperature is tuned on every row, as DAC (SAC) does.
 
 What is easy to get wrong, as in DAC and AIRL: **rewards are never stored**, they come from the
@@ -64,7 +64,7 @@ Example::
 
     from dacairl.data import collect_expert_dataset
     from dacairl.learners import RunConfig
-    from dacairl.mixed import Mixed, MixedConfig
+    from dacairl.algorithms.mixed import Mixed, MixedConfig
 
     expert = collect_expert_dataset("InvertedPendulum-v5", 5_000)
     result = Mixed(expert, MixedConfig(alpha=0.5)).train(
@@ -81,16 +81,16 @@ from typing import Callable, NamedTuple
 
 import torch
 
-from .adversarial import AdversarialConfig, AdversarialTrainer
-from .airl import save_reward_g, with_wrapped_log_prob
-from .data import TransitionDataset
-from .discriminators import (AIRLDiscriminator, AIRLDiscriminatorConfig, DACDiscriminator,
+from dacairl.algorithms.adversarial import AdversarialConfig, AdversarialTrainer
+from dacairl.algorithms.airl import save_reward_g, with_wrapped_log_prob
+from dacairl.data import TransitionDataset
+from dacairl.algorithms.discriminators import (AIRLDiscriminator, AIRLDiscriminatorConfig, DACDiscriminator,
                              DACDiscriminatorConfig, DiscBatch, with_default_penalty)
-from .envs import env_info
-from .learners.offpolicy import RunConfig
-from .learners.replay import Batch
-from .learners.sac import SAC, SACConfig
-from .nets import TwinQ, polyak_update
+from dacairl.envs import env_info
+from dacairl.learners.offpolicy import RunConfig
+from dacairl.learners.replay import Batch
+from dacairl.learners.sac import SAC, SACConfig
+from dacairl.nets import TwinQ, polyak_update
 
 
 @dataclass
@@ -327,7 +327,7 @@ class Mixed(AdversarialTrainer):
         return {"reward_path": str(self.save_reward(run_dir / "reward_g.pt"))}
 
     def save_reward(self, path: str | os.PathLike) -> Path:
-        """Write AIRL's g (raw observations: SAC normalises nothing) in ``dacairl.airl``'s format."""
+        """Write AIRL's g (raw observations: SAC normalises nothing) in ``dacairl.algorithms.airl``'s format."""
         return save_reward_g(path, self.disc_airl, self.config.airl_disc, self.expert.env_id, None,
                              {"algo": self.algo, "learner": self.config.learner, "alpha": self.config.alpha,
                               "disc_updates": self.disc_updates}, absorbing=True)
