@@ -70,7 +70,9 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from dacairl.envs import AbsorbingTransitions, env_info, make_env, wrap_absorbing
-from dacairl.io import jsonable, atomic_write_bytes, provenance
+from dacairl.expert import card_path, expert_path, load_card, load_expert
+from dacairl.io import atomic_write_bytes, jsonable, provenance
+from dacairl.policy import load_policy
 
 FORMAT = "dacairl-dataset"
 FORMAT_VERSION = 1
@@ -520,9 +522,6 @@ def collect_expert_dataset(
     ``meta["expert_card"]``) or the policy file ``policy_path``. Its kind, metadata and (for a file)
     path go into ``meta["policy"]``.
     """
-    from dacairl.expert import card_path, expert_path, load_card, load_expert
-    from dacairl.policy import load_policy
-
     info = env_info(env_id)
     if policy_path is None:
         policy = load_expert(env_id)

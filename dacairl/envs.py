@@ -27,12 +27,15 @@ state and the learner bootstraps through it.
 
 from __future__ import annotations
 
+import io
 import os
 from dataclasses import dataclass
 from typing import Callable, NamedTuple
 
 import gymnasium as gym
 import numpy as np
+
+from dacairl.io import atomic_write_bytes
 
 
 @dataclass(frozen=True)
@@ -58,12 +61,6 @@ HARDCORE_MAX_EPISODE_STEPS = 2000
 
 #: Hardcore terrain seeds of the paper's Table 1.
 HARDCORE_SEEDS: tuple[int, ...] = (42, 1126, 1140, 37)
-#: The learners whose critic bootstraps through the absorbing state, where the action it takes there
-#: (``AdversarialConfig.absorbing_action``) matters; PPO's does not.
-OFF_POLICY_LEARNERS: tuple[str, ...] = ("td3", "sac")
-#: ``absorbing_action`` of every run recorded before its default became 'zero' (2026-12-15): a record,
-#: run spec or pipeline setting that does not name it ran with this.
-ABSORBING_ACTION_BEFORE = "policy"
 
 
 def env_info(env_id: str) -> EnvInfo:
@@ -208,10 +205,6 @@ def save_gif(frames: list[np.ndarray], path: str | os.PathLike, fps: int = 25, s
     if scale != 1.0:
         w, h = images[0].size
         images = [im.resize((int(w * scale), int(h * scale))) for im in images]
-    import io
-
-    from dacairl.io import atomic_write_bytes
-
     buf = io.BytesIO()
     images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
     atomic_write_bytes(path, buf.getvalue())

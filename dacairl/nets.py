@@ -56,7 +56,7 @@ class TwinQ(nn.Module):
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         x = torch.cat([obs, act], dim=-1)
         # One (B, in) input seen by every member: an expanded view (no copy) feeds baddbmm directly,
-        # which measured ~8% faster per SAC update than broadcasting inside matmul.
+        # faster than broadcasting inside matmul (docs/findings/cpu-speed.md).
         x = x.unsqueeze(0).expand(self.out.weight.shape[0], *x.shape)
         for layer in self.layers:
             x = F.relu(layer(x))

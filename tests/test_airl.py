@@ -149,9 +149,9 @@ def test_reward_conventions_and_per_learner_defaults(expert):
     sac = AIRLConfig(learner="sac")  # SAC's soft backup carries -log pi: the reward is f
     assert sac.entropy_from_learner is True and sac.disc_updates_per_round == 1
     # ... at AIRL's entropy weight 1, fixed, whatever SACConfig it was given
-    assert not sac.sac.autotune and sac.sac.init_alpha == 1.0
+    assert not sac.sac.autotune and sac.sac.init_temperature == 1.0
     given = AIRLConfig(learner="sac", sac=SACConfig(learning_starts=7, autotune=True), sac_temperature=0.5)
-    assert not given.sac.autotune and given.sac.init_alpha == 0.5 and given.sac.learning_starts == 7
+    assert not given.sac.autotune and given.sac.init_temperature == 0.5 and given.sac.learning_starts == 7
     assert AIRLConfig(learner="sac", sac_temperature=None).sac.autotune  # SAC's own tuning
     assert AIRLConfig().ppo == PPOConfig()  # PPO untouched
     with pytest.raises(ValueError, match="sac_temperature"):
@@ -448,3 +448,90 @@ def test_entropy_weight_scales_log_pi_in_the_reward_only():
     torch.testing.assert_close(disc.logits(batch).detach(), f - batch.log_prob)
     with pytest.raises(ValueError, match="entropy_weight"):
         AIRLConfig(entropy_weight=-1.0)
+
+
+# ---- the exported reward: g, g(s_a), h, the discount ------------------------------------------------
+
+@pytest.mark.parametrize("state_only", [True, False])
+def test_reward_file_gives_the_discriminators_numbers_on_real_and_absorbing_rows(falling, tmp_path, state_only):
+    airl = AIRL(falling, replace(tiny(absorbing=True), disc=AIRLDiscriminatorConfig(
+        state_only=state_only, reward_hidden=(16,), potential_hidden=(16,), grad_penalty=0.0)))
+    airl.setup(RUN)
+    airl.learner.obs_rms.update(torch.randn(500, 4) * torch.tensor([0.5, 2.0, 3.0, 0.1]) + 1.0)
+    path = airl.save_reward(tmp_path / "reward_g.pt")
+    reward = load_reward(path, env_id=ENV)
+    assert reward.version == 2 and reward.absorbing and reward.gamma == airl.learner.config.gamma
+    batch = airl.expert_transitions()  # raw rows, then one self-loop row per termination
+    prep = airl.prepare(batch)
+    real, loops = batch.absorbing == 0, batch.absorbing == 1
+    assert loops.sum() == int(falling.terminated.sum()) > 0
+    with torch.no_grad():
+        g = airl.disc.reward_test(prep.obs, prep.actions)  # the discriminator's own g on its own inputs
+        h = airl.disc.h(prep.obs).squeeze(-1)
+    obs, actions = batch.obs[real].numpy(), batch.actions[real].numpy()
+    np.testing.assert_allclose(reward(obs, None if state_only else actions), g[real].numpy(), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(reward.potential(obs), h[real].numpy(), rtol=1e-5, atol=1e-6)
+    assert reward.absorbing_reward == pytest.approx(float(g[loops][0]), rel=1e-5, abs=1e-6)
+    # ... and f of the self-loop, the per-step reward AIRL's learner gets in s_a, from g(s_a) and h(s_a)
+    gamma = reward.gamma
+    f_loop = reward.absorbing_reward + (gamma - 1.0) * float(h[loops][0])
+    assert airl.absorbing_reward().item() == pytest.approx(f_loop, rel=1e-5, abs=1e-6)
+    # a termination is scored with the absorbing state's discounted future
+    flags = np.zeros(len(obs), np.float32)
+    flags[:3] = 1.0
+    with_end = reward(obs, None if state_only else actions, terminated=flags)
+    np.testing.assert_allclose(with_end - reward(obs, None if state_only else actions),
+                               flags * gamma * reward.absorbing_reward / (1 - gamma), rtol=1e-5, atol=1e-5)
+    assert reward.termination_value(0.5) == pytest.approx(reward.absorbing_reward)
+
+
+def test_a_reward_file_of_another_env_is_refused(expert, tmp_path):
+    airl = ready(expert, absorbing=True)
+    path = airl.save_reward(tmp_path / "reward_g.pt")
+    with pytest.raises(ValueError, match=r"learned on 'InvertedPendulum-v5', not on 'Hopper-v5'"):
+        load_reward(path, env_id="Hopper-v5")
+    with pytest.raises(ValueError, match="expects 4 features"):
+        load_reward(path)(np.zeros((2, 11), np.float32))
+
+
+def test_version_1_reward_files_still_load(expert, tmp_path):
+    airl = ready(expert, absorbing=True)
+    payload = safe_torch_load(airl.save_reward(tmp_path / "v2.pt"))
+    for key in ("gamma", "potential_hidden", "potential_state_dict"):
+        del payload[key]
+    payload["version"] = 1
+    torch.save(payload, tmp_path / "v1.pt")
+    old, new = load_reward(tmp_path / "v1.pt"), load_reward(tmp_path / "v2.pt")
+    obs = expert.obs[:5]
+    np.testing.assert_array_equal(old(obs), new(obs))
+    assert old.absorbing_reward == new.absorbing_reward and old.gamma is None
+    with pytest.raises(ValueError, match="does not record AIRL's discount: pass gamma"):
+        old(obs, terminated=np.ones(5))
+    np.testing.assert_allclose(old(obs, terminated=np.ones(5), gamma=0.99), new(obs, terminated=np.ones(5)))
+    with pytest.raises(ValueError, match="holds g only"):
+        old.potential(obs)
+    payload["version"] = 3
+    torch.save(payload, tmp_path / "v3.pt")
+    with pytest.raises(ValueError, match="version 3"):
+        load_reward(tmp_path / "v3.pt")
+
+
+def test_published_reward_files_load_and_score_the_absorbing_state():
+    from pathlib import Path
+
+    files = sorted((Path(__file__).parents[1] / "assets" / "results" / "policies").glob("*.reward_g.pt"))
+    assert files, "the results folder ships AIRL rewards"
+    for path in files:
+        reward = load_reward(path)
+        assert load_reward(path, env_id=reward.env_id).env_id in path.name
+        assert (reward.absorbing_reward is None) is not reward.absorbing
+        assert reward.absorbing_reward is None or np.isfinite(reward.absorbing_reward)
+        assert np.isfinite(reward(np.zeros((2, reward.obs_dim), np.float32), terminated=np.ones(2), gamma=0.99)).all()
+
+
+def test_without_absorbing_states_nothing_follows_a_termination(expert, tmp_path):
+    airl = ready(expert, absorbing=False)
+    reward = load_reward(airl.save_reward(tmp_path / "reward_g.pt"))
+    obs = expert.obs[:4]
+    assert reward.absorbing_reward is None and reward.termination_value() == 0.0
+    np.testing.assert_array_equal(reward(obs, terminated=np.ones(4)), reward(obs))

@@ -211,6 +211,15 @@ def test_absorbing_action_reaches_the_learner(expert, learner):
         assert dac.learner.zero_absorbing_action is zero
 
 
+@pytest.mark.parametrize("learner", ["td3", "sac"])
+def test_absorbing_rows_leave_the_actor_loss_by_default(expert, learner):
+    for config, skips in ((tiny(learner=learner), True), (tiny(learner=learner, absorbing_in_actor_loss=True), False),
+                          (tiny(learner=learner, absorbing=False), False)):  # no indicator: nothing to leave out
+        dac = DAC(expert, config)
+        dac.setup(RUN)
+        assert dac.learner.actor_skips_absorbing is skips
+
+
 def test_sac_learner_exports_an_absorbing_gaussian_policy(expert, tmp_path):
     dac = DAC(expert, tiny(learner="sac"))
     result = dac.train(replace(RUN, total_steps=250, eval_episodes=0), run_dir=tmp_path, progress=False)

@@ -47,14 +47,17 @@ def _airl(seed=0, **kwargs):
 
 # ---- the shared loss -------------------------------------------------------------------------------
 
-def test_bce_matches_minus_log_sigmoid_and_metrics():
-    disc = _dac(grad_penalty=0.0)
+@pytest.mark.parametrize("bce_weight", [1.0, 0.5])
+def test_bce_matches_minus_log_sigmoid_and_metrics(bce_weight):
+    disc = _dac(grad_penalty=0.0, bce_weight=bce_weight)
     expert, policy = _batch(seed=1), _batch(n=4, seed=2)  # the halves may differ in size without a GP
     loss, info = disc.loss(expert, policy)
     with torch.no_grad():
         le = disc.net(torch.cat([expert.obs, expert.actions], -1)).squeeze(-1)
         lp = disc.net(torch.cat([policy.obs, policy.actions], -1)).squeeze(-1)
-        expected = 0.5 * (-torch.log(torch.sigmoid(le)).mean() - torch.log(1 - torch.sigmoid(lp)).mean())
+        bce_expert = -torch.log(torch.sigmoid(le)).mean()
+        bce_policy = -torch.log(1 - torch.sigmoid(lp)).mean()
+        expected = bce_weight * (bce_expert + bce_policy)
     torch.testing.assert_close(loss.detach(), expected)
     torch.testing.assert_close(info["disc/loss"], expected)
     torch.testing.assert_close(info["disc/expert_acc"], (le > 0).float().mean())
@@ -76,8 +79,19 @@ def test_dac_reward_is_log_d_minus_log_one_minus_d():
 
 # ---- gradient penalty ------------------------------------------------------------------------------
 
-def test_gradient_penalty_matches_hand_autograd_with_fixed_eps():
-    disc = _dac()
+def test_dac_default_loss_is_the_reference_sum_and_airl_keeps_the_mean_of_halves():
+    # google-research dac, gail.py: tfgan's modified_discriminator_loss (the sum of the two BCE means) + 10 GP;
+    # imitation's AIRL: one BCE over the concatenated expert and policy batch (the mean of the halves).
+    assert DACDiscriminatorConfig().bce_weight == 1.0 and _dac().bce_weight == 1.0
+    assert _airl().bce_weight == 0.5
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="bce_weight"):
+            _dac(bce_weight=bad)
+
+
+@pytest.mark.parametrize("bce_weight", [1.0, 0.5])
+def test_gradient_penalty_matches_hand_autograd_with_fixed_eps(bce_weight):
+    disc = _dac(bce_weight=bce_weight)
     expert, policy = _batch(seed=1), _batch(seed=2)
     loss, info = disc.loss(expert, policy, generator=torch.Generator().manual_seed(7))
 
@@ -98,7 +112,8 @@ def test_gradient_penalty_matches_hand_autograd_with_fixed_eps():
     disc.zero_grad()
     le = disc.logits(expert)
     lp = disc.logits(policy)
-    bce = 0.5 * (F.softplus(-le).mean() + F.softplus(lp).mean())
+    bce = bce_weight * (F.softplus(-le).mean() + F.softplus(lp).mean())
+    torch.testing.assert_close(info["disc/bce"], bce.detach())
     (bce + 10.0 * gp).backward()
     for a, b in zip(got, (p.grad for p in disc.parameters())):
         torch.testing.assert_close(a, b)

@@ -18,10 +18,14 @@ import pytest
 import torch
 
 from cli_helpers import cli
+from dacairl.algorithms.registry import LEARNING_STARTS
+from dacairl.lab import compat
 from dacairl.lab import experiments as ex
-from dacairl.lab.experiments import (EXPERIMENTS, PINNED, PIPELINE_ARMS, SIZES, PipelineBudget, PipelineSpec, RunSpec,
-                                 SweepError, append_record, get_experiment, grid, make_record, read_records, run_one, run_sweep,
-                                 spec_from_dict, sweep)
+from dacairl.lab import sweep as sweeps
+from dacairl.lab.experiments import (EXPERIMENTS, PIPELINE_ARMS, SIZES, PipelineBudget, PipelineSpec, RunSpec,
+                                     get_experiment, grid, spec_from_dict)
+from dacairl.lab.records import append_record, make_record, read_records
+from dacairl.lab.sweep import SweepError, run_one, run_sweep, sweep
 from dacairl.lab.pipeline import PAPER_TABLE2, STAGE_OUTPUTS, STAGES, marker_path
 
 IP = "InvertedPendulum-v5"
@@ -90,7 +94,7 @@ def test_other_experiments_keep_their_run_ids():
         spec = grid(name, size)[i]
         assert dict(spec.overrides)["absorbing_action"] == "zero" and spec.run_id != run_id
         assert spec.algorithm_config().absorbing_action == "zero"
-        old = replace(spec, overrides=tuple(o for o in spec.overrides if o not in PINNED))
+        old = replace(spec, overrides=compat.unpinned(spec.algo, spec.learner, spec.overrides)[-1])
         assert old.run_id == run_id and old.algorithm_config().absorbing_action == "policy"
 
 
@@ -141,11 +145,10 @@ def test_quick_and_lab_are_small():
 
 
 def test_specs_build_the_train_commands_configs():
-    from dacairl.ui.cli import TRAIN_LEARNING_STARTS
 
     dac, airl = grid("domain-shift", "lab")
     cfg = dac.algorithm_config()
-    assert (cfg.learner, cfg.td3.hidden, cfg.td3.learning_starts) == ("td3", (256, 256), TRAIN_LEARNING_STARTS)
+    assert (cfg.learner, cfg.td3.hidden, cfg.td3.learning_starts) == ("td3", (256, 256), LEARNING_STARTS)
     assert airl.algorithm_config().ppo.hidden == (64, 64)
     run = dac.run_config()
     assert (run.total_steps, run.eval_hardcore, run.threads) == (50_000, True, 1)
@@ -389,7 +392,7 @@ def test_finished_run_folder_is_recorded_without_training(swept, tmp_path):
 
 def test_second_sweep_on_the_same_folder_is_refused(swept):
     out, _, _ = swept
-    with ex._SweepLock(out):
+    with sweeps._SweepLock(out):
         with pytest.raises(SweepError, match="another sweep"):
             run_sweep("sanity", "quick", out, only_env=IP, progress=False)
 
@@ -506,7 +509,7 @@ def test_cli_sweep_alpha_selects_the_mixed_runs_of_those_alphas(monkeypatch, tmp
 
     def fake_run_sweep(name, size, out, workers, progress, only_env, select, file, reuse_from, **backend):
         chosen["alphas"] = [s.algorithm_config().alpha for s in grid(name, size) if select(s)]
-        return ex.SweepReport([], [], [], {}, str(out))
+        return sweeps.SweepReport([], [], [], {}, str(out))
 
     monkeypatch.setattr(ex, "run_sweep", fake_run_sweep)
     code, _, err = cli(["sweep", "alpha-sweep", "--alpha", "0.25", "--alpha", "1", "--out", tmp_path / "s"])
@@ -519,7 +522,7 @@ def test_cli_sweep_augmentation_selects_those_pipelines(monkeypatch, tmp_path):
 
     def fake_run_sweep(name, size, out, workers, progress, only_env, select, file, reuse_from, **backend):
         chosen["pairs"] = [(s.expert_size, s.augmented_size) for s in grid(name, size) if select(s)]
-        return ex.SweepReport([], [], [], {}, str(out))
+        return sweeps.SweepReport([], [], [], {}, str(out))
 
     monkeypatch.setattr(ex, "run_sweep", fake_run_sweep)
     code, _, err = cli(["sweep", "augmentation-normal", "--size", "lab", "--augmentation", "200k->1M",

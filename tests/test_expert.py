@@ -7,9 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from dacairl import expert as expert_mod
+from dacairl import expert as expert_paths
+from dacairl.learners import expert as expert_mod
+from dacairl.envs import env_info
 from dacairl.evaluate import EVAL_SEED_BASE, evaluate, train_reset_seed
-from dacairl.learners.offpolicy import RunConfig, seed_everything, train_off_policy
+from dacairl.learners.offpolicy import train_off_policy
+from dacairl.learners.run import RunConfig, seed_everything
 from dacairl.learners.replay import ReplayBuffer
 from dacairl.learners.sac import SAC, SACConfig
 
@@ -20,7 +23,7 @@ def test_presets_cover_every_env_with_the_issue_targets():
 
 
 def test_card_seeds_are_disjoint_from_training_and_selection_seeds():
-    card = set(range(expert_mod.CARD_SEED_BASE, expert_mod.CARD_SEED_BASE + 1000))
+    card = set(range(expert_paths.CARD_SEED_BASE, expert_paths.CARD_SEED_BASE + 1000))
     selection = set(range(EVAL_SEED_BASE, EVAL_SEED_BASE + 1000))
     training = {train_reset_seed(seed, ep) for seed in (*range(30), 10**6, 2**31) for ep in range(5000)}
     assert not card & selection and not card & training and not selection & training
@@ -38,7 +41,7 @@ def tiny_run(tmp_path):
 
 
 def test_make_card_installs_policy_and_card(tiny_run, tmp_path, monkeypatch):
-    monkeypatch.setattr(expert_mod, "EXPERTS_DIR", tmp_path / "experts")
+    monkeypatch.setattr(expert_paths, "EXPERTS_DIR", tmp_path / "experts")
     card = expert_mod.make_card("InvertedPendulum-v5", tiny_run, episodes=3)
     assert (tmp_path / "experts" / "InvertedPendulum-v5.pt").exists()
     on_disk = json.loads((tmp_path / "experts" / "InvertedPendulum-v5.json").read_text())
@@ -53,20 +56,29 @@ def test_make_card_installs_policy_and_card(tiny_run, tmp_path, monkeypatch):
 
 
 def test_missing_expert_names_the_command_to_train_it(tmp_path, monkeypatch):
-    monkeypatch.setattr(expert_mod, "EXPERTS_DIR", tmp_path)
+    monkeypatch.setattr(expert_paths, "EXPERTS_DIR", tmp_path)
     with pytest.raises(FileNotFoundError, match="expert train --env Hopper-v5"):
-        expert_mod.load_expert("Hopper-v5")
+        expert_paths.load_expert("Hopper-v5")
 
 
 @pytest.mark.parametrize("env_id", ["InvertedPendulum-v5", "Hopper-v5", "BipedalWalker-v3"])
 def test_shipped_expert_card_matches_its_policy(env_id):
-    """The card's evaluation replays exactly with the shipped policy file.
+    """The shipped policy, on the card's episodes, still shows what its card says, on any CPU.
 
-    Same episodes, same batch: BipedalWalker is chaotic, and a different batch size rounds the policy's
-    matrix products differently, which can change an episode (see notebook 01).
+    A rollout of Hopper or BipedalWalker is chaotic: the last bits of a matrix product, which differ between
+    CPUs' kernels and thread counts, change single episodes (by up to 410 on Hopper, an Intel card replayed on
+    an AMD CPU). So the mean return and length are compared within 3 % (Hopper's card: 3 standard errors of
+    its mean), and what does not move: the target met or missed, no fall where the card has none.
     """
-    card = expert_mod.load_card(env_id)
-    policy = expert_mod.load_expert(env_id)
-    ev = evaluate(policy, env_id, episodes=card["evaluation"]["episodes"], seed=expert_mod.CARD_SEED_BASE)
-    np.testing.assert_allclose(ev.returns, card["evaluation"]["returns"], rtol=1e-6)
-    assert ev.mean >= card["target_return"] if card["meets_target"] else ev.mean < card["target_return"]
+    card = expert_paths.load_card(env_id)
+    recorded = card["evaluation"]
+    policy = expert_paths.load_expert(env_id)
+    ev = evaluate(policy, env_id, episodes=recorded["episodes"], seed=expert_paths.CARD_SEED_BASE)
+    assert len(ev.returns) == len(recorded["returns"]) == recorded["episodes"]
+    assert ev.mean == pytest.approx(recorded["return_mean"], rel=0.03)
+    assert ev.mean_length == pytest.approx(recorded["length_mean"], rel=0.03)
+    assert (ev.mean >= card["target_return"]) is card["meets_target"]
+    if recorded["length_mean"] == env_info(env_id).max_episode_steps:  # every card episode lasts: none falls
+        assert ev.lengths == [env_info(env_id).max_episode_steps] * recorded["episodes"]
+    if env_id == "BipedalWalker-v3" and recorded["return_min"] >= card["target_return"]:  # a fall ends at -100
+        assert -100.0 not in ev.final_rewards and ev.min >= card["target_return"]

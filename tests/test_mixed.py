@@ -46,19 +46,21 @@ def ready(expert, falling, alpha=0.5, temperature=0.3, **kw) -> tuple[Mixed, Bat
     w = to_absorbing(falling)
     mixed.buffer.add_batch(w.obs, w.actions, np.full(len(w.obs), 123.0), w.next_obs, np.zeros(len(w.obs)))
     with torch.no_grad():
-        mixed.learner.log_alpha.fill_(math.log(temperature))
+        mixed.learner.log_temperature.fill_(math.log(temperature))
     return mixed, mixed.buffer.all()
 
 
-def by_hand_actor_losses(learner, batch, seed) -> tuple[torch.Tensor, torch.Tensor]:
-    """(L_DAC, L_AIRL) by hand from the actor and both critics, on the a~ drawn after ``manual_seed(seed)``."""
+def by_hand_actor_losses(learner, batch, seed, every_row=False) -> tuple[torch.Tensor, torch.Tensor]:
+    """(L_DAC, L_AIRL) by hand from the actor and both critics, on the a~ drawn after ``manual_seed(seed)``:
+    means over the rows not in s_a, or over ``every_row``."""
     torch.manual_seed(seed)
     action, logp = learner.actor(batch.obs)
-    temp = learner.log_alpha.detach().exp()  # DAC's half: SAC's tuned temperature; AIRL's: fixed at 1
+    temp = learner.log_temperature.detach().exp()  # DAC's half: SAC's tuned temperature; AIRL's: fixed at 1
     q_dac, q_airl = learner.critic(batch.obs, action), learner.critic_airl(batch.obs, action)
     per_row_dac = temp * logp - torch.minimum(q_dac[0], q_dac[1])
     per_row_airl = 1.0 * logp - torch.minimum(q_airl[0], q_airl[1])
-    return per_row_dac.mean(), per_row_airl.mean()
+    real = slice(None) if every_row else batch.obs[:, -1] == 0
+    return per_row_dac[real].mean(), per_row_airl[real].mean()
 
 
 def hand_f(disc, obs, next_obs, terminated):
@@ -92,22 +94,31 @@ def test_config_defaults_and_errors(expert):
 
 # ---- the actor loss --------------------------------------------------------------------------------
 
+@pytest.mark.parametrize("absorbing_in_actor_loss", [False, True])
 @pytest.mark.parametrize("alpha", [1.0, 0.0])
-def test_alpha_one_and_zero_are_the_pure_actor_losses(expert, falling, alpha):
-    mixed, batch = ready(expert, falling, alpha)
+def test_alpha_one_and_zero_are_the_pure_actor_losses(expert, falling, alpha, absorbing_in_actor_loss):
+    mixed, batch = ready(expert, falling, alpha, absorbing_in_actor_loss=absorbing_in_actor_loss)
     learner = mixed.learner
-    ref_dac, ref_airl = (x.detach() for x in by_hand_actor_losses(learner, batch, seed=7))
+    assert (batch.obs[:, -1] == 1).sum() == 100  # the falling policy's self-loops are in the batch
+    assert learner.actor_skips_absorbing is not absorbing_in_actor_loss
+    ref_dac, ref_airl = (x.detach() for x in by_hand_actor_losses(learner, batch, 7, absorbing_in_actor_loss))
     assert not torch.allclose(ref_dac, ref_airl)  # two different critics: the test can tell them apart
     torch.manual_seed(7)
     loss, info = learner.compute_loss_pi(batch)
     torch.testing.assert_close(loss.detach(), ref_dac if alpha == 1.0 else ref_airl)
     torch.testing.assert_close(info["losses/actor_loss_dac"], ref_dac)
     torch.testing.assert_close(info["losses/actor_loss_airl"], ref_airl)
-    if alpha == 1.0:  # ... and DAC's own learner, SAC with the same actor and Q_DAC, agrees
-        sac = SAC(learner.obs_dim, learner.act_dim, learner.low, learner.high, learner.config)
-        sac.load_state_dict(learner.state_dict())
-        torch.manual_seed(7)
-        torch.testing.assert_close(sac.compute_loss_pi(batch)[0].detach(), loss.detach())
+    # ... and the pure algorithms' own learner, SAC with the same actor and that half's critic and
+    # temperature, under the same rule for s_a (DAC: Q_DAC, the tuned temperature; AIRL: Q_AIRL, 1)
+    sac = SAC(learner.obs_dim, learner.act_dim, learner.low, learner.high, learner.config,
+              **mixed.absorbing_rules())
+    sac.load_state_dict(learner.state_dict())
+    if alpha == 0.0:
+        sac.critic.load_state_dict(learner.critic_airl.state_dict())
+        with torch.no_grad():
+            sac.log_temperature.fill_(0.0)
+    torch.manual_seed(7)
+    torch.testing.assert_close(sac.compute_loss_pi(batch)[0].detach(), loss.detach())
 
 
 def test_actor_gradient_is_the_mix_of_the_two_gradients(expert, falling):
@@ -138,7 +149,7 @@ def test_both_critics_bootstrap_through_the_absorbing_state(expert, falling, abs
         if absorbing_action == "zero":  # s_a: its self-loop's zero action, log pi 0, for both critics
             into = batch.next_obs[:, -1] == 1
             next_action, next_logp = next_action.masked_fill(into[:, None], 0.0), next_logp.masked_fill(into, 0.0)
-        temp, gamma = learner.log_alpha.exp(), learner.config.gamma
+        temp, gamma = learner.log_temperature.exp(), learner.config.gamma
         v_dac = learner.critic_target(batch.next_obs, next_action).min(0).values - temp * next_logp
         v_airl = learner.critic_airl_target(batch.next_obs, next_action).min(0).values - 1.0 * next_logp
         falls = (batch.next_obs[:, -1] == 1) & (batch.obs[:, -1] == 0)  # into the absorbing state

@@ -1,11 +1,16 @@
-"""The lab notebooks follow the project's conventions (DESIGN: "Notebooks and nbval")."""
+"""The lab notebooks follow the project's conventions: layout, stored outputs, and what nbval compares.
+
+nbval compares a cell's stored output with a fresh run; the stored outputs come from one machine and CI runs
+on another, so no compared output may be a number of a chaotic rollout (see docs/testing.md)."""
 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
+from nbval.plugin import find_comment_markers, find_metadata_tags, get_sanitize_patterns
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 
@@ -40,3 +45,92 @@ def test_notebook_is_stored_executed_without_widget_state(path):
         if c["outputs"]:
             assert c["execution_count"] is not None, "nbval refuses outputs whose count is null"
         assert not any(o.get("output_type") == "error" for o in c["outputs"])
+
+
+# -- what nbval compares is the same on every CPU and thread count ---------------------------------------
+
+#: Calls that roll out a policy or train one. A rollout of BipedalWalker or Hopper is chaotic: the last bits
+#: of a matrix product (which differ between CPUs' kernels and thread counts) change its returns and lengths.
+ROLLOUT_CALL = re.compile(
+    r"\b(evaluate\w*|rollout\w*|collect_expert_dataset|collect_dataset|augment|run_pipeline|sweep|train\w*)\s*\("
+)
+#: nbval compares every output field but these (its defaults without --nbdime).
+UNCOMPARED_FIELDS = {"image/png", "image/jpeg", "application/vnd.jupyter.widget-view+json"}
+FIGURE_REPR = re.compile(r"<Figure size \d+x\d+ with \d+ Axes>")
+SANITIZE_PATTERNS = get_sanitize_patterns(
+    (Path(__file__).resolve().parent / "nbval_sanitize.cfg").read_text()
+)
+
+
+def compared_text(cell: dict) -> str:
+    """The stored output text of ``cell`` that nbval compares, after the sanitize file; "" when it is ignored."""
+    markers = dict(find_metadata_tags(cell["metadata"])) | dict(find_comment_markers("".join(cell["source"])))
+    if markers.get("skip") or markers.get("check") is False:
+        return ""
+    texts = []
+    for output in cell["outputs"]:
+        if output["output_type"] == "stream":
+            texts.append("".join(output["text"]))
+        for field, value in output.get("data", {}).items():
+            if field not in UNCOMPARED_FIELDS:
+                texts.append(value if isinstance(value, str) else "".join(value))
+    text = "\n".join(texts)
+    for regex, replacement in SANITIZE_PATTERNS:
+        text = re.sub(regex, replacement, text)
+    return text
+
+
+def rollout_cells_with_compared_numbers(nb: dict) -> list[int]:
+    """Indices (among code cells) of cells that roll out or train and whose compared output shows a number.
+
+    Such a cell must carry the ``nbval-ignore-output`` tag (and assert what holds on every CPU), or print no
+    number of the rollout; a figure's repr (its size and axes) is not one.
+    """
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    return [i for i, c in enumerate(code) if ROLLOUT_CALL.search("".join(c["source"]))
+            and re.search(r"\d", FIGURE_REPR.sub("", compared_text(c)))]
+
+
+def synthetic_notebook(source: str, stdout: str, tags: tuple[str, ...] = ()) -> dict:
+    return {"cells": [{"cell_type": "markdown", "metadata": {}, "source": "# a lab"},
+                      {"cell_type": "code", "metadata": {"tags": list(tags)}, "source": "SEED = 0", "outputs": []},
+                      {"cell_type": "code", "metadata": {"tags": list(tags)}, "source": source,
+                       "outputs": [{"output_type": "stream", "name": "stdout", "text": stdout}]}]}
+
+
+def test_the_rule_flags_an_untagged_rollout_that_prints_its_returns():
+    line = "BipedalWalker-v3 (normal, 3 episodes): return 307.7 +- 0.5 [min 307.3, max 308.4], length 840\n"
+    source = "r = evaluate(expert, 'BipedalWalker-v3', episodes=3)\nprint(r)"
+    assert rollout_cells_with_compared_numbers(synthetic_notebook(source, line)) == [1]
+    assert rollout_cells_with_compared_numbers(synthetic_notebook(source, line, ("nbval-ignore-output",))) == []
+    assert rollout_cells_with_compared_numbers(synthetic_notebook(source, line, ("nbval-skip",))) == []
+    commented = "# NBVAL_IGNORE_OUTPUT\n" + source
+    assert rollout_cells_with_compared_numbers(synthetic_notebook(commented, line)) == []
+    # training too, and every rollout entry point of the library
+    trained = "result = DAC(expert, config).train(run)\nprint(result.final_eval['mean'])"
+    assert rollout_cells_with_compared_numbers(synthetic_notebook(trained, "-176.1\n")) == [1]
+    for call in ("collect_expert_dataset(ENV_ID, 5000)", "collect_dataset(policy, ENV_ID, 301)",
+                 "envs.rollout_frames(policy.act, ENV_ID)", "run_pipeline(config, out)", "sweep('sanity', 'quick', out)",
+                 "evaluate_hardcore_seeds(policy)"):
+        assert rollout_cells_with_compared_numbers(synthetic_notebook(f"x = {call}\nprint(x)", "size 5000\n")) == [1]
+
+
+def test_the_rule_lets_through_what_is_the_same_on_every_cpu():
+    source = "r = evaluate(expert, 'BipedalWalker-v3', episodes=3)\nassert r.min >= 300\nprint('invariants hold')"
+    assert rollout_cells_with_compared_numbers(synthetic_notebook(source, "invariants hold\n")) == []
+    figure = {"output_type": "display_data", "metadata": {},
+              "data": {"image/png": "iVBORw0KGgo=", "text/plain": "<Figure size 1200x260 with 1 Axes>"}}
+    nb = synthetic_notebook("frames, ret = envs.rollout_frames(expert.act, ENV_ID)\nplots.show_frames(frames)", "")
+    nb["cells"][2]["outputs"] = [figure]
+    assert rollout_cells_with_compared_numbers(nb) == []
+    # a table read from assets/results/ is recorded text: compared, whatever numbers it holds
+    assert rollout_cells_with_compared_numbers(synthetic_notebook("print(final_table(records))", "309.2\n")) == []
+    # the sanitize file's masks apply: a wall time is masked before the check
+    assert rollout_cells_with_compared_numbers(synthetic_notebook("t = train_off_policy(a, run)", "done in 5.4 s\n")) == []
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_no_compared_output_is_a_number_of_a_rollout(path):
+    flagged = rollout_cells_with_compared_numbers(json.loads(path.read_text()))
+    assert flagged == [], (f"code cells {flagged} roll out or train a policy and nbval compares the numbers they "
+                           "print, which differ between CPUs: tag them nbval-ignore-output and assert what holds")

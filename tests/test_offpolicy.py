@@ -16,7 +16,8 @@ import torch
 import dacairl
 from dacairl.envs import env_info
 from dacairl.io import read_metrics, safe_torch_load
-from dacairl.learners.offpolicy import RunConfig, seed_everything, train_off_policy
+from dacairl.learners.offpolicy import train_off_policy
+from dacairl.learners.run import RunConfig, seed_everything
 from dacairl.learners.replay import ReplayBuffer
 from dacairl.learners.sac import SAC, SACConfig
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from dacairl.learners.replay import Batch, ReplayBuffer
+from dacairl.learners.replay import Batch, ReplayBuffer, absorbing_rows, real_row_mean
 
 OBS, ACT = 3, 2
 
@@ -141,3 +141,12 @@ def test_empty_buffer_errors():
         buf.sample(2, torch.Generator())
     with pytest.raises(ValueError, match="capacity"):
         ReplayBuffer(OBS, ACT, 0)
+
+
+def test_real_row_mean_leaves_the_absorbing_state_out():
+    obs = torch.tensor([[0.3, -1.0, 0.0], [0.0, 0.0, 1.0], [2.0, 0.5, 0.0], [0.0, 0.0, 1.0]])
+    values = torch.tensor([1.0, 100.0, 3.0, -50.0])
+    assert absorbing_rows(obs).tolist() == [False, True, False, True]
+    assert real_row_mean(values, obs).item() == 2.0  # (1 + 3) / 2
+    only_loops = real_row_mean(values[[1, 3]], obs[[1, 3]])
+    assert only_loops.item() == 0.0 and torch.isfinite(only_loops)  # no real row: 0, not NaN

@@ -1,4 +1,5 @@
-"""The README's generated tables match the records in assets/ (no number typed by hand)."""
+"""The generated parts of README.md and docs/ match the records in assets/ (no number typed by hand), and
+the verdict of each claim of the paper follows its rule."""
 
 from __future__ import annotations
 
@@ -6,24 +7,178 @@ import json
 
 import pytest
 
+from dacairl.lab.experiments import grid
 from dacairl.ui import report
 
 
-def test_readme_is_current_with_assets():
-    assert report.update_readme(check=True), "README.md is stale: run `python -m dacairl report`"
+def test_readme_is_a_front_door():
+    lines = report.README.read_text().splitlines()
+    assert len(lines) <= 150, f"README.md has {len(lines)} lines; the rest belongs in docs/"
+    assert "pip install -r environment.txt" in report.README.read_text()
+    assert "python -m pytest" in report.README.read_text()
 
 
-def test_render_fills_sections_from_cards(tmp_path):
-    text = "x\n" + "".join(f"<!-- {name}:start -->\nold\n<!-- {name}:end -->\n" for name in report.SECTIONS)
-    out = report.render(text)
+def test_generated_files_are_current_with_assets():
+    assert report.regenerate(check=True) == [], "stale: run `python -m dacairl report`"
+
+
+def test_check_finds_a_stale_file_and_regenerate_repairs_it(tmp_path):
+    stale = tmp_path / "page.md"
+    current = report.render(report.README.read_text(), ["claims"])
+    stale.write_text(current.replace("<!-- claims:start -->\n", "<!-- claims:start -->\n| Table 1 | typed by hand |\n"))
+    files = {stale: ("claims",)}
+    assert report.regenerate(check=True, files=files) == [stale]
+    assert stale.read_text() != current  # check writes nothing
+    assert report.regenerate(files=files) == [stale] and stale.read_text() == current
+    assert report.regenerate(check=True, files=files) == []
+
+
+def test_every_generated_block_has_its_markers_in_its_file():
+    for path, names in report.GENERATED.items():
+        text = path.read_text()
+        for name in names:
+            assert f"<!-- {name}:start -->" in text and f"<!-- {name}:end -->" in text, (path, name)
+
+
+def test_render_fills_sections_from_cards():
+    text = "x\n<!-- experts:start -->\nold\n<!-- experts:end -->\n"
+    out = report.render(text, ["experts"])
     card = json.loads((report.ASSETS / "experts" / "InvertedPendulum-v5.json").read_text())
     assert f"{card['evaluation']['return_mean']:.1f}" in out
     assert "old" not in out
 
 
-def test_render_requires_markers():
+def test_render_requires_markers(tmp_path):
     with pytest.raises(ValueError, match="markers"):
-        report.render("no markers here")
+        report.render("no markers here", ["claims"])
+    missing = tmp_path / "doc.md"
+    missing.write_text("no markers")
+    with pytest.raises(ValueError, match="doc.md"):
+        report.regenerate(check=True, files={missing: ("cli",)})
+
+
+def test_cli_reference_holds_every_command_help():
+    text = report.cli_section()
+    for words in (("demo",), ("expert", "collect"), ("train", "mixed"), ("sweep",), ("results", "publish"),
+                  ("report",)):
+        assert f"### `{' '.join(words)}`" in text
+        assert f"usage: python -m dacairl {' '.join(words)}" in text
+    assert "--alpha" in text and "--backend" in text
+
+
+# ------------------------------------------------------------------------------------------------
+# verdict rules on synthetic records
+# ------------------------------------------------------------------------------------------------
+
+def _run(algo, env_id="BipedalWalker-v3", seed=0, complete=True, steps=600_000, normal=None, hardcore=None,
+         curve=((), ()), hardcore_curve=None, **extra):
+    record = {"algo": algo, "env_id": env_id, "seed": seed, "complete": complete, "steps": steps,
+              "target_steps": 600_000, "learner": extra.pop("learner", "td3" if algo == "dac" else "ppo"),
+              "final_eval": {"mean": normal}, "final_hardcore_eval": {"mean": hardcore},
+              "curve": {"step": list(curve[0]), "eval/return_mean": list(curve[1])}, **extra}
+    if hardcore_curve is not None:
+        record["curve"]["eval/hardcore_return_mean"] = list(hardcore_curve)
+    return record
+
+
+def _expert(env_id):
+    return {"BipedalWalker-v3": 300.0, "Hopper-v5": 3000.0, "InvertedPendulum-v5": 1000.0}[env_id]
+
+
+def test_table1_verdict_rests_on_the_mean_hardcore_returns():
+    dac = [_run("dac", seed=s, hardcore=h) for s, h in ((0, -70.0), (1, -50.0))]  # mean -60
+    airl = [_run("airl", seed=s, hardcore=h) for s, h in ((0, -55.0), (1, -63.0))]  # mean -59
+    v = report.judge_domain_shift(dac + airl)
+    assert v.verdict == report.REPRODUCED and v.ours == "AIRL -59.0 (2 seeds), DAC -60.0 (2 seeds); 600k steps"
+    airl[1]["final_hardcore_eval"]["mean"] = -65.0  # mean -60: not above DAC's
+    assert report.judge_domain_shift(dac + airl).verdict == report.NOT_REPRODUCED
+    assert report.judge_domain_shift(dac) is None  # nothing to compare with
+    assert report.judge_domain_shift([_run("dac", complete=False, hardcore=0.0)] + airl) is None
+
+
+def test_sanity_verdict_needs_every_arm_at_ninety_percent():
+    runs = [_run(algo, env_id=env, normal=0.95 * _expert(env))
+            for env in ("InvertedPendulum-v5", "Hopper-v5") for algo in ("dac", "airl")]
+    assert report.judge_sanity(runs, _expert).verdict == report.REPRODUCED
+    runs[3]["complete"] = False  # Hopper AIRL still training
+    v = report.judge_sanity(runs, _expert)
+    assert v.verdict == report.PARTIAL and "AIRL not finished (at 600k of 600k: 95%)" in v.ours
+    runs[0]["final_eval"]["mean"] = 0.8 * 1000.0
+    assert report.judge_sanity(runs, _expert).verdict == report.NOT_REPRODUCED
+    assert report.judge_sanity([], _expert) is None
+
+
+def test_sample_efficiency_verdict_compares_steps_to_ninety_percent():
+    def reach(algo, seed, step):
+        return _run(algo, seed=seed, curve=([step, 600_000], [280.0, 280.0]) if step else ([600_000], [0.0]))
+
+    runs = [reach("dac", 0, 40_000), reach("dac", 1, 60_000), reach("airl", 0, 400_000), reach("airl", 1, None)]
+    v = report.judge_sample_efficiency(runs, _expert)
+    assert v.verdict == report.REPRODUCED
+    assert "DAC 40k, 60k (2 seeds); AIRL 400k, never (2 seeds)" in v.ours
+    runs[1] = reach("dac", 1, 500_000)  # DAC's slower run after AIRL's first: medians 270k vs never
+    assert report.judge_sample_efficiency(runs, _expert).verdict == report.PARTIAL
+    runs[0] = reach("dac", 0, None)  # DAC's median never
+    assert report.judge_sample_efficiency(runs, _expert).verdict == report.NOT_REPRODUCED
+
+
+def _pipeline(experiment, pair, seed, dac_airl, airl_only, key):
+    spec = next(s for s in grid(experiment, "paper") if s.seed == seed and (s.expert_size, s.augmented_size) == pair)
+    return [{**arm, "complete": True, "steps": 600_000, key: {"mean": value}, "final_eval": arm.get("final_eval")
+             or {"mean": value}} for arm, value in zip(spec.arms(), (0.0, dac_airl, airl_only))]
+
+
+@pytest.mark.parametrize("experiment, key, judge", [
+    ("augmentation-hardcore", "final_hardcore_eval", report.judge_augmentation_hardcore),
+    ("augmentation-normal", "final_eval", report.judge_augmentation_normal)])
+def test_augmentation_verdicts_need_every_scale(experiment, key, judge):
+    scales = report.AUGMENTATIONS_HARDCORE if experiment == "augmentation-hardcore" else report.AUGMENTATIONS_NORMAL
+    first = _pipeline(experiment, scales[0], 0, -50.0, -60.0, key)
+    assert judge([]) is None
+    v = judge(first)
+    assert v.verdict == report.PARTIAL and "-50.0 vs -60.0 (1 seed)" in v.ours and "not run:" in v.ours
+    every = [r for pair in scales for r in _pipeline(experiment, pair, 0, -50.0, -60.0, key)]
+    assert judge(every).verdict == report.REPRODUCED
+    worse = _pipeline(experiment, scales[1], 1, -90.0, -60.0, key)  # seed 1 of scale 2: mean -70 vs -60
+    assert judge(every + worse).verdict == report.NOT_REPRODUCED
+    unpaired = [r for r in worse if r["algo"] != "airl-only"]  # a seed without its AIRL-only does not count
+    assert judge(every + unpaired).verdict == report.REPRODUCED
+
+
+def _mixed(alpha, seed, normal_curve, hardcore_curve):
+    spec = next(s for s in grid("alpha-sweep", "paper") if s.seed == seed and s.algorithm_config().alpha == alpha)
+    return _run("mixed", seed=seed, learner="sac", normal=normal_curve[-1], hardcore=hardcore_curve[-1],
+                curve=(range(len(normal_curve)), normal_curve), hardcore_curve=hardcore_curve, spec=spec.to_dict(),
+                run_id=spec.run_id)
+
+
+def test_alpha_sweep_verdict_needs_a_walking_mix_near_minus_40():
+    standing = _mixed(0.25, 0, [-20.0] * 5, [-25.0] * 5)
+    v = report.judge_alpha_sweep([standing], _expert)
+    assert v.verdict == report.NOT_REPRODUCED and v.ours.startswith("no 0 < alpha < 1 walks")
+    walking = _mixed(0.75, 0, [290.0] * 5, [-45.0] * 5)
+    v = report.judge_alpha_sweep([standing, walking], _expert)
+    assert v.verdict == report.REPRODUCED and "alpha 0.75: hardcore -45.0, normal 290.0" in v.ours
+    falling = _mixed(0.75, 0, [290.0] * 5, [-80.0] * 5)
+    assert report.judge_alpha_sweep([standing, falling], _expert).verdict == report.NOT_REPRODUCED
+    assert report.judge_alpha_sweep([_mixed(1.0, 0, [300.0] * 5, [-30.0] * 5)], _expert) is None  # pure DAC
+
+
+def test_a_claim_without_paper_runs_is_lab_size_only_or_not_yet_run():
+    claim = next(c for c in report.CLAIMS if c.paper == "Table 1")
+    lab = [_run("dac", hardcore=-60.0, steps=50_000), _run("airl", hardcore=-50.0, steps=50_000)]
+    v = report.verdict_of(claim, [], lab)
+    assert v.verdict == report.LAB_SIZE_ONLY and v.ours.startswith("`--size lab` only: AIRL -50.0")
+    assert report.verdict_of(claim, [], []).verdict == report.NOT_YET_RUN
+    assert report.verdict_of(claim, [_run("dac", complete=False, hardcore=0.0)], []).verdict == report.NOT_YET_RUN
+    assert report.verdict_of(claim, lab, []).verdict == report.REPRODUCED
+
+
+def test_claims_table_has_one_row_per_claim_and_its_rules():
+    text = report.claims_section()
+    for claim in report.CLAIMS:
+        assert f"| {claim.paper} | {claim.claim} |" in text and f"- {claim.paper}: {claim.rule}." in text
+    assert {c.paper for c in report.CLAIMS} == {"Fig. 2", "Fig. 6", "Table 1", "Fig. 8", "Table 2", "Fig. 10"}
 
 
 def test_speed_section_shows_the_update_profile_when_recorded(monkeypatch, tmp_path):
@@ -42,7 +197,7 @@ def test_speed_section_shows_the_update_profile_when_recorded(monkeypatch, tmp_p
 
 def test_results_section_reads_the_published_records(monkeypatch, tmp_path):
     from dacairl.lab import results
-    from dacairl.lab.experiments import append_record, grid
+    from dacairl.lab.experiments import append_record
 
     spec = grid("domain-shift", "paper")[0]
     append_record(tmp_path / "domain-shift-paper.jsonl", {
@@ -66,7 +221,7 @@ def _arm(arm, complete, steps, final, hardcore, curve):
 def test_results_section_shows_the_augmentation_experiments(monkeypatch, tmp_path):
     """Table 2 beside the paper's (one scale finished, one running, one not run) and Fig. 8's normal-terrain finals."""
     from dacairl.lab import results
-    from dacairl.lab.experiments import append_record, grid
+    from dacairl.lab.experiments import append_record
 
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     assert "Table 2" not in report.results_section() and "Fig. 8" not in report.results_section()
@@ -97,7 +252,7 @@ def test_results_section_shows_the_augmentation_experiments(monkeypatch, tmp_pat
 
 def test_each_size_of_augmentation_results_has_its_block_naming_its_budget(monkeypatch, tmp_path):
     from dacairl.lab import results
-    from dacairl.lab.experiments import append_record, grid
+    from dacairl.lab.experiments import append_record
 
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     lab = grid("augmentation-hardcore", "lab")[2]  # 30k -> 300k: DAC 100k steps, AIRL 600k
@@ -122,7 +277,6 @@ def test_each_size_of_augmentation_results_has_its_block_naming_its_budget(monke
 
 
 def test_table2_average_over_the_papers_scales(monkeypatch, tmp_path):
-    from dacairl.lab.experiments import grid
 
     records = [_arm(arm, True, 600_000, 0.0, hc, ([600_000], [0.0]))
                for spec, (dac_airl, airl_only) in zip(grid("augmentation-hardcore", "paper")[:3],
@@ -135,7 +289,6 @@ def test_table2_average_over_the_papers_scales(monkeypatch, tmp_path):
 
 def test_results_section_shows_the_alpha_sweep_and_its_budget(monkeypatch, tmp_path):
     from dacairl.lab import results
-    from dacairl.lab.experiments import grid
 
     lines = []
     for spec in grid("alpha-sweep", "lab")[:2]:  # alpha 0 finished, alpha 0.25 running
@@ -157,7 +310,6 @@ def test_results_section_shows_the_alpha_sweep_and_its_budget(monkeypatch, tmp_p
 
 def test_alpha_sweep_with_two_seeds_shows_each_run_beside_the_mean(monkeypatch, tmp_path):
     from dacairl.lab import results
-    from dacairl.lab.experiments import grid
 
     specs = [s for s in grid("alpha-sweep", "lab") if s.algorithm_config().alpha == 0.75]
     assert [s.seed for s in specs] == [0, 1]

@@ -9,7 +9,8 @@ from dataclasses import replace
 import pytest
 
 from cli_helpers import cli
-from dacairl.lab.experiments import append_record, grid, read_records
+from dacairl.lab.experiments import grid
+from dacairl.lab.records import append_record, read_records
 from dacairl.lab.results import (arm_of, augmentation_of, final_table, load_results, progress_records, publish,
                              shipped_policy, spec_for, steps_to)
 

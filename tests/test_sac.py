@@ -1,4 +1,4 @@
-"""Tests of dacairl.learners.sac: losses against hand computations, alpha tuning, the reward hook,
+"""Tests of dacairl.learners.sac: losses against hand computations, temperature tuning, the reward hook,
 metrics, determinism, checkpoints, and a short learning check on InvertedPendulum-v5."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from dacairl.learners.sac import SAC, SACConfig
 
 OBS, ACT = 3, 2
 LOW, HIGH = [-2.0, 0.0], [2.0, 1.0]
-EXPECTED_KEYS = {"losses/qf_loss", "losses/qf_values", "losses/actor_loss", "losses/alpha_loss", "losses/alpha",
+EXPECTED_KEYS = {"losses/qf_loss", "losses/qf_values", "losses/actor_loss", "losses/temperature_loss", "losses/temperature",
                  "losses/entropy", "train/reward_mean"}
 
 
@@ -54,7 +54,7 @@ def perturb_target(agent, seed=5):
 
 
 def test_compute_loss_q_hand_computation():
-    agent = make_agent(gamma=0.9, init_alpha=0.3)
+    agent = make_agent(gamma=0.9, init_temperature=0.3)
     perturb_target(agent)  # the target critic must be the one used for bootstrapping
     batch = make_batch()
     torch.manual_seed(11)
@@ -82,7 +82,7 @@ def test_absorbing_state_target_has_the_zero_action_and_no_entropy_bonus():
     """``zero_absorbing_action``: where s' is the absorbing state, a' = 0 and log pi = 0 (no choice there);
     elsewhere the sampled action and its log pi, as without the option."""
     torch.manual_seed(0)
-    agent = SAC(OBS, ACT, LOW, HIGH, SACConfig(hidden=(16, 16), gamma=0.9, init_alpha=0.3),
+    agent = SAC(OBS, ACT, LOW, HIGH, SACConfig(hidden=(16, 16), gamma=0.9, init_temperature=0.3),
                 zero_absorbing_action=True)
     perturb_target(agent)
     batch = make_batch(terminated=torch.zeros(6))
@@ -131,7 +131,7 @@ def test_compute_loss_q_terminated_drops_bootstrap():
 
 
 def test_compute_loss_pi_formula():
-    agent = make_agent(init_alpha=0.2)
+    agent = make_agent(init_temperature=0.2)
     batch = make_batch()
     torch.manual_seed(3)
     loss, info = agent.compute_loss_pi(batch)
@@ -145,34 +145,114 @@ def test_compute_loss_pi_formula():
     assert not info["logp"].requires_grad
 
 
-def test_compute_loss_alpha_formula():
-    agent = make_agent(init_alpha=0.5)
+def test_compute_loss_temperature_formula():
+    agent = make_agent(init_temperature=0.5)
     logp = torch.tensor([-1.0, 0.5, 2.0])
     expected = -(math.log(0.5) * (logp + agent.target_entropy)).mean()
-    torch.testing.assert_close(agent.compute_loss_alpha(logp).detach(), expected)
+    torch.testing.assert_close(agent.compute_loss_temperature(logp, torch.randn(3, OBS)).detach(), expected)
     assert agent.target_entropy == -ACT
     assert make_agent(target_entropy=-0.5).target_entropy == -0.5
 
 
 @pytest.mark.parametrize("target_entropy, direction", [(10.0, +1), (-50.0, -1)])
-def test_alpha_autotune_direction(target_entropy, direction):
-    # entropy (~1-2 nats here) below a target of 10: alpha must grow; far above -50: alpha must shrink
-    agent = make_agent(init_alpha=0.5, target_entropy=target_entropy, alpha_lr=1e-2)
-    before = agent.log_alpha.item()
+def test_temperature_autotune_direction(target_entropy, direction):
+    # entropy (~1-2 nats here) below a target of 10: the temperature must grow; far above -50: it must shrink
+    agent = make_agent(init_temperature=0.5, target_entropy=target_entropy, temperature_lr=1e-2)
+    before = agent.log_temperature.item()
     batch = make_batch(32)
     for _ in range(5):
         agent.update(batch)
-    after = agent.log_alpha.item()
+    after = agent.log_temperature.item()
     assert direction * (after - before) > 0.02
-    assert agent.alpha.item() == pytest.approx(math.exp(after))
+    assert agent.temperature.item() == pytest.approx(math.exp(after))
 
 
-def test_no_autotune_keeps_alpha():
-    agent = make_agent(init_alpha=0.3, autotune=False)
+def test_no_autotune_keeps_the_temperature():
+    agent = make_agent(init_temperature=0.3, autotune=False)
     info = agent.update(make_batch(16))
-    assert agent.alpha.item() == pytest.approx(0.3)
-    assert "losses/alpha_loss" not in info
-    assert info["losses/alpha"].item() == pytest.approx(0.3)
+    assert agent.temperature.item() == pytest.approx(0.3)
+    assert "losses/temperature_loss" not in info
+    assert info["losses/temperature"].item() == pytest.approx(0.3)
+
+
+# ---------------------------------------------------------------------------------------------
+# Absorbing rows and the actor (google-research dac, ddpg_td3.py, _update_actor)
+# ---------------------------------------------------------------------------------------------
+
+S_A = torch.tensor([0.0, 0.0, 1.0])  # the absorbing state of wrapped observations (indicator last)
+
+
+def with_absorbing_rows(batch, rows=(0, 3)):
+    """``batch`` with ordinary wrapped states (indicator 0) except ``rows``, which are s_a's self-loop."""
+    obs = batch.obs.clone()
+    obs[:, -1] = 0.0
+    obs[list(rows)] = S_A
+    return batch._replace(obs=obs, terminated=torch.zeros(len(obs)))
+
+
+def test_actor_and_temperature_losses_leave_the_absorbing_rows_out():
+    agent = SAC(OBS, ACT, LOW, HIGH, SACConfig(hidden=(16, 16), init_temperature=0.2), actor_skips_absorbing=True)
+    batch = with_absorbing_rows(make_batch(6))
+    real = torch.tensor([1, 2, 4, 5])
+    params_ = list(agent.actor.parameters())
+    torch.manual_seed(3)
+    loss, info = agent.compute_loss_pi(batch)
+    grad = torch.autograd.grad(loss, params_)
+    torch.manual_seed(3)
+    a, logp = agent.actor(batch.obs)  # the same reparameterised samples, row for row
+    q = agent.critic(batch.obs, a)
+    per_row = 0.2 * logp - torch.minimum(q[0], q[1])
+    by_hand = per_row[real].mean()
+    torch.testing.assert_close(loss.detach(), by_hand.detach())
+    for g, h in zip(grad, torch.autograd.grad(by_hand, params_)):
+        torch.testing.assert_close(g, h)
+    assert not torch.allclose(loss.detach(), per_row.mean().detach())  # the s_a rows would change it
+    temperature_loss = agent.compute_loss_temperature(info["logp"], batch.obs)
+    torch.testing.assert_close(temperature_loss.detach(),
+                               -(math.log(0.2) * (info["logp"][real] + agent.target_entropy)).mean())
+
+
+def test_every_row_in_the_actor_loss_is_the_plain_mean_bit_for_bit():
+    agent = make_agent(init_temperature=0.2)
+    assert not agent.actor_skips_absorbing
+    batch = with_absorbing_rows(make_batch(6))
+    torch.manual_seed(3)
+    loss, info = agent.compute_loss_pi(batch)
+    torch.manual_seed(3)
+    a, logp = agent.actor(batch.obs)
+    q = agent.critic(batch.obs, a)
+    assert torch.equal(loss, (agent.temperature * logp - q.min(0).values).mean())
+    assert torch.equal(agent.compute_loss_temperature(info["logp"], batch.obs),
+                       -(agent.log_temperature * (info["logp"] + agent.target_entropy)).mean())
+
+
+def test_a_batch_of_absorbing_rows_only_has_no_actor_or_temperature_step():
+    torch.manual_seed(0)
+    agent = SAC(OBS, ACT, LOW, HIGH, SACConfig(hidden=(16, 16), tau=0.1), actor_skips_absorbing=True)
+    batch = with_absorbing_rows(make_batch(4), rows=range(4))
+    actor0, critic0, target0 = params(agent.actor), params(agent.critic), params(agent.critic_target)
+    temperature0 = agent.log_temperature.item()
+    info = agent.update(batch)
+    assert all(torch.equal(a, b) for a, b in zip(actor0, agent.actor.parameters()))
+    assert agent.log_temperature.item() == temperature0
+    assert not all(torch.equal(a, b) for a, b in zip(critic0, agent.critic.parameters()))
+    for t_new, t_old, c in zip(agent.critic_target.parameters(), target0, agent.critic.parameters()):
+        torch.testing.assert_close(t_new, 0.9 * t_old + 0.1 * c.detach())  # the targets still move
+    assert "losses/actor_loss" not in info and all(math.isfinite(float(v)) for v in info.values())
+    # one real row is enough for a step
+    assert not math.isnan(float(agent.update(with_absorbing_rows(make_batch(4), rows=(0, 1, 2)))
+                                ["losses/actor_loss"]))
+
+
+def test_a_checkpoint_that_names_the_temperature_alpha_loads():
+    a = make_agent(seed=0, init_temperature=0.4)
+    a.update(make_batch(16))
+    state = a.state_dict()
+    state["log_alpha"], state["alpha_opt"] = state.pop("log_temperature"), state.pop("temperature_opt")
+    b = make_agent(seed=1)
+    b.load_state_dict(state)
+    assert torch.equal(a.log_temperature, b.log_temperature)
+    assert b.temperature_opt.state_dict()["state"][0]["step"] == a.temperature_opt.state_dict()["state"][0]["step"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -209,7 +289,7 @@ def test_reward_fn_replaces_rewards():
 
 
 def test_reward_fn_target_exact():
-    agent = make_agent(gamma=0.5, init_alpha=0.1, reward_fn=lambda b: torch.full_like(b.rewards, -2.0))
+    agent = make_agent(gamma=0.5, init_temperature=0.1, reward_fn=lambda b: torch.full_like(b.rewards, -2.0))
     batch = make_batch(terminated=torch.ones(6))
     # with everything terminated the TD target is exactly the hook's reward
     rewards = agent.reward_fn(batch)
@@ -271,7 +351,7 @@ def test_determinism_same_seed_same_parameters_and_actions():
     for m1, m2 in [(a1.actor, a2.actor), (a1.critic, a2.critic), (a1.critic_target, a2.critic_target)]:
         for p, q in zip(m1.parameters(), m2.parameters()):
             assert torch.equal(p, q)
-    assert torch.equal(a1.log_alpha, a2.log_alpha)
+    assert torch.equal(a1.log_temperature, a2.log_temperature)
     assert torch.equal(act1, act2)
     # a different seed gives a different agent
     a3 = make_agent(seed=1)
@@ -292,7 +372,7 @@ def test_state_dict_round_trip_continues_identically(tmp_path):
     for m1, m2 in [(a.actor, b.actor), (a.critic, b.critic), (a.critic_target, b.critic_target)]:
         for p, q in zip(m1.parameters(), m2.parameters()):
             assert torch.equal(p, q)
-    assert torch.equal(a.log_alpha, b.log_alpha)
+    assert torch.equal(a.log_temperature, b.log_temperature)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -303,7 +383,7 @@ def test_state_dict_round_trip_continues_identically(tmp_path):
 def _learn_pendulum(steps, eval_every, hidden=(64, 64), batch_size=64, seed=0, eval_episodes=5):
     seed_everything(seed)
     cfg = SACConfig(hidden=hidden, learning_starts=500, batch_size=batch_size, buffer_size=20_000,
-                    actor_lr=1e-3, critic_lr=1e-3, alpha_lr=1e-3)
+                    actor_lr=1e-3, critic_lr=1e-3, temperature_lr=1e-3)
     agent = SAC(4, 1, [-3.0], [3.0], cfg)
     buffer = ReplayBuffer(4, 1, cfg.buffer_size)
     run = RunConfig(env_id="InvertedPendulum-v5", total_steps=steps, seed=seed, eval_every=eval_every,

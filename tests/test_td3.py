@@ -82,8 +82,9 @@ def _into_absorbing(batch: Batch) -> Batch:
 
 @pytest.mark.parametrize("zero", [False, True])
 def test_absorbing_state_target_action(zero):
-    """With ``zero_absorbing_action`` the target takes s_a's self-loop action 0 there (the actor elsewhere);
-    without it, the target actor's action everywhere, as Kostrikov et al.'s code."""
+    """With ``zero_absorbing_action`` the target takes s_a's self-loop action 0 there (the actor elsewhere),
+    as the reference does (google-research dac, ddpg_td3.py: the next action times max(0, mask)); without
+    it, the target actor's action everywhere."""
     agent = _agent(zero_absorbing_action=zero)
     batch = _into_absorbing(_batch())
     torch.manual_seed(7)
@@ -110,6 +111,45 @@ def test_absorbing_state_target_action(zero):
         return shifted.compute_loss_q(loops, loops.rewards)[0]
 
     assert torch.equal(loss_with_actor_target_shifted(0.0), loss_with_actor_target_shifted(1.0)) == zero
+
+
+def _with_loops(batch: Batch, rows) -> Batch:
+    """``batch`` as wrapped rows (indicator 0) except ``rows``, which are s_a's self-loop (s_a = [0, 0, 1])."""
+    obs = batch.obs.clone()
+    obs[:, -1] = 0.0
+    obs[list(rows)] = torch.tensor([0.0, 0.0, 1.0])
+    return batch._replace(obs=obs, terminated=torch.zeros(len(obs)))
+
+
+def test_actor_gradient_leaves_the_absorbing_rows_out():
+    """``actor_skips_absorbing``: the actor's gradient is that of ``-mean Q_1`` over the real rows only, as
+    in the reference (google-research dac, ddpg_td3.py, _update_actor)."""
+    agent = _agent(actor_skips_absorbing=True)
+    batch = _with_loops(_batch(), rows=(1, 4))
+    real = [0, 2, 3, 5, 6, 7]
+    params = list(agent.actor.parameters())
+    loss, _ = agent.compute_loss_pi(batch)
+    by_hand = -agent.critic.first(batch.obs[real], agent.actor(batch.obs[real])).mean()
+    torch.testing.assert_close(loss, by_hand)
+    for g, h in zip(torch.autograd.grad(loss, params), torch.autograd.grad(by_hand, params)):
+        torch.testing.assert_close(g, h)
+    every_row = _agent()  # the rule off: every row, exactly the plain mean
+    assert torch.equal(every_row.compute_loss_pi(batch)[0],
+                       -every_row.critic.first(batch.obs, every_row.actor(batch.obs)).mean())
+    assert not torch.allclose(every_row.compute_loss_pi(batch)[0], loss)
+
+
+def test_a_batch_of_absorbing_rows_only_skips_the_actor_step_not_the_targets():
+    agent = _agent(config=TD3Config(hidden=(16, 16), batch_size=8, policy_delay=1, tau=0.1),
+                   actor_skips_absorbing=True)
+    batch = _with_loops(_batch(), rows=range(8))
+    actor0, actor_target0 = _params(agent.actor), _params(agent.actor_target)
+    info = agent.update(batch)
+    assert _same(actor0, agent.actor.parameters()) and "losses/actor_loss" not in info
+    for t_new, t_old, a in zip(agent.actor_target.parameters(), actor_target0, agent.actor.parameters()):
+        torch.testing.assert_close(t_new, 0.9 * t_old + 0.1 * a.detach())
+    agent.update(_with_loops(_batch(), rows=range(7)))  # one real row: an actor step
+    assert not _same(actor0, agent.actor.parameters())
 
 
 def test_target_noise_is_clipped_and_action_stays_in_box():

@@ -8,7 +8,7 @@ built for the discriminator and how the reward is computed:
 |---|---|---|
 | ``build_discriminator`` | ``DACDiscriminator``, D(s, a)      | ``AIRLDiscriminator``, D(s, a, s') |
 | ``learners``            | TD3 (default), SAC                 | PPO (default), SAC |
-| ``expert_transitions``  | expert data with absorbing states  | expert data, plus absorbing self-loop rows (PPO) |
+| ``expert_transitions``  | expert data with absorbing states  | expert data with absorbing self-loop rows |
 | ``prepare``             | nothing to add                     | normalise s, s'; absorbing view; current log pi(a|s) |
 | ``reward``              | the logit ``log D - log(1 - D)``   | ``f`` or ``f - log pi`` |
 
@@ -25,6 +25,10 @@ The one thing easy to get wrong: **rewards are never stored**. The learner asks 
 samples a batch (its ``reward_fn``), so they always come from the *current* discriminator. A reward
 written into the replay buffer at collection time would be the verdict of a discriminator that has
 since moved on, and the learner would chase a target the discriminator no longer holds.
+
+Absorbing states, for an off-policy learner whose observations carry the indicator (``absorbing_rules``):
+the critic's target takes the zero action in s_a (``absorbing_action``), and rows in s_a leave the actor
+loss (``absorbing_in_actor_loss``), both as google-research ``dac``'s ``ddpg_td3.py`` does.
 
 Randomness: networks are initialised after ``seed_everything(run.seed)``; expert minibatches,
 replay minibatches of the discriminator and its gradient-penalty weights come from one
@@ -78,11 +82,16 @@ class AdversarialConfig:
     """Discriminator steps per round: per env step with an off-policy learner, per rollout with PPO."""
     absorbing_action: str = "zero"
     """The action an off-policy critic's target takes in the absorbing state s_a: 'zero', the zero action
-    that s_a's self-loop stores, so Q(s_a, 0) bootstraps from itself alone, never from an action the critic
-    was not trained on (and SAC pays no entropy bonus where the policy has no choice); or 'policy', the
-    (target) actor's, as Kostrikov et al.'s code does, and this project's default before 2026-12-15
-    (``ABSORBING_ACTION_BEFORE``): with it one of four paper-budget DAC seeds diverged (README). No effect
-    with PPO or without absorbing states."""
+    that s_a's self-loop stores, as the reference does (google-research ``dac``, ``ddpg_td3.py``,
+    ``_update_critic_td3``: the next action times ``max(0, mask)``), so Q(s_a, 0) bootstraps from itself
+    alone (and SAC pays no entropy bonus where the policy has no choice); or 'policy', the (target)
+    actor's action, what this project's first runs used. No effect with PPO or without absorbing states.
+    See docs/findings/absorbing-action.md."""
+    absorbing_in_actor_loss: bool = False
+    """False: rows whose state is s_a leave the off-policy actor loss (and SAC's temperature loss), the
+    mean is over the other rows, and a minibatch of s_a rows only skips the actor step, as the reference
+    does (``ddpg_td3.py``, ``_update_actor``); True: every row counts, what this project's runs before did.
+    No effect with PPO or without absorbing states."""
 
 
 def rollout_batch(rollout: Rollout) -> DiscBatch:
@@ -218,7 +227,14 @@ class AdversarialTrainer:
         if cls is PPO:
             return cls(obs_dim, act_dim, low, high, self.learner_config(), reward_fn=self.rollout_reward)
         return cls(obs_dim, act_dim, low, high, self.learner_config(), reward_fn=self.replay_reward,
-                   zero_absorbing_action=self.learner_absorbing and self.config.absorbing_action == "zero")
+                   **self.absorbing_rules())
+
+    def absorbing_rules(self) -> dict[str, bool]:
+        """How an off-policy learner treats s_a (the learner's keyword arguments): the zero action in the
+        critic's target (``absorbing_action``), and whether s_a's rows leave the actor loss."""
+        wrapped = bool(self.learner_absorbing)
+        return {"zero_absorbing_action": wrapped and self.config.absorbing_action == "zero",
+                "actor_skips_absorbing": wrapped and not self.config.absorbing_in_actor_loss}
 
     # ---- rewards for the learner ---------------------------------------------------------------
 

@@ -1,97 +1,40 @@
 """Adversarial Inverse Reinforcement Learning (Fu et al., 2018), with PPO (default) or SAC.
 
 The discriminator is ``D(s, a, s') = sigmoid(f(s, a, s') - log pi(a|s))`` with the shaped reward
-``f = g(s) + gamma (1 - terminated) h(s') - h(s)`` (``dacairl.algorithms.discriminators.AIRLDiscriminator``;
-state-only g by default, the reward that transfers to new dynamics). Pseudocode with PPO::
+``f = g(s) + gamma (1 - terminated) h(s') - h(s)`` (``AIRLDiscriminator``; a state-only g by default, the
+reward that transfers to new dynamics). ``gamma`` is the learner's discount, so f differs from g by
+potential-based shaping, which leaves the optimal policy unchanged. Pseudocode with PPO::
 
-    for each rollout of pi (n_steps x n_envs transitions):
-        disc_updates_per_round x: one D step on B expert vs B rollout transitions, where both
-            batches are read through the SAME normaliser as PPO's (agent.normalize) and carry
-            log pi(a|s) of the CURRENT policy
-        rewards of the rollout from the D just trained: f - log pi, and at a true termination
-            also the absorbing state's discounted future (see "Terminations" below)
-        PPO update on them
+    expert data: a true termination leads to s_a = [0..0, 1], plus one row (s_a, 0, s_a)      (absorbing)
+    for each rollout of pi (n_steps x n_envs transitions), wrapped the same way:
+        disc_updates_per_round x: one D step on B expert vs B rollout transitions, each batch
+            read through PPO's observation normaliser      # raw vs normalised is told apart by scale alone
+            with log pi(a|s) of the CURRENT policy          # a stored log pi scores a policy that is gone
+            loss: BCE of the concatenated batch (the mean of the two halves, as ``imitation``)
+        rewards from the D just trained: r = f - w log pi   (w = entropy_weight; 1 is log D - log(1 - D))
+            at a true termination also gamma r(s_a) / (1 - gamma), r(s_a) = g(s_a) + (gamma - 1) h(s_a),
+            the absorbing state's discounted future        # PPO does not bootstrap at a termination
+        PPO update on r (ent_coef 0: r already pays -log pi)
 
-What is easy to get wrong:
+With SAC, D takes one step per env step on expert vs replay minibatches, the learner acts on wrapped
+observations (as DAC's does), its reward is f (SAC's soft backup pays ``-temp log pi`` at the policy's own
+actions) at a temperature fixed at 1 (``sac_temperature``), and D has a gradient penalty
+(``SAC_GRAD_PENALTY``).
 
-- **log pi belongs to the policy as it is now**, on expert actions as on the policy's own. It is
-  part of the discriminator's logit, so a stale log pi (the one stored at collection time) would
-  make D classify against a policy that no longer exists. PPO scores its *unclipped* Gaussian
-  samples (an exact density); expert actions lie inside the box. SAC scores actions through its
-  tanh squashing, and ``SquashedGaussianActor.log_prob`` clips expert actions just inside the box
-  (``1e-6`` in [-1, 1] units) before the ``atanh``. (A state-action g(s, a), when not state-only,
-  sees the same actions: PPO's unclipped samples against the expert's in-box actions.)
-- **One observation normaliser.** PPO standardises observations with running statistics. The
-  discriminator reads ``agent.normalize(obs)`` (and ``agent.normalize(next_obs)``) for expert and
-  policy data alike. Raw expert observations against normalised policy ones would be classified by
-  their scale alone.
-- **Terminations** (see below): only a true termination (the ``terminated`` flag of the rollout,
-  replay or dataset) ends the task. A time-limit truncation keeps ``gamma h(s')``: the episode was
-  cut, the task goes on.
-- ``gamma`` in f is the learner's discount. Then f differs from g by potential-based shaping, which
-  leaves the learner's optimal policy unchanged.
+- ``log pi``: PPO scores its unclipped Gaussian samples (an exact density); SAC scores through its tanh
+  squashing, with expert actions clipped ``1e-6`` inside the box before the ``atanh``. In the self-loop
+  ``(s_a, 0, s_a)`` log pi is 0: the policy has no choice there.
+- Only a true termination ends the task; a time-limit truncation keeps ``gamma h(s')``.
+- Reward convention: ``f - log pi`` with PPO, f with SAC (``entropy_from_learner``). See
+  docs/findings/airl-reward-convention.md.
+- Absorbing states remove the termination bias of rewards that are mostly negative. See
+  docs/findings/airl-termination-bias.md.
+- SAC's fixed temperature and the gradient penalty keep D bounded. See docs/findings/airl-on-sac.md.
 
-Reward convention (``AIRLConfig.entropy_from_learner``). ``log D - log(1 - D) = f - log pi``, so
-AIRL's policy objective is ``E[sum_t gamma^t (f - log pi)]``: reward f plus an entropy bonus of
-weight 1. **With PPO the default is the exact reward f - log pi** (DESIGN.md), with PPO's own entropy
-bonus off (``ent_coef = 0``) so entropy is not counted twice. The alternative that ``imitation``
-uses, reward f with PPO's ``ent_coef * H(pi)`` standing in for ``-log pi``
-(``entropy_from_learner=True``), is kept as an option, but it is not equivalent where episodes end by
-termination. The discriminator pushes f below 0 on the policy's states and nothing is earned after a
-termination, so with reward f alone falling early is the best the policy can do: the termination
-bias that DAC's absorbing states remove. As a *per-step reward*, ``-log pi`` (about +1.4 per action
-dimension at std 1) pays for every step alive; PPO's bonus sits in the loss and pays nothing per
-step. Measured on InvertedPendulum-v5 (2,000 expert transitions, 16k PPO steps, seed 0): reward f
-learns to fall (evaluation return 2 with ent_coef 0.01 or 0), reward f - log pi balances (return
-1000 from 10k steps).
-
-**With SAC the default is reward f** (``entropy_from_learner`` None resolves to True): SAC's soft
-Bellman backup already pays ``-temp log pi(a'|s')`` per step, at the policy's *own* next actions, which
-is the ``-log pi`` term of AIRL's objective (with SAC's tuned temperature for weight). The exact
-``f - log pi(a|s)`` would count entropy twice, and at the *replay's* actions: the critic then learns
-that actions the current policy finds unlikely are worth more, the actor follows, and the policy
-collapses. Measured on InvertedPendulum-v5 (absorbing states, 50k expert transitions, seed 0): with
-reward f - log pi the evaluation return reached 80 at 7.5k steps, then the entropy fell to -47 and the
-policy fell at once (return 2 at 15k).
-
-**With SAC the temperature is fixed at 1** (``AIRLConfig.sac_temperature``): reward f plus SAC's entropy
-term at weight 1 is AIRL's objective exactly, while SAC's usual tuning (towards entropy ``-dim(a)``)
-is another objective, and it lets the policy get so narrow that the expert's actions become very
-improbable under it. Then D is satisfied on the expert side by ``log pi`` alone, f only moves down on
-the policy's states, every living step earns less than the absorbing state, and falling wins.
-Measured on BipedalWalker-v3 (30k expert transitions, seed 0, absorbing states, reward f): with the tuned
-temperature (0.03-0.1) the policy fell by 15k steps (evaluation -118, f about -6.4 per step even with a
-density floor under log pi; without one D's logits drifted to +399 / -96); at temperature 1 D stayed
-bounded (logits about +-1.2), the entropy near 2.4, and the policy stood without falling (evaluation
--22 at 20k steps) but did not yet walk.
-
-Terminations: absorbing states (``AIRLConfig.absorbing``, the default with PPO). The discriminator
-beats the policy, so the policy's rewards ``f - log pi`` are mostly negative, and in Fu et al.'s
-form nothing follows a termination (h(s') dropped, no bootstrap): ending the episode is then the
-best thing the policy can do. Measured on InvertedPendulum-v5 (50k expert transitions, the sanity
-preset's 100k steps, seed 0): the policy learns to fall within a few steps (evaluation return 2),
-with or without a gradient penalty on D. The fix is DAC's (Kostrikov et al., 2019): a termination
-leads to an absorbing state ``s_a = [0..0, 1]`` (one indicator feature, on the discriminator's inputs
-only; the policy never acts there) that loops to itself with a zero action. The expert data gets
-``(s, a, s_a)`` and one ``(s_a, 0, s_a)`` row per termination, each rollout the same, so D learns
-what the absorbing state is worth (in ``log pi`` the self-loop counts 0: the policy has no choice
-there). The learner's return keeps it: at a termination PPO's reward gains the absorbing state's
-discounted future ``gamma r(s_a) / (1 - gamma)``, ``r(s_a) = g(s_a) + (gamma - 1) h(s_a)``, since PPO
-does not bootstrap there. With it the same run balances the pole (1000 from 61k steps). ``absorbing=False``
-keeps Fu et al.'s form (h(s') dropped at a termination); SAC runs use it (absorbing states for the
-off-policy AIRL are not implemented).
-
-With SAC, a gradient penalty on f by default (``AIRLDiscriminatorConfig.grad_penalty`` None resolves to
-``SAC_GRAD_PENALTY`` = 10 with SAC, 0 with PPO). Without it AIRL on SAC diverges on BipedalWalker: the
-tanh-squashed policy gives the expert's often saturated actions a tiny density, so D separates expert from
-policy by ``log pi`` alone, its expert-side loss saturates, and the policy side drives f down without bound.
-Measured (30k expert transitions, seed 0, learning starts 1000): after 5k steps the expert logit was +166,
-the policy logit -255, the reward -241 per step; with the penalty, +2.0, -1.7 and -1.7. That keeps D
-bounded; that AIRL on SAC then *learns* BipedalWalker is not shown yet (a 30k-step run still fell).
-
-``reward_test`` = g, the disentangled reward, is exported at the end of ``train`` as
-``run_dir/reward_g.pt`` (with the normaliser it expects). ``load_reward`` reads it back for
-reward-transfer experiments (e.g. train a fresh policy on g on hardcore terrain).
+At the end of ``train`` the disentangled reward is exported as ``run_dir/reward_g.pt``: g, the potential h,
+the discount and the normaliser they read through. ``load_reward`` returns an ``AIRLReward`` that scores
+raw observations, the absorbing state (``absorbing_reward`` = g(s_a)) and a termination
+(``reward(obs, terminated=...)``), e.g. to train a fresh policy on g on hardcore terrain.
 """
 
 from __future__ import annotations
@@ -106,7 +49,8 @@ import torch
 
 from dacairl.algorithms.adversarial import AdversarialConfig, AdversarialTrainer, rollout_batch
 from dacairl.data import TransitionDataset
-from dacairl.algorithms.discriminators import ACTIVATIONS, AIRLDiscriminator, AIRLDiscriminatorConfig, DiscBatch, with_default_penalty
+from dacairl.algorithms.discriminators import (ACTIVATIONS, AIRLDiscriminator, AIRLDiscriminatorConfig, DiscBatch,
+                                               with_default_penalty)
 from dacairl.io import atomic_torch_save, safe_torch_load
 from dacairl.learners.ppo import PPO, PPOConfig, Rollout, RunningMeanStd
 from dacairl.learners.replay import absorbing_rows
@@ -114,6 +58,8 @@ from dacairl.learners.sac import SACConfig
 from dacairl.nets import mlp
 
 REWARD_FORMAT = "dacairl-airl-reward"
+#: Version 2 adds the potential h and the discount gamma; version 1 files (g only) still load.
+REWARD_VERSION = 2
 
 
 @dataclass
@@ -135,26 +81,25 @@ class AIRLConfig(AdversarialConfig):
     entropy_from_learner: bool | None = None
     """False: reward f - log pi = log D - log(1 - D); True: reward f, with the learner's entropy term
     supplying -log pi (SAC's soft backup; PPO's bonus, set ppo.ent_coef > 0). None: False with PPO,
-    True with SAC (see the module docstring)."""
+    True with SAC. See docs/findings/airl-reward-convention.md."""
     disc_updates_per_round: int | None = None
     """D steps per round (PPO: per rollout; SAC: per env step); None: 16 with PPO (two passes over a
     2048-step rollout at batch 256), 1 with SAC."""
     sac_temperature: float | None = 1.0
-    """SAC only: its entropy weight, fixed (``sac.autotune`` off, ``sac.init_alpha`` this). AIRL's objective
+    """SAC only: its entropy weight, fixed (``sac.autotune`` off, ``sac.init_temperature`` this). AIRL's objective
     ``E[sum_t gamma^t (f - log pi)]`` has weight 1, which reward f with SAC at temperature 1 is exactly;
-    None keeps the ``sac`` settings (auto-tuned by default). See the module docstring."""
+    None keeps the ``sac`` settings (auto-tuned by default). See docs/findings/airl-on-sac.md."""
     disc_recent: int | None = None
     """SAC only: the discriminator's policy transitions come from the last N replay transitions (None: the
     whole replay). Its logit scores them with the *current* policy's log pi, which fits the actions of
-    recent policies better than those of old ones (an option to try; not measured to help yet)."""
+    recent policies better than those of old ones."""
     entropy_weight: float = 1.0
     """Weight w of the entropy term in the learner's reward ``f - w log pi`` (``entropy_from_learner``
     False). 1 is ``log D - log(1 - D)`` exactly; inverse_rl's AIRL weighs it 0.1. The discriminator's logit
     keeps ``f - log pi`` whatever w is."""
     absorbing: bool | None = None
     """A true termination leads to an absorbing state that the discriminator scores and the return
-    keeps (see "Terminations" in the module docstring); False: h(s') is dropped and nothing follows
-    (Fu et al.). None: True."""
+    keeps, with PPO and SAC alike; False: h(s') is dropped and nothing follows (Fu et al.). None: True."""
 
     def __post_init__(self) -> None:
         if self.disc_updates_per_round is None:
@@ -169,7 +114,7 @@ class AIRLConfig(AdversarialConfig):
             if not self.sac_temperature > 0:
                 raise ValueError(f"sac_temperature must be > 0 (or None), got {self.sac_temperature}")
             if self.learner == "sac":
-                self.sac = replace(self.sac, autotune=False, init_alpha=float(self.sac_temperature))
+                self.sac = replace(self.sac, autotune=False, init_temperature=float(self.sac_temperature))
         if self.disc_recent is not None and (self.learner == "ppo" or self.disc_recent < 1):
             raise ValueError(f"disc_recent (the last N replay transitions for the discriminator) must be None or "
                              f">= 1, and only with an off-policy learner; got {self.disc_recent} with {self.learner}")
@@ -278,7 +223,8 @@ class AIRL(AdversarialTrainer):
         return {"reward_path": str(self.save_reward(run_dir / "reward_g.pt"))}
 
     def save_reward(self, path: str | os.PathLike) -> Path:
-        """Write g and the observation normaliser it reads through (atomically); see ``load_reward``."""
+        """Write g, h, the discount and the observation normaliser they read through (atomically); see
+        ``load_reward``."""
         norm = isinstance(self.learner, PPO) and self.learner.config.normalize_obs
         return save_reward_g(path, self.disc, self.config.disc, self.expert.env_id,
                              self.learner.obs_rms if norm else None,
@@ -288,13 +234,14 @@ class AIRL(AdversarialTrainer):
 
 def save_reward_g(path: str | os.PathLike, disc: AIRLDiscriminator, cfg: AIRLDiscriminatorConfig, env_id: str,
                   rms: RunningMeanStd | None, meta: dict[str, Any], absorbing: bool = False) -> Path:
-    """Write an AIRL discriminator's reward g (and the normaliser ``rms`` it reads through, if any).
+    """Write an AIRL discriminator's reward g, its potential h, the discount of f and the normaliser ``rms``
+    they read through (if any), atomically; ``load_reward`` reads it back.
 
-    With ``absorbing``, g reads one more feature, the absorbing-state indicator; ``obs_dim`` is the
-    env's and ``AIRLReward`` appends the indicator (0: an ordinary state)."""
+    With ``absorbing``, g and h read one more feature, the absorbing-state indicator; ``obs_dim`` is the
+    env's, ``AIRLReward`` appends the indicator (0: an ordinary state) and scores s_a itself."""
     return atomic_torch_save(path, {
         "format": REWARD_FORMAT,
-        "version": 1,
+        "version": REWARD_VERSION,
         "env_id": env_id,
         "absorbing": absorbing,
         "obs_dim": disc.obs_dim - (1 if absorbing else 0),
@@ -306,6 +253,9 @@ def save_reward_g(path: str | os.PathLike, disc: AIRLDiscriminator, cfg: AIRLDis
         "obs_std": rms.std_f32.clone() if rms else None,
         "obs_clip": float(rms.clip) if rms else None,
         "state_dict": {k: v.detach().clone() for k, v in disc.g.state_dict().items()},
+        "gamma": float(disc.gamma),
+        "potential_hidden": [int(h) for h in cfg.potential_hidden],
+        "potential_state_dict": {k: v.detach().clone() for k, v in disc.h.state_dict().items()},
         "meta": meta,
     })
 
@@ -328,14 +278,32 @@ def with_absorbing_rows(batch: DiscBatch, count: int | None = None) -> DiscBatch
 
 
 class AIRLReward:
-    """AIRL's exported reward g on *raw* env observations: ``reward(obs)`` or ``reward(obs, actions)``.
+    """AIRL's exported reward on *raw* env observations, for reward transfer (e.g. a fresh policy trained on
+    g on hardcore terrain).
 
-    Observations are normalised with the statistics saved beside g (PPO's, at the end of training),
-    exactly as the discriminator read them. The result has shape ``(B,)`` for a batch, ``()`` for one
-    observation.
+    | call | value |
+    |---|---|
+    | ``reward(obs)``, ``reward(obs, actions)`` | g(s) (or g(s, a)) of ordinary states |
+    | ``reward(obs, terminated=flags)`` | plus ``gamma g(s_a) / (1 - gamma)`` where a flag is 1 |
+    | ``absorbing_reward`` | g(s_a), one step in the absorbing state |
+    | ``potential(obs)`` | the shaping potential h(s) (files of version 2) |
+
+    A learner that does not bootstrap at a termination (PPO) needs ``terminated`` so that ending the
+    episode is worth what the discriminator says; one that wraps terminations itself needs
+    ``absorbing_reward``.
+
+    Observations are normalised with the statistics saved beside g (PPO's, at the end of training), exactly
+    as the discriminator read them; s_a is the indicator state ``[0..0, 1]`` of the discriminator's inputs
+    (and the zero action for g(s, a)). Without absorbing states (Fu et al.'s form) nothing follows a
+    termination: ``absorbing_reward`` is None and ``terminated`` adds 0. Results have shape ``(B,)`` for a
+    batch, ``()`` for one observation.
     """
 
     def __init__(self, payload: dict[str, Any]):
+        self.version: int = int(payload.get("version", 1))
+        if self.version > REWARD_VERSION:
+            raise ValueError(f"this reward file has version {self.version}; this dacairl reads versions up to "
+                             f"{REWARD_VERSION}")
         self.env_id: str = payload["env_id"]
         self.obs_dim: int = payload["obs_dim"]
         self.act_dim: int = payload["act_dim"]
@@ -344,35 +312,90 @@ class AIRLReward:
         self.obs_mean, self.obs_std = payload["obs_mean"], payload["obs_std"]
         self.obs_clip = payload["obs_clip"]
         self.absorbing: bool = bool(payload.get("absorbing", False))
-        in_dim = self.obs_dim + (1 if self.absorbing else 0) + (0 if self.state_only else self.act_dim)
-        self.g = mlp(in_dim, 1, payload["hidden"], ACTIVATIONS[payload["activation"]])
+        #: The discount of f = g + gamma h(s') - h(s) in training (version 1 files do not record it).
+        self.gamma: float | None = payload.get("gamma")
+        activation = ACTIVATIONS[payload["activation"]]
+        state_dim = self.obs_dim + (1 if self.absorbing else 0)
+        self.g = mlp(state_dim + (0 if self.state_only else self.act_dim), 1, payload["hidden"], activation)
         self.g.load_state_dict(payload["state_dict"])
         self.g.eval()
+        self.h = None
+        if "potential_state_dict" in payload:
+            self.h = mlp(state_dim, 1, payload["potential_hidden"], activation)
+            self.h.load_state_dict(payload["potential_state_dict"])
+            self.h.eval()
 
-    @torch.no_grad()
-    def __call__(self, obs: np.ndarray, actions: np.ndarray | None = None) -> np.ndarray:
+    def _states(self, obs: np.ndarray) -> torch.Tensor:
+        """Raw observations -> the discriminator's state inputs (normalised; indicator 0 if absorbing)."""
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
         if x.shape[-1] != self.obs_dim:
             raise ValueError(f"observation has shape {tuple(x.shape)}; this reward ({self.env_id}) expects "
                              f"{self.obs_dim} features")
         if self.obs_mean is not None:
             x = torch.clamp((x - self.obs_mean) / self.obs_std, -self.obs_clip, self.obs_clip)
-        if self.absorbing:  # an ordinary state: indicator 0
+        if self.absorbing:
             x = torch.cat([x, torch.zeros(*x.shape[:-1], 1)], dim=-1)
+        return x
+
+    def _g(self, states: torch.Tensor, actions: np.ndarray | torch.Tensor | None) -> torch.Tensor:
         if not self.state_only:
             if actions is None:
                 raise ValueError("this AIRL reward is g(s, a): pass actions")
-            x = torch.cat([x, torch.as_tensor(np.asarray(actions, dtype=np.float32))], dim=-1)
-        return self.g(x).squeeze(-1).numpy()
+            states = torch.cat([states, torch.as_tensor(np.asarray(actions, dtype=np.float32))], dim=-1)
+        return self.g(states).squeeze(-1)
+
+    @torch.no_grad()
+    def __call__(self, obs: np.ndarray, actions: np.ndarray | None = None, *,
+                 terminated: np.ndarray | None = None, gamma: float | None = None) -> np.ndarray:
+        """g of ``obs`` (and ``actions``); with ``terminated``, plus ``gamma g(s_a) / (1 - gamma)`` where it is
+        1, ``gamma`` the learner's discount (default: the one AIRL trained with)."""
+        r = self._g(self._states(obs), actions).numpy()
+        if terminated is None or not self.absorbing:
+            return r
+        flags = np.asarray(terminated, dtype=np.float32)
+        if flags.shape != r.shape:
+            raise ValueError(f"terminated has shape {flags.shape}; the observations give {r.shape}")
+        return r + flags * np.float32(self.termination_value(gamma))
+
+    @property
+    def absorbing_reward(self) -> float | None:
+        """g(s_a): the reward of one step in the absorbing state (None without absorbing states)."""
+        if not self.absorbing:
+            return None
+        s_a = torch.cat([torch.zeros(1, self.obs_dim), torch.ones(1, 1)], dim=-1)
+        with torch.no_grad():
+            return float(self._g(s_a, None if self.state_only else np.zeros((1, self.act_dim)))[0])
+
+    def termination_value(self, gamma: float | None = None) -> float:
+        """``gamma g(s_a) / (1 - gamma)``: the discounted future of the absorbing state after a termination
+        (0 without absorbing states); ``gamma`` defaults to the discount AIRL trained with."""
+        if not self.absorbing:
+            return 0.0
+        gamma = self.gamma if gamma is None else gamma
+        if gamma is None:
+            raise ValueError("this reward file (version 1) does not record AIRL's discount: pass gamma")
+        if not 0.0 <= gamma < 1.0:
+            raise ValueError(f"gamma must be in [0, 1), got {gamma}")
+        return gamma * self.absorbing_reward / (1.0 - gamma)
+
+    @torch.no_grad()
+    def potential(self, obs: np.ndarray) -> np.ndarray:
+        """The shaping potential h of raw observations (as the discriminator read them)."""
+        if self.h is None:
+            raise ValueError("this reward file (version 1) holds g only, not the potential h")
+        return self.h(self._states(obs)).squeeze(-1).numpy()
 
     def __repr__(self) -> str:
         kind = "g(s)" if self.state_only else "g(s, a)"
-        return f"AIRLReward({kind}, env={self.env_id!r}, obs_dim={self.obs_dim})"
+        return f"AIRLReward({kind}, env={self.env_id!r}, obs_dim={self.obs_dim}, absorbing={self.absorbing})"
 
 
-def load_reward(path: str | os.PathLike) -> AIRLReward:
-    """Load a reward file written by ``AIRL.save_reward`` (``weights_only=True``)."""
+def load_reward(path: str | os.PathLike, env_id: str | None = None) -> AIRLReward:
+    """Load a reward file written by ``AIRL.save_reward`` (``weights_only=True``); with ``env_id``, refuse
+    a reward learned on another environment."""
     payload = safe_torch_load(path)
     if not isinstance(payload, dict) or payload.get("format") != REWARD_FORMAT:
         raise ValueError(f"{path} is not an AIRL reward file (no '{REWARD_FORMAT}' header)")
+    if env_id is not None and payload.get("env_id") != env_id:
+        raise ValueError(f"{path} is a reward learned on {payload.get('env_id')!r}, not on {env_id!r}")
     return AIRLReward(payload)

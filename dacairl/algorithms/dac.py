@@ -7,8 +7,12 @@ Pseudocode (one D step and one learner step per env step; B = ``disc_batch_size`
         act with pi (uniform random for learning_starts steps), store the transition in R,
             wrapped: a true termination leads to s_a = [0..0, 1], plus (s_a, 0, s_a)
         sample a minibatch from R;  r = log D(s, a) - log(1 - D(s, a))      (reward at sample time)
-        TD3 (or SAC) update on it
-        D step: B expert vs B replay transitions, BCE + gradient penalty (lambda = 10)
+        TD3 (or SAC) update on it: the target's next action in s_a is 0 (absorbing_action='zero'),
+            and rows in s_a leave the actor loss (absorbing_in_actor_loss=False), as the reference does
+        D step: B expert vs B replay transitions, BCE_expert + BCE_policy + 10 GP (DACDiscriminator)
+
+The reference is google-research ``dac`` (``ddpg_td3.py`` for the learner, ``gail.py`` for D); where this
+module's defaults differ from it, the config field says so. See docs/findings/absorbing-action.md.
 
 Two things are easy to get wrong here. **The reward is recomputed every time a minibatch is sampled**
 (the learner's ``reward_fn``), from the discriminator as it is now, never stored with the transition.

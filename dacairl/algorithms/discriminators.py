@@ -2,24 +2,25 @@
 
 Every discriminator here outputs an *expert-is-high logit* ``l``: ``D = sigmoid(l)`` is the
 probability that a transition came from the expert. Training is logistic regression, expert label
-1 and policy label 0::
+1 and policy label 0, each BCE a mean over its half of the batch::
 
-    loss = 1/2 [ BCE(l(expert), 1) + BCE(l(policy), 0) ] + regulariser
+    loss = bce_weight * [ BCE(l(expert), 1) + BCE(l(policy), 0) ] + regulariser
 
 and the reward the learner trains on is ``log D - log(1 - D)``, which is *exactly the logit* (since
 ``log sigmoid(l) - log(1 - sigmoid(l)) = l``). So ``reward(batch)`` is ``logits(batch)`` without a
-graph, except where AIRL's PPO convention says otherwise (see ``AIRLDiscriminator.reward``).
+graph, except where AIRL's reward conventions say otherwise (see ``AIRLDiscriminator.reward``).
 
-| class                 | logit                         | regulariser |
-|---|---|---|
-| ``DACDiscriminator``  | ``MLP([s, a])``               | gradient penalty, lambda = 10 |
-| ``AIRLDiscriminator`` | ``f(s, a, s') - log pi(a|s)`` | optional gradient penalty (off by default) |
+| class                 | logit                         | bce_weight | regulariser |
+|---|---|---|---|
+| ``DACDiscriminator``  | ``MLP([s, a])``               | 1: the sum (``dac``)     | gradient penalty, lambda = 10 |
+| ``AIRLDiscriminator`` | ``f(s, a, s') - log pi(a|s)`` | 0.5: the mean (``imitation``) | optional gradient penalty |
 
-with AIRL's ``f(s, a, s') = g(s) + gamma (1 - terminated) h(s') - h(s)``.
+with AIRL's ``f(s, a, s') = g(s) + gamma (1 - terminated) h(s') - h(s)``; ``dac`` is google-research's.
+See docs/findings/dac-loss-weighting.md.
 
-Absorbing states: the discriminators are agnostic. For DAC, callers pass transitions already
-wrapped (``dacairl.envs`` / ``dacairl.data.to_absorbing``): ``obs_dim`` *includes* the indicator
-feature, the absorbing state is just another input, and ``terminated`` is 0 everywhere.
+Absorbing states: the discriminators are agnostic. Callers pass transitions already wrapped
+(``dacairl.data.to_absorbing``, or AIRL's ``prepare``): ``obs_dim`` *includes* the indicator feature, the
+absorbing state is just another input, and ``terminated`` is 0 everywhere.
 """
 
 from __future__ import annotations
@@ -76,9 +77,9 @@ def mlp_input_gradient(net: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
 
     The chain rule written out, ``W_1^T (act'(z_1) * W_2^T (act'(z_2) * ... w_out))``, as ordinary
     differentiable tensor operations: the gradient penalty then needs one backward pass, not
-    autograd's double backward, which builds a second graph (a DAC discriminator step measured ~10%
-    faster, alternating runs). Equal to ``torch.autograd.grad(net(x).sum(), x, create_graph=True)``
-    (tested), including its derivative with respect to the weights.
+    autograd's double backward, which builds a second graph. Equal to
+    ``torch.autograd.grad(net(x).sum(), x, create_graph=True)`` (tested), including its derivative with
+    respect to the weights. See docs/findings/cpu-speed.md.
     """
     modules = list(net)
     linears = [m for m in modules if isinstance(m, nn.Linear)]
@@ -109,6 +110,9 @@ class Discriminator(nn.Module):
     """
 
     optimizer: torch.optim.Optimizer
+    #: Weight of each half's BCE mean in ``loss``; 0.5 is the BCE of the concatenated expert and policy
+    #: batch (equal halves), as ``imitation`` trains AIRL (``adversarial/common.py``, ``train_disc``).
+    bce_weight: float = 0.5
 
     def logits(self, batch: DiscBatch) -> torch.Tensor:
         """Expert-is-high logit, shape ``(B,)``."""
@@ -121,14 +125,14 @@ class Discriminator(nn.Module):
 
     def loss(self, expert: DiscBatch, policy: DiscBatch,
              generator: torch.Generator | None = None) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """Binary cross-entropy (expert 1, policy 0; the two halves weighted equally) + regulariser.
+        """``bce_weight * (BCE(expert, 1) + BCE(policy, 0))`` + regulariser, each BCE a mean over its half.
 
         ``generator`` drives any randomness of the regulariser (the interpolation weights of the
         gradient penalty); ``None`` uses the global torch RNG.
         """
         logit_e, logit_p = self.logits(expert), self.logits(policy)
-        bce = 0.5 * (F.binary_cross_entropy_with_logits(logit_e, torch.ones_like(logit_e))
-                     + F.binary_cross_entropy_with_logits(logit_p, torch.zeros_like(logit_p)))
+        bce = self.bce_weight * (F.binary_cross_entropy_with_logits(logit_e, torch.ones_like(logit_e))
+                                 + F.binary_cross_entropy_with_logits(logit_p, torch.zeros_like(logit_p)))
         reg, info = self.regulariser(expert, policy, generator)
         loss = bce + reg
         info.update({
@@ -176,30 +180,43 @@ def _activation(name: str) -> type[nn.Module]:
 
 @dataclass
 class DACDiscriminatorConfig:
-    """Hyperparameters of DAC's discriminator (defaults: Kostrikov et al., 2019)."""
+    """Hyperparameters of DAC's discriminator.
+
+    The default network is 100x100 tanh with PyTorch's default initialisation; the reference
+    (google-research ``dac``, ``gail.py``, ``Discriminator``) uses 256x256 tanh with orthogonal weights.
+    Loss, learning rate and penalty are the reference's (``GAIL.update``: Adam at 1e-3, lambda 10).
+    """
 
     hidden: tuple[int, ...] = (100, 100)
-    """Hidden layer sizes of D(s, a)."""
+    """Hidden layer sizes of D(s, a) (the reference: 256, 256)."""
     activation: str = "tanh"
     """Hidden activation: 'tanh' (the DAC paper) or 'relu'."""
     lr: float = 1e-3
     """Adam learning rate."""
     grad_penalty: float = 10.0
     """Weight lambda of the gradient penalty on expert/policy interpolates (0 disables it)."""
+    bce_weight: float = 1.0
+    """Weight of each BCE mean: loss = bce_weight * (BCE_expert + BCE_policy) + grad_penalty * GP; 1 is the
+    reference's sum (tfgan's ``modified_discriminator_loss``); 0.5, the mean of the two halves, is what this
+    project's runs before used. See docs/findings/dac-loss-weighting.md."""
 
 
 class DACDiscriminator(Discriminator):
     """D(s, a) = sigmoid(MLP([s, a])); the reward is the logit ``log D - log(1 - D)``.
 
-    The gradient penalty (WGAN-GP style, Gulrajani et al. 2017, as DAC uses it) pushes the norm of
-    ``d logit / d [s, a]`` towards 1 on random interpolates of expert and policy pairs. It keeps D
-    from becoming a step function whose reward is flat almost everywhere and huge at the boundary.
-    Expert and policy minibatches must have the same size (they are paired for the interpolation).
+    Loss: ``bce_weight * (BCE(expert, 1) + BCE(policy, 0)) + lambda * GP``. The gradient penalty
+    (WGAN-GP style, Gulrajani et al. 2017, as DAC uses it) pushes the norm of ``d logit / d [s, a]``
+    towards 1 on random interpolates of expert and policy pairs. It keeps D from becoming a step
+    function whose reward is flat almost everywhere and huge at the boundary. Expert and policy
+    minibatches must have the same size (they are paired for the interpolation).
     """
 
     def __init__(self, obs_dim: int, act_dim: int, config: DACDiscriminatorConfig | None = None):
         super().__init__()
         self.config = cfg = config or DACDiscriminatorConfig()
+        if not cfg.bce_weight > 0:
+            raise ValueError(f"bce_weight must be > 0, got {cfg.bce_weight}")
+        self.bce_weight = float(cfg.bce_weight)
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.net = mlp(obs_dim + act_dim, 1, cfg.hidden, _activation(cfg.activation))
         self.optimizer = torch.optim.Adam(self.parameters(), lr=cfg.lr, fused=True)
@@ -244,7 +261,8 @@ class AIRLDiscriminatorConfig:
     grad_penalty: float | None = None
     """Weight of a gradient penalty on f over (s, a, s') interpolates. 0: off, as in AIRL; None: the
     learner's default (``airl.AIRLConfig``, ``mixed.MixedConfig``): off with PPO, ``SAC_GRAD_PENALTY``
-    with SAC, where without it D diverges (see ``dacairl.algorithms.airl``); a discriminator built alone reads None as 0."""
+    with SAC, where without it D diverges (docs/findings/airl-on-sac.md); a discriminator built alone reads
+    None as 0."""
 
 
 #: The default gradient penalty of AIRL's discriminator with an off-policy SAC learner (DAC's lambda).
@@ -271,7 +289,7 @@ class AIRLDiscriminator(Discriminator):
     entropy term of its own (this project's PPO default). With ``entropy_from_learner=True`` the
     reward is ``f`` alone and the learner's entropy term plays the role of ``-log pi`` (in expectation
     over ``a ~ pi``, ``-log pi(a|s)`` is the entropy ``H(pi(.|s))``): SAC's soft backup, which pays it at
-    the policy's own actions (the SAC default, see ``dacairl.algorithms.airl``), or PPO's bonus as in ``imitation``
+    the policy's own actions (the SAC default), or PPO's bonus as in ``imitation``
     (per state and weighted by ``ent_coef``, so only approximately the same objective). The caller
     says which one it wants.
     """

@@ -3,60 +3,53 @@
 The paper trains one policy on ``Loss = alpha * loss_DAC + (1 - alpha) * loss_AIRL``. Here each loss is
 that algorithm's own actor loss with SAC as the shared learner: one squashed-Gaussian actor pi, two
 twin critics, each trained on its own algorithm's reward, and each half's own entropy temperature:
-``temp_DAC`` is SAC's auto-tuned "alpha" (renamed so it is not confused with the mixing weight) and
-``temp_AIRL`` is 1, the weight AIRL's objective has (``dacairl.algorithms.airl`` measured why it matters). Pseudocode (one
-learner step and one step of each discriminator per env step; B = ``disc_batch_size``)::
+``temp_DAC`` is SAC's auto-tuned temperature and ``temp_AIRL`` is 1, the weight AIRL's objective has
+(``airl_temperature``). ``alpha`` is only ever the paper's mixing weight. Pseudocode (one learner step and
+one step of each discriminator per env step; B = ``disc_batch_size``)::
 
     wrap the expert transitions with absorbing states                        (data.to_absorbing)
     for t in 1..T:
         act with pi (uniform random for learning_starts steps); store the wrapped transition in R
-        sample a minibatch from R; rewards from the CURRENT discriminators:
+        sample a minibatch from R; rewards from the CURRENT discriminators:   # never stored in R
             r_DAC  = log D_DAC(s, a) - log(1 - D_DAC(s, a))                  (the logit)
             r_AIRL = f(s, a, s')                   (SAC's soft backup supplies AIRL's -log pi)
-        critics, with one next action a' ~ pi(.|s') and V'_X(s') = min Q'_X(s', a') - temp_X log pi(a'|s'):
+        critics, with one next action a' ~ pi(.|s') (the zero action, log pi 0, where s' is s_a) and
+        V'_X(s') = min Q'_X(s', a') - temp_X log pi(a'|s'):
             Q_DAC:  minimise (Q_DAC(s, a)  - [r_DAC  + gamma V'_DAC(s')])^2
             Q_AIRL: minimise (Q_AIRL(s, a) - [r_AIRL + gamma V'_AIRL(s')])^2
-        actor, with ONE reparameterised sample a~ ~ pi(.|s) for both terms:
+        actor, with ONE reparameterised sample a~ ~ pi(.|s) for both terms, means over the rows not in s_a:
             L_DAC  = mean(temp_DAC log pi(a~|s) - min Q_DAC(s, a~))
             L_AIRL = mean(temp_AIRL log pi(a~|s) - min Q_AIRL(s, a~))
             minimise alpha L_DAC + (1 - alpha) L_AIRL
-        temp_DAC: SAC's entropy tuning on log pi(a~|s); temp_AIRL = 1 (fixed, AIRL's objective);
+        temp_DAC: SAC's entropy tuning on log pi(a~|s) of the same rows; temp_AIRL = 1 (fixed)
         Q'_DAC, Q'_AIRL <- Polyak averages
         D_DAC step and D_AIRL step, on the same B expert and B replay transitions
 
 So ``alpha = 1`` is exactly the DAC (SAC) actor loss and ``alpha = 0`` exactly the AIRL (SAC) actor loss
-on the same batch (``tests/test_mixed.py`` checks both, and the gradient of the mix). ``r_AIRL`` is
-``dacairl.algorithms.airl``'s default with SAC: f, since the critics' soft backup already pays ``-temp log pi`` at
-the policy's own actions (``dacairl.algorithms.airl`` explains why ``f - log pi`` of replay actions collapses the
-policy). Both discriminators and both
-critics train at every alpha: the weight only says which critic the actor follows, and the
-``losses/actor_loss_dac`` / ``losses/actor_loss_airl`` columns show how the policy fares under each.
-(So a run at alpha 1 or 0 is not bit-identical to ``train dac --learner sac`` or ``train airl --learner
-sac``: the other half still trains and draws random numbers, and at alpha 0 the actor still sees the
-indicator feature, 0 in every state it acts in.)
+on the same batch, under the same rules for s_a (``absorbing_action``, ``absorbing_in_actor_loss``).
+``r_AIRL`` is AIRL's default with SAC: f, since the critics' soft backup already pays ``-temp log pi`` at
+the policy's own actions. Both discriminators and both critics train at every alpha: the weight only
+says which critic the actor follows, and the ``losses/actor_loss_dac`` / ``losses/actor_loss_airl``
+columns show how the policy fares under each. (So a run at alpha 1 or 0 is not bit-identical to
+``train dac --learner sac`` or ``train airl --learner sac``: the other half still trains and draws random
+numbers, and at alpha 0 the actor still sees the indicator feature, 0 in every state it acts in.)
 
 **One representation for everything: DAC's absorbing states.** A true termination leads to the
 absorbing state ``s_a = [0..0, 1]``, which loops to itself with the zero action; the replay, the expert
 data, the actor, both critics and both discriminators see the same ``obs_dim + 1`` features, and every
-row bootstraps (``terminated`` is 0 in wrapped data). DAC needs this (``dacairl.algorithms.dac``), and so does
-AIRL: its rewards are mostly negative where the discriminator wins, so with Fu et al.'s
-ending (h(s') dropped, nothing after a termination) falling early is the best a policy can do.
-``dacairl.algorithms.airl`` measured that termination bias and uses absorbing states with PPO and SAC alike; here
-AIRL reads the wrapped rows as ``dacairl.algorithms.airl`` with SAC does: f on the wrapped observations, so the
-absorbing state is worth ``f(s_a, 0, s_a) = g(s_a) + (gamma - 1) h(s_a)`` per step, learned like any
-other reward. The discriminator's ``log pi(a|s)`` is the current actor's, and 0 in the self-loop
-``(s_a, 0, s_a)`` (the policy has no choice there). g is exported as ``run_dir/reward_g.pt`` exactly as
-``dacairl.algorithms.airl`` does (``load_reward`` reads raw observations and appends the indicator).
-The entropy temperature is tuned on every row, as DAC (SAC) does.
-
-What is easy to get wrong, as in DAC and AIRL: **rewards are never stored**, they come from the
-current discriminators (and, for AIRL, the current pi) whenever a minibatch is sampled; and only true
-terminations are absorbed (a time-limit truncation is an ordinary transition for both views).
+row bootstraps (``terminated`` is 0 in wrapped data; a time-limit truncation is an ordinary transition).
+AIRL needs this as much as DAC: its rewards are mostly negative where the discriminator wins, so with
+Fu et al.'s ending (nothing after a termination) falling early is the best a policy can do. AIRL reads the
+wrapped rows as ``dacairl.algorithms.airl`` with SAC does, so the absorbing state is worth
+``f(s_a, 0, s_a) = g(s_a) + (gamma - 1) h(s_a)`` per step, learned like any other reward; its
+``log pi(a|s)`` is the current actor's, and 0 in the self-loop (the policy has no choice there). AIRL's g,
+h and the discount are exported as ``run_dir/reward_g.pt`` in ``dacairl.algorithms.airl``'s format. See
+docs/findings/airl-termination-bias.md.
 
 Metrics (besides the loop's ``charts/*``, ``eval/*``, ``time/*``): ``losses/actor_loss`` (the mix),
 ``losses/actor_loss_dac``, ``losses/actor_loss_airl``, ``losses/qf_loss_dac``, ``losses/qf_loss_airl``,
-``losses/qf_values_dac``, ``losses/qf_values_airl``, ``losses/alpha`` (the temperature),
-``losses/alpha_loss``, ``losses/entropy``, ``train/reward_dac_mean``, ``train/reward_airl_mean``, and
+``losses/qf_values_dac``, ``losses/qf_values_airl``, ``losses/temperature`` (temp_DAC),
+``losses/temperature_loss``, ``losses/entropy``, ``train/reward_dac_mean``, ``train/reward_airl_mean``, and
 every discriminator metric twice, ``disc/dac_*`` and ``disc/airl_*`` (e.g. ``disc/dac_expert_acc``,
 ``disc/airl_expert_acc``), plus ``disc/updates``.
 
@@ -101,7 +94,7 @@ class MixedConfig(AdversarialConfig):
     """Policy optimiser: 'sac' (the one learner with a stochastic actor and a critic for both losses)."""
     alpha: float = 0.5
     """Weight of DAC's actor loss in ``alpha * L_DAC + (1 - alpha) * L_AIRL``, in [0, 1]: 1 is DAC (SAC),
-    0 is AIRL (SAC). Not SAC's entropy temperature (that is ``sac.init_alpha`` / ``sac.autotune``)."""
+    0 is AIRL (SAC). Not SAC's entropy temperature (that is ``sac.init_temperature`` / ``sac.autotune``)."""
     sac: SACConfig = field(default_factory=SACConfig)
     """SAC settings of the actor, the temperature and both twin critics (same sizes and learning rates)."""
     dac_disc: DACDiscriminatorConfig = field(default_factory=DACDiscriminatorConfig)
@@ -149,20 +142,21 @@ class MixedSAC(SAC):
     | act_dim       | action size |
     | low, high     | the env's action box |
     | config        | ``SACConfig`` (both critics use its sizes and learning rate) |
-    | dac_weight    | alpha of eq. 1: the actor minimises ``dac_weight L_DAC + (1 - dac_weight) L_AIRL`` |
+    | alpha         | the paper's weight (eq. 1): the actor minimises ``alpha L_DAC + (1 - alpha) L_AIRL`` |
     | reward_fn     | ``reward_fn(batch) -> MixedRewards`` from the current discriminators |
     | airl_temperature | the AIRL half's fixed entropy weight (default 1) |
     | zero_absorbing_action | both critics' targets take the zero action in the absorbing state (``SAC.next_action``) |
+    | actor_skips_absorbing | rows in s_a leave both halves of the actor loss and the temperature loss (``SAC.actor_mean``) |
 
     ``config.compile`` compiles the two overridden loss functions (``SAC.__init__`` does).
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, low, high, config: SACConfig, dac_weight: float,
+    def __init__(self, obs_dim: int, act_dim: int, low, high, config: SACConfig, alpha: float,
                  reward_fn: Callable[[Batch], MixedRewards], airl_temperature: float = 1.0,
-                 zero_absorbing_action: bool = False):
+                 zero_absorbing_action: bool = False, actor_skips_absorbing: bool = False):
         super().__init__(obs_dim, act_dim, low, high, config, reward_fn=reward_fn,
-                         zero_absorbing_action=zero_absorbing_action)
-        self.dac_weight = dac_weight
+                         zero_absorbing_action=zero_absorbing_action, actor_skips_absorbing=actor_skips_absorbing)
+        self.alpha = alpha
         self.airl_temperature = airl_temperature
         self.critic_airl = TwinQ(obs_dim, act_dim, config.hidden)
         self.critic_airl_target = copy.deepcopy(self.critic_airl).requires_grad_(False)
@@ -182,7 +176,7 @@ class MixedSAC(SAC):
                 return critic(batch.next_obs, next_action).min(0).values - temperature * next_logp
 
             not_done = 1.0 - batch.terminated
-            y_dac = rewards.dac + gamma * not_done * soft_value(self.critic_target, self.alpha)
+            y_dac = rewards.dac + gamma * not_done * soft_value(self.critic_target, self.temperature)
             y_airl = rewards.airl + gamma * not_done * soft_value(self.critic_airl_target, self.airl_temperature)
         q_dac = self.critic(batch.obs, batch.actions)
         q_airl = self.critic_airl(batch.obs, batch.actions)
@@ -194,14 +188,16 @@ class MixedSAC(SAC):
         }
 
     def compute_loss_pi(self, batch: Batch) -> tuple[torch.Tensor, dict]:
-        """``dac_weight L_DAC + (1 - dac_weight) L_AIRL`` on one reparameterised sample a~ for both terms.
+        """``alpha L_DAC + (1 - alpha) L_AIRL`` on one reparameterised sample a~ for both terms.
 
         info carries log pi(a~|s) for the temperature step.
         """
         action, logp = self.actor(batch.obs)
-        loss_dac = (self.alpha * logp - self.critic(batch.obs, action).min(0).values).mean()
-        loss_airl = (self.airl_temperature * logp - self.critic_airl(batch.obs, action).min(0).values).mean()
-        loss = self.dac_weight * loss_dac + (1.0 - self.dac_weight) * loss_airl
+        loss_dac = self.actor_mean(self.temperature * logp - self.critic(batch.obs, action).min(0).values,
+                                   batch.obs)
+        loss_airl = self.actor_mean(self.airl_temperature * logp - self.critic_airl(batch.obs, action).min(0).values,
+                                    batch.obs)
+        loss = self.alpha * loss_dac + (1.0 - self.alpha) * loss_airl
         return loss, {"losses/actor_loss": loss.detach(), "losses/actor_loss_dac": loss_dac.detach(),
                       "losses/actor_loss_airl": loss_airl.detach(), "logp": logp.detach()}
 
@@ -272,8 +268,7 @@ class Mixed(AdversarialTrainer):
 
     def build_learner(self, obs_dim: int, act_dim: int, low, high) -> MixedSAC:
         return MixedSAC(obs_dim, act_dim, low, high, self.config.sac, self.config.alpha, self.replay_reward,
-                        airl_temperature=self.config.airl_temperature,
-                        zero_absorbing_action=self.config.absorbing_action == "zero")
+                        airl_temperature=self.config.airl_temperature, **self.absorbing_rules())
 
     def build_discriminator(self, obs_dim: int, act_dim: int) -> DACDiscriminator:
         return DACDiscriminator(obs_dim, act_dim, self.config.dac_disc)
@@ -327,7 +322,7 @@ class Mixed(AdversarialTrainer):
         return {"reward_path": str(self.save_reward(run_dir / "reward_g.pt"))}
 
     def save_reward(self, path: str | os.PathLike) -> Path:
-        """Write AIRL's g (raw observations: SAC normalises nothing) in ``dacairl.algorithms.airl``'s format."""
+        """Write AIRL's g and h (raw observations: SAC normalises nothing) in ``dacairl.algorithms.airl``'s format."""
         return save_reward_g(path, self.disc_airl, self.config.airl_disc, self.expert.env_id, None,
                              {"algo": self.algo, "learner": self.config.learner, "alpha": self.config.alpha,
                               "disc_updates": self.disc_updates}, absorbing=True)

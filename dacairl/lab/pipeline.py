@@ -19,7 +19,8 @@ The folder (``run_pipeline(config, out_dir)``; ``python -m dacairl pipeline ... 
     airl-only/           stage airl-only  AIRL run folder on expert.npz, the same steps
     evaluation.json      stage evaluate   returns of expert, DAC, DAC-AIRL, AIRL-only on both terrains
     comparison.txt       stage report     the comparison table
-    comparison.png       stage report     the figure (returns per episode; learning curves if recorded)
+    comparison.png       stage report     the figure (returns per episode; learning curves if recorded), drawn by
+                                          the ``figure`` that ``run_pipeline`` gets (the CLI's: ui.plots)
     results.json         stage report     table, augmentation, settings, wall times, provenance
     stages/<stage>.json  one marker per finished stage: its outputs with their SHA-256
 
@@ -35,7 +36,6 @@ is picked by the environment's reward, which an imitation learner does not have.
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import os
@@ -43,14 +43,27 @@ import shutil
 import sys
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, TextIO
 
-import numpy as np
+from dacairl.algorithms.adversarial import AdversarialTrainer
+from dacairl.algorithms.airl import AIRLConfig
+from dacairl.algorithms.augment import augment, load_dac_score
+from dacairl.algorithms.dac import DACConfig
+from dacairl.algorithms.registry import LEARNING_STARTS, algorithm_config, make_trainer
+from dacairl.data import TransitionDataset, collect_expert_dataset, load_dataset
+from dacairl.envs import HARDCORE_SEEDS, env_info
+from dacairl.evaluate import EVAL_SEED_BASE, evaluate
+from dacairl.expert import load_expert
+from dacairl.io import atomic_write_bytes, atomic_write_json, provenance, read_metrics
+from dacairl.lab.compat import PIPELINE_BEFORE, fill_before, pins_for
+from dacairl.learners.run import RunConfig
+from dacairl.policy import load_policy
 
-from dacairl.envs import ABSORBING_ACTION_BEFORE, HARDCORE_SEEDS, OFF_POLICY_LEARNERS, env_info
-from dacairl.io import atomic_write_bytes, atomic_write_json, provenance
+#: ``save_figure(arms, out_dir, config, path)``: draws the comparison figure of a finished evaluation into
+#: ``path`` (``dacairl.ui.plots.save_comparison_figure``).
+FigureWriter = Callable[[list[dict[str, Any]], Path, "PipelineConfig", Path], Path]
 
 #: The stages, in the order they run.
 STAGES: tuple[str, ...] = ("expert", "dac", "augment", "dac-airl", "airl-only", "evaluate", "report")
@@ -143,13 +156,19 @@ class PipelineConfig:
     """Minibatch of the off-policy learners (TD3/SAC; None: their default, 256)."""
     ppo_n_steps: int = 2048
     """Steps per PPO rollout (AIRL with PPO trains in whole rollouts and may run a little past airl_steps)."""
-    learning_starts: int = 1_000
+    learning_starts: int = LEARNING_STARTS
     """Random-action warm-up of the off-policy learners, as ``python -m dacairl train``."""
     checkpoint_every: int = 25_000
     """Checkpoint the training runs every this many env steps (a killed stage resumes from there)."""
     absorbing_action: str = "zero"
     """The action DAC's critic target (and AIRL's, with SAC) takes in the absorbing state
     (``AdversarialConfig.absorbing_action``); settings recorded without it read as 'policy', what they ran."""
+    absorbing_in_actor_loss: bool = False
+    """Whether absorbing-state rows enter DAC's actor loss (and AIRL's, with SAC)
+    (``AdversarialConfig.absorbing_in_actor_loss``); settings recorded without it read as True, what they ran."""
+    dac_bce_weight: float = 1.0
+    """Weight of each BCE mean in DAC's discriminator loss (``DACDiscriminatorConfig.bce_weight``); settings
+    recorded without it read as 0.5, what they ran."""
     threads: int = 1
     """torch threads (may change between a run and its resumption)."""
 
@@ -180,65 +199,61 @@ class PipelineConfig:
             raise ValueError(f"dac_learner must be 'td3' or 'sac', got {self.dac_learner!r}")
         if self.airl_learner not in ("ppo", "sac"):
             raise ValueError(f"airl_learner must be 'ppo' or 'sac', got {self.airl_learner!r}")
-        if self.absorbing_action not in ("zero", "policy"):
-            raise ValueError(f"absorbing_action must be 'zero' or 'policy', got {self.absorbing_action!r}")
         if not self.deterministic_rollouts and self.dac_learner == "td3":
             raise ValueError("deterministic_rollouts=False samples actions, but a TD3 policy is "
                              "deterministic; use dac_learner='sac'")
+        self.dac_config(), self.airl_config()  # the algorithms' configs check their own settings
 
     # ---- identity ---------------------------------------------------------------------------------
 
-    def to_dict(self) -> dict[str, Any]:
-        """The settings as plain JSON values (tuples as lists); ``from_dict`` reads them back."""
+    def settings(self) -> dict[str, Any]:
+        """Every setting as plain JSON values (tuples as lists)."""
         return json.loads(json.dumps(asdict(self)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The settings as plain JSON values, but a setting pinned since runs were recorded
+        (``dacairl.lab.compat``) left out where it holds the value those runs had: the settings of a pipeline
+        recorded before have the same id now. ``from_dict`` reads them back."""
+        return {k: v for k, v in self.settings().items()
+                if not (k in PIPELINE_BEFORE and v == PIPELINE_BEFORE[k])}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> PipelineConfig:
-        """Settings from ``to_dict()`` (e.g. ``pipeline.json``); unknown keys are refused."""
+        """Settings from ``to_dict()`` (e.g. ``pipeline.json``); unknown keys are refused, and a pinned setting
+        absent has the value it had before it was pinned."""
         unknown = set(d) - {f.name for f in fields(cls)}
         if unknown:
             raise ValueError(f"not PipelineConfig settings: {', '.join(sorted(unknown))}")
-        return cls(**{"absorbing_action": ABSORBING_ACTION_BEFORE, **d})
+        return cls(**{**PIPELINE_BEFORE, **d})
 
     # ---- what it builds -----------------------------------------------------------------------------
 
-    def _learner_config(self, learner: str, hidden: tuple[int, ...] | None) -> Any:
-        from dacairl.learners import PPOConfig, SACConfig, TD3Config
-
-        cfg = {"td3": TD3Config, "sac": SACConfig, "ppo": PPOConfig}[learner]()
-        changes: dict[str, Any] = {} if hidden is None else {"hidden": hidden}
+    def _learner_settings(self, learner: str) -> dict[str, Any]:
         if learner == "ppo":
-            changes["n_steps"] = self.ppo_n_steps
-        else:
-            changes["learning_starts"] = self.learning_starts
-            if self.batch_size is not None:
-                changes["batch_size"] = self.batch_size
-        return replace(cfg, **changes)
+            return {"n_steps": self.ppo_n_steps}
+        return {} if self.batch_size is None else {"batch_size": self.batch_size}
 
-    def dac_config(self):
+    def dac_config(self) -> DACConfig:
         """The ``DACConfig`` of stage dac."""
-        from dacairl.algorithms.dac import DACConfig
-        from dacairl.algorithms.discriminators import DACDiscriminatorConfig
+        return algorithm_config(
+            "dac", self.dac_learner, hidden=self.dac_hidden, learning_starts=self.learning_starts,
+            learner_settings=self._learner_settings(self.dac_learner), disc_batch_size=self.disc_batch_size,
+            absorbing_action=self.absorbing_action, absorbing_in_actor_loss=self.absorbing_in_actor_loss,
+            overrides=(("disc.hidden", self.dac_disc_hidden), ("disc.bce_weight", self.dac_bce_weight)))
 
-        return DACConfig(learner=self.dac_learner, disc=DACDiscriminatorConfig(hidden=self.dac_disc_hidden),
-                         disc_batch_size=self.disc_batch_size, absorbing_action=self.absorbing_action,
-                         **{self.dac_learner: self._learner_config(self.dac_learner, self.dac_hidden)})
-
-    def airl_config(self):
+    def airl_config(self) -> AIRLConfig:
         """The ``AIRLConfig`` of stages dac-airl and airl-only."""
-        from dacairl.algorithms.airl import AIRLConfig
-        from dacairl.algorithms.discriminators import AIRLDiscriminatorConfig
+        return algorithm_config(
+            "airl", self.airl_learner, hidden=self.airl_hidden,
+            learning_starts=None if self.airl_learner == "ppo" else self.learning_starts,
+            learner_settings=self._learner_settings(self.airl_learner), disc_batch_size=self.disc_batch_size,
+            disc_updates_per_round=self.airl_disc_updates, absorbing_action=self.absorbing_action,
+            absorbing_in_actor_loss=self.absorbing_in_actor_loss,
+            overrides=(("disc.reward_hidden", self.airl_disc_hidden),
+                       ("disc.potential_hidden", self.airl_disc_hidden)))
 
-        disc = AIRLDiscriminatorConfig(reward_hidden=self.airl_disc_hidden,
-                                       potential_hidden=self.airl_disc_hidden)
-        return AIRLConfig(learner=self.airl_learner, disc=disc, disc_batch_size=self.disc_batch_size,
-                          disc_updates_per_round=self.airl_disc_updates, absorbing_action=self.absorbing_action,
-                          **{self.airl_learner: self._learner_config(self.airl_learner, self.airl_hidden)})
-
-    def run_config(self, steps: int):
+    def run_config(self, steps: int) -> RunConfig:
         """The ``RunConfig`` of a training stage: normal terrain, evaluations only for learning curves."""
-        from dacairl.learners import RunConfig
-
         curves = self.eval_every > 0
         return RunConfig(env_id=self.env_id, total_steps=steps, seed=self.seed, eval_every=self.eval_every,
                          eval_episodes=self.eval_episodes if curves else 0,
@@ -292,8 +307,13 @@ STAGE_OUTPUTS: dict[str, tuple[str, ...]] = {
 }
 
 
+#: Stage outputs that a stage may leave out: the figure, drawn only when ``run_pipeline`` gets a ``figure``.
+OPTIONAL_OUTPUTS = ("comparison.png",)
+
+
 def _write_marker(out: Path, stage: str, wall: float, summary: dict[str, Any], **extra: Any) -> None:
-    outputs = {rel: _sha256(out / rel) for rel in STAGE_OUTPUTS[stage]}
+    outputs = {rel: _sha256(out / rel) for rel in STAGE_OUTPUTS[stage]
+               if rel not in OPTIONAL_OUTPUTS or (out / rel).is_file()}
     atomic_write_json(marker_path(out, stage), {"stage": stage, "outputs": outputs, "wall_time_s": wall,
                                                 "summary": summary, "provenance": provenance(), **extra})
 
@@ -372,11 +392,13 @@ def _stage_entries(stage: str) -> list[str]:
 
 def same_stage_inputs(a: PipelineConfig, b: PipelineConfig, stage: str) -> bool:
     """Whether stage ``stage`` computes the same thing under settings ``a`` and ``b``: every setting equal
-    but ``RESUMABLE_CHANGES``, and for ``SHAREABLE_STAGES`` also but ``AUGMENTATION_SETTINGS``."""
+    but ``RESUMABLE_CHANGES``, and for ``SHAREABLE_STAGES`` also but ``AUGMENTATION_SETTINGS``; the expert stage
+    and AIRL-only ignore the pinned settings (``dacairl.lab.compat``) that their algorithm and learner do not read."""
     ignored = set(RESUMABLE_CHANGES) | (set(AUGMENTATION_SETTINGS) if stage in SHAREABLE_STAGES else set())
-    if stage == "expert" or (stage == "airl-only" and a.airl_learner not in OFF_POLICY_LEARNERS):
-        ignored.add("absorbing_action")  # no off-policy critic reads it
-    da, db = a.to_dict(), b.to_dict()
+    if stage in ("expert", "airl-only"):
+        read = () if stage == "expert" else pins_for("airl", a.airl_learner)
+        ignored |= set(PIPELINE_BEFORE) - {p.pipeline_field for p in read}
+    da, db = a.settings(), b.settings()
     return all(da[k] == db[k] for k in da if k not in ignored)
 
 
@@ -407,23 +429,15 @@ def _reusable_source(config: PipelineConfig, out: Path, stage: str, reuse_from: 
 _RUN_RECORD_IGNORED = {("run", "threads"), ("expert", "source")}
 
 
-#: Settings added after runs were recorded, with the value every run recorded before them had: a record
-#: without the field is read with it (a DAC run made before ``absorbing_action`` existed took the actor's
-#: action in s_a, which is 'policy').
-_ADDED_LATER: dict[tuple[str, str], Any] = {("algorithm", "absorbing_action"): ABSORBING_ACTION_BEFORE}
-
-
 def _comparable(record: dict[str, Any]) -> dict[str, Any]:
+    """A config.json record as it compares: without provenance, ``_RUN_RECORD_IGNORED`` and the pinned settings
+    its run does not read, and with the value before of each pinned setting it lacks (``compat.fill_before``)."""
     out = {k: v for k, v in record.items() if k not in ("provenance", "resumed")}
     for section, key in _RUN_RECORD_IGNORED:
         if isinstance(out.get(section), dict):
             out[section] = {k: v for k, v in out[section].items() if k != key}
-    for (section, key), value in _ADDED_LATER.items():
-        if isinstance(out.get(section), dict) and key not in out[section]:
-            out[section] = {**out[section], key: value}
-    algorithm = out.get("algorithm")
-    if isinstance(algorithm, dict) and algorithm.get("learner") not in OFF_POLICY_LEARNERS:
-        algorithm.pop("absorbing_action", None)  # no critic bootstraps through s_a: PPO runs of both agree
+    if isinstance(out.get("algorithm"), dict):
+        out["algorithm"] = fill_before(out["algorithm"])
     return json.loads(json.dumps(out))
 
 
@@ -503,32 +517,25 @@ class _Stages:
     """The stage functions of one pipeline folder; each returns the summary its marker records."""
 
     def __init__(self, config: PipelineConfig, out: Path, progress: bool,
-                 callback: Callable[[str, int, dict[str, Any]], None] | None):
-        self.config, self.out, self.progress, self.callback = config, out, progress, callback
+                 callback: Callable[[str, int, dict[str, Any]], None] | None, figure: FigureWriter | None):
+        self.config, self.out, self.progress, self.callback, self.figure = config, out, progress, callback, figure
 
-    def _dataset(self, name: str):
-        from dacairl.data import load_dataset
-
+    def _dataset(self, name: str) -> TransitionDataset:
         return load_dataset(self.out / name, env_id=self.config.env_id)
 
     def expert(self) -> dict[str, Any]:
-        from dacairl.data import collect_expert_dataset
-
         c = self.config
         ds = collect_expert_dataset(c.env_id, c.expert_size, seed=c.data_seed, progress=self.progress)
         ds.save(self.out / "expert.npz")
         return _data_summary(ds)
 
-    def trainer(self, stage: str) -> tuple[Any, int]:
+    def trainer(self, stage: str) -> tuple[AdversarialTrainer, int]:
         """The trainer of training stage ``stage`` (on its data) and its steps."""
-        from dacairl.algorithms.airl import AIRL
-        from dacairl.algorithms.dac import DAC
-
         c = self.config
         if stage == "dac":
-            return DAC(self._dataset("expert.npz"), c.dac_config()), c.dac_steps
+            return make_trainer("dac", self._dataset("expert.npz"), c.dac_config()), c.dac_steps
         data = "augmented.npz" if stage == "dac-airl" else "expert.npz"
-        return AIRL(self._dataset(data), c.airl_config()), c.airl_steps
+        return make_trainer("airl", self._dataset(data), c.airl_config()), c.airl_steps
 
     def run_record(self, stage: str) -> tuple[dict[str, Any], int]:
         """The config.json record training stage ``stage`` writes (without provenance), and its steps."""
@@ -551,9 +558,6 @@ class _Stages:
         return self._train("dac")
 
     def augment(self) -> dict[str, Any]:
-        from dacairl.algorithms.augment import augment, load_dac_score
-        from dacairl.policy import load_policy
-
         c = self.config
         filtered = c.filter_oversample > 1
         policy = load_policy(self.out / "dac" / "policy.pt")
@@ -571,10 +575,6 @@ class _Stages:
         return self._train("airl-only")
 
     def evaluate(self) -> dict[str, Any]:
-        from dacairl.evaluate import EVAL_SEED_BASE, evaluate
-        from dacairl.expert import load_expert
-        from dacairl.policy import load_policy
-
         c = self.config
         hardcore = env_info(c.env_id).has_hardcore
         sizes = {"-": None, "expert.npz": c.expert_size, "augmented.npz": c.augmented_size}
@@ -614,14 +614,13 @@ class _Stages:
             "provenance": provenance(),
         }
         atomic_write_bytes(self.out / "comparison.txt", (table + "\n").encode())
-        save_comparison_figure(arms, self.out, c, self.out / "comparison.png")
+        if self.figure is not None:
+            self.figure(arms, self.out, c, self.out / "comparison.png")
         atomic_write_json(self.out / "results.json", results)
         return {"rows": len(rows)}
 
     def _curves(self) -> dict[str, dict[str, list[float]]]:
         """The training-time evaluations (metrics.csv columns) of each trained arm."""
-        from dacairl.io import read_metrics
-
         return {name: read_metrics(self.out / folder / "metrics.csv") for name, folder, _ in ARMS if folder}
 
 
@@ -696,47 +695,6 @@ def format_comparison(rows: list[dict[str, Any]], config: PipelineConfig) -> str
     return format_table(cells, columns)
 
 
-def save_comparison_figure(arms: list[dict[str, Any]], out: Path, config: PipelineConfig, path: Path) -> Path:
-    """Returns per episode of every arm on each terrain, and the runs' learning curves when recorded.
-
-    Each arm has the same colour in every panel; the dashed line of the curves is the expert's return.
-    """
-    from matplotlib.figure import Figure
-    from matplotlib.ticker import FuncFormatter
-
-    from dacairl.io import read_metrics
-    from dacairl.ui.plots import return_bars, save_figure
-
-    terrains = ["normal"] + (["hardcore"] if arms[0]["hardcore"] is not None else [])
-    panels = len(terrains) + (1 if config.eval_every > 0 else 0)
-    fig = Figure(figsize=(4.5 * panels, 3.6))
-    axes = fig.subplots(1, panels, squeeze=False)[0]
-    for ax, terrain in zip(axes, terrains):
-        return_bars({a["name"]: a[terrain]["returns"] for a in arms}, ax=ax,
-                    title=f"{config.env_id}, {terrain} terrain" if len(terrains) > 1 else config.env_id)
-    if config.eval_every > 0:
-        ax = axes[-1]
-        for i, (name, folder, _) in enumerate(ARMS):
-            if folder is None:
-                ax.axhline(arms[i]["normal"]["mean"], color=f"C{i}", linestyle="--", linewidth=1, label=name)
-                continue
-            cols = read_metrics(out / folder / "metrics.csv")
-            steps = np.asarray(cols["step"], dtype=float)
-            values = np.asarray(cols.get("eval/return_mean", [np.nan] * len(steps)), dtype=float)
-            ok = np.isfinite(values)
-            ax.plot(steps[ok], values[ok], marker="o", markersize=3, color=f"C{i}", label=name)
-        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k"))
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("evaluation return" + (" (normal terrain)" if len(terrains) > 1 else ""))
-        ax.set_title("evaluation during training")
-        ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-    fig.suptitle(f"DAC-AIRL: n = {config.expert_size:,} expert transitions, augmented to m = "
-                 f"{config.augmented_size:,}", fontsize=10)
-    fig.tight_layout()
-    return save_figure(fig, path)
-
-
 def describe_stage(stage: str, c: PipelineConfig, outputs: bool = True) -> str:
     """What ``stage`` does with the settings ``c`` (and, with ``outputs``, where it writes): the progress
     line of ``run_pipeline`` and the widget panel's status line."""
@@ -762,7 +720,7 @@ def describe_stage(stage: str, c: PipelineConfig, outputs: bool = True) -> str:
 def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: str | None = None,
                  progress: bool = True, file: TextIO | None = None,
                  callback: Callable[[str, int, dict[str, Any]], None] | None = None,
-                 reuse_from: Iterable[str | os.PathLike] = ()) -> PipelineResult:
+                 reuse_from: Iterable[str | os.PathLike] = (), figure: FigureWriter | None = None) -> PipelineResult:
     """Run (or resume) the DAC-AIRL workflow of ``config`` in ``out_dir``; see the module docstring.
 
     | argument   | meaning |
@@ -773,6 +731,7 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: s
     | progress   | print one line per stage (to ``file``, default stdout) and show tqdm bars |
     | callback   | ``callback(stage, step, metrics)`` after each metrics row of a training stage |
     | reuse_from | pipeline or training run folders; a stage one of them holds with the same inputs (``same_stage_inputs``, ``same_run``) is copied from there, not run |
+    | figure     | draws comparison.png in stage report (``dacairl.ui.plots.save_comparison_figure``); None: no figure |
     """
     if until is not None and until not in STAGES:
         raise ValueError(f"unknown stage {until!r}; stages: {', '.join(STAGES)}")
@@ -780,7 +739,7 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: s
     _open_folder(config, out)
     done = done_stages(out)
     stream = file if file is not None else sys.stdout
-    stages = _Stages(config, out, progress, callback)
+    stages = _Stages(config, out, progress, callback, figure)
     last = STAGES.index(until) if until is not None else len(STAGES) - 1
     sources = [Path(p) for p in reuse_from]
     ran: list[str] = []
@@ -813,115 +772,14 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: s
     return PipelineResult(str(out), done, ran, results, copied)
 
 
-# ------------------------------------------------------------------------------------------------
-# Command line: python -m dacairl pipeline
-# ------------------------------------------------------------------------------------------------
-
-CLI_EPILOG = """stages: expert -> dac -> augment -> dac-airl -> airl-only -> evaluate -> report. Rerunning
-the same command resumes at the first unfinished stage (a training stage from its checkpoint); a folder
-made with other settings is refused. OUT: pipeline.json, expert.npz, dac/, augmented.npz, dac-airl/,
-airl-only/, evaluation.json, comparison.txt, comparison.png, results.json, stages/<stage>.json.
-
-example (the paper's main case, 30k -> 300k, hours):
-  python -m dacairl pipeline --env BipedalWalker-v3 --expert-size 30000 --augmented-size 300000 \\
-      --dac-steps 600000 --airl-steps 600000 --seed 0 --out runs/dac-airl-30k-300k
-"""
-
-
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Register ``pipeline`` on the CLI's subparsers."""
-    from dacairl.ui.cli import _common, _env_id, _hidden, _nonnegative, _positive
-
-    defaults = PipelineConfig()
-    p = subparsers.add_parser(
-        "pipeline",
-        help="the DAC-AIRL workflow: expert data -> DAC -> augment -> AIRL, vs AIRL-only (resumable)",
-        description="The DAC-AIRL workflow (paper sections 5.1-5.2, 6.4): collect n expert transitions, train\n"
-                    "DAC on them, augment them to m with DAC rollouts, train AIRL on the m and, for comparison,\n"
-                    "AIRL on the n alone; evaluate DAC, DAC-AIRL and AIRL-only on normal and (BipedalWalker)\n"
-                    "hardcore terrain. Writes a table, a figure and results.json into OUT.",
-        epilog=CLI_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--env", type=_env_id, required=True, help="environment id")
-    p.add_argument("--expert-size", type=_positive(), required=True, metavar="N",
-                   help="n: expert transitions")
-    p.add_argument("--augmented-size", type=_positive(), required=True, metavar="M",
-                   help="m: transitions after augmentation (M > N)")
-    p.add_argument("--dac-steps", type=_positive(), required=True, metavar="STEPS", help="env steps of DAC")
-    p.add_argument("--airl-steps", type=_positive(), required=True, metavar="STEPS",
-                   help="env steps of each AIRL run (DAC-AIRL and AIRL-only)")
-    p.add_argument("--out", type=Path, required=True, help="output folder (new, or one to resume)")
-    p.add_argument("--data-seed", type=_nonnegative, default=0, help="seed of the expert data (default 0)")
-    p.add_argument("--filter", type=_positive(), default=1, metavar="K",
-                   help="roll out K times the transitions needed and keep the episodes the DAC discriminator "
-                        "scores highest (default 1: no filter)")
-    p.add_argument("--stochastic-rollouts", action="store_true",
-                   help="augment with sampled actions instead of the mean (needs --dac-learner sac)")
-    p.add_argument("--eval-episodes", type=_positive(), default=defaults.eval_episodes, metavar="N",
-                   help=f"normal-terrain episodes of the final evaluation (default {defaults.eval_episodes})")
-    p.add_argument("--eval-every", type=_nonnegative, default=0, metavar="N",
-                   help="also evaluate during training every N steps, for learning curves (default 0: no)")
-    p.add_argument("--dac-learner", choices=["td3", "sac"], default="td3", help="DAC's learner (default td3)")
-    p.add_argument("--airl-learner", choices=["ppo", "sac"], default="ppo",
-                   help="AIRL's learner (default ppo)")
-    p.add_argument("--dac-hidden", type=_hidden, default=None, metavar="SIZES",
-                   help="DAC's actor/critic layers, e.g. 64,64 (default 256,256)")
-    p.add_argument("--airl-hidden", type=_hidden, default=None, metavar="SIZES",
-                   help="AIRL's actor/critic layers (default 64,64 with ppo, 256,256 with sac)")
-    p.add_argument("--ppo-n-steps", type=_positive(), default=defaults.ppo_n_steps, metavar="N",
-                   help=f"steps per PPO rollout of AIRL (default {defaults.ppo_n_steps}; less: quicker runs)")
-    p.add_argument("--learning-starts", type=_nonnegative, default=defaults.learning_starts, metavar="N",
-                   help=f"random-action warm-up of the off-policy learners "
-                        f"(default {defaults.learning_starts})")
-    p.add_argument("--absorbing-action", choices=["zero", "policy"], default=defaults.absorbing_action,
-                   help="the action DAC's critic target takes in the absorbing state: the zero action of its "
-                        "self-loop (zero, the default) or the actor's (policy, as the DAC paper's code)")
-    p.add_argument("--threads", type=_positive(), default=1, help="torch threads (default 1)")
-    p.add_argument("--until", choices=STAGES, default=None, metavar="STAGE",
-                   help=f"stop after this stage ({', '.join(STAGES)}); rerun without it to continue")
-    p.add_argument("--reuse-from", type=Path, action="append", default=[], metavar="DIR",
-                   help="another pipeline folder, or a training run folder (repeatable): copy each stage it "
-                        "finished with the same inputs instead of running it (e.g. 30k->150k takes the expert "
-                        "set, DAC and AIRL-only runs of a 30k->300k pipeline; a `train dac` run with the same "
-                        "settings, expert data and seed is the DAC stage)")
-    _common(p)
-    return p
-
-
-def cmd_pipeline(args) -> dict[str, Any]:
-    """``python -m dacairl pipeline``: run or resume; prints the table (or, with --json, the results)."""
-    config = PipelineConfig(
-        env_id=args.env, expert_size=args.expert_size, augmented_size=args.augmented_size,
-        dac_steps=args.dac_steps, airl_steps=args.airl_steps, seed=args.seed, data_seed=args.data_seed,
-        eval_episodes=args.eval_episodes, eval_every=args.eval_every, filter_oversample=args.filter,
-        deterministic_rollouts=not args.stochastic_rollouts, dac_learner=args.dac_learner,
-        airl_learner=args.airl_learner, dac_hidden=args.dac_hidden, airl_hidden=args.airl_hidden,
-        ppo_n_steps=args.ppo_n_steps, learning_starts=args.learning_starts, threads=args.threads,
-        absorbing_action=args.absorbing_action)
-    for folder in args.reuse_from:
-        if not ((folder / "pipeline.json").is_file() or (folder / "config.json").is_file()):
-            raise PipelineError(f"--reuse-from {folder}: neither a pipeline folder (pipeline.json) nor a training "
-                                f"run folder (config.json)")
-    result = run_pipeline(config, args.out, until=args.until, progress=not args.no_progress,
-                          file=sys.stderr if args.json else sys.stdout, reuse_from=args.reuse_from)
-    if not args.json:
-        if result.results is not None:
-            print(f"\n{result.results['table']}\n\nwrote {args.out / 'comparison.txt'}, "
-                  f"{args.out / 'comparison.png'} and {args.out / 'results.json'}")
-        else:
-            print(f"stopped after stage {result.done[-1]!r}; rerun without --until to continue")
-    return {"out": result.out_dir, "done": result.done, "ran": result.ran, "copied": result.copied,
-            "results": result.results}
-
-
 __all__ = [
     "AUGMENTATION_SETTINGS",
     "SHAREABLE_STAGES",
     "STAGES",
+    "FigureWriter",
     "PipelineConfig",
     "PipelineError",
     "PipelineResult",
-    "add_parser",
-    "cmd_pipeline",
     "describe_stage",
     "done_stages",
     "format_comparison",
@@ -930,6 +788,5 @@ __all__ = [
     "run_pipeline",
     "same_run",
     "same_stage_inputs",
-    "save_comparison_figure",
     "table_rows",
 ]

@@ -1,6 +1,6 @@
 """The project's stored results: sweep records published to ``assets/results/``, and their summaries.
 
-A sweep (``dacairl.lab.experiments.sweep``) writes big things into its own folder (expert datasets,
+A sweep (``dacairl.lab.sweep.sweep``) writes big things into its own folder (expert datasets,
 run folders with checkpoints and replay buffers) and one small record per finished run into its
 ``records.jsonl``. The repository ships only the records::
 
@@ -31,15 +31,19 @@ from __future__ import annotations
 import json
 import math
 import os
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
 
-from dacairl.lab.experiments import (ALGO_NAMES, PIPELINE_ARMS, PipelineSpec, Spec, _curve, _finite, augmentation_label,
-                          read_records)
-from dacairl.envs import ABSORBING_ACTION_BEFORE, OFF_POLICY_LEARNERS
 from dacairl.io import atomic_write_bytes, provenance
+from dacairl.lab import compat
+from dacairl.lab.experiments import (ALGO_NAMES, EXPERIMENTS, PIPELINE_ARMS, SIZES, PipelineSpec, Spec,
+                                     augmentation_label)
+from dacairl.lab.pipeline import STAGES, PipelineConfig, done_stages
+from dacairl.lab.records import curve, finite, read_records
+from dacairl.policy import load_policy
 
 RESULTS_DIR = Path(__file__).resolve().parents[2] / "assets" / "results"
 
@@ -58,18 +62,19 @@ def load_results(experiment: str, size: str, results_dir: str | os.PathLike | No
 
 def spec_for(run_id: str) -> Spec | None:
     """The spec (``RunSpec`` or ``PipelineSpec``) of any current experiment grid whose ``run_id`` is ``run_id``,
-    or of such a training run as it was before ``experiments.PINNED`` (None: none is)."""
-    from dataclasses import replace
-
-    from dacairl.lab.experiments import EXPERIMENTS, PINNED, SIZES
-
+    or of such a run as it was before each era of its pins (``compat.unpinned``, ``compat.unpinned_pipeline``;
+    None: none is)."""
     for experiment in EXPERIMENTS.values():
         if not run_id.startswith(experiment.name + "_"):
             continue
         for size in SIZES:
             for spec in experiment.grid(size):
-                before = () if isinstance(spec, PipelineSpec) else (
-                    replace(spec, overrides=tuple(o for o in spec.overrides if o not in PINNED)),)
+                if isinstance(spec, PipelineSpec):
+                    before = tuple(replace(spec, config=PipelineConfig.from_dict(d))
+                                   for d in compat.unpinned_pipeline(spec.config.settings()))
+                else:
+                    before = tuple(replace(spec, overrides=o)
+                                   for o in compat.unpinned(spec.algo, spec.learner, spec.overrides))
                 for candidate in (spec, *before):
                     if candidate.run_id == run_id:
                         return candidate
@@ -98,17 +103,17 @@ def progress_records(run_dir: str | os.PathLike) -> list[dict[str, Any]]:
     prov = provenance()
     out = []
     for identity, folder in arms:
-        curve = _curve(folder / "metrics.csv")
-        if not curve["step"]:
+        so_far = curve(folder / "metrics.csv")
+        if not so_far["step"]:
             continue
-        last = {k: v[-1] for k, v in curve.items()}
+        last = {k: v[-1] for k, v in so_far.items()}
         hardcore = last.get("eval/hardcore_return_mean")
-        out.append(_finite({
+        out.append(finite({
             **identity, "complete": False,
             "steps": int(last["step"]), "wall_time_s": last.get("time/wall_s"),
             "final_eval": {"mean": last["eval/return_mean"], "std": last.get("eval/return_std")},
             "final_hardcore_eval": None if hardcore is None or hardcore != hardcore else {"mean": hardcore},
-            "curve": curve, "commit": prov["commit"], "machine": prov["machine"], "time_utc": prov["time_utc"],
+            "curve": so_far, "commit": prov["commit"], "machine": prov["machine"], "time_utc": prov["time_utc"],
         }))
     return out
 
@@ -150,7 +155,7 @@ def publish(sweep_dir: str | os.PathLike, results_dir: str | os.PathLike | None 
             merged[r["run_id"]] = r
         ordered = sorted(merged.values(), key=lambda r: (r["algo"], r.get("learner", ""), r["env_id"], r["seed"],
                                                          r["run_id"]))
-        text = "".join(json.dumps(_finite(r), allow_nan=False, separators=(",", ":"), default=str) + "\n"
+        text = "".join(json.dumps(finite(r), allow_nan=False, separators=(",", ":"), default=str) + "\n"
                        for r in ordered)
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(path, text.encode())
@@ -168,8 +173,6 @@ def publish_pipeline(pipeline_dir: str | os.PathLike, results_dir: str | os.Path
     Its ``results.json`` (table, settings, wall times, provenance), ``comparison.txt`` and
     ``comparison.png`` are copied; an unfinished pipeline is refused (its stages say where it is).
     """
-    from dacairl.lab.pipeline import STAGES, done_stages
-
     pipeline_dir = Path(pipeline_dir)
     done = done_stages(pipeline_dir)
     if not done or done[-1] != STAGES[-1]:
@@ -177,9 +180,10 @@ def publish_pipeline(pipeline_dir: str | os.PathLike, results_dir: str | os.Path
                                 f"rerun its `python -m dacairl pipeline` command to finish it")
     dest = Path(results_dir or RESULTS_DIR) / "pipelines" / pipeline_dir.name
     dest.mkdir(parents=True, exist_ok=True)
-    for name in PIPELINE_FILES:
+    shipped = [name for name in PIPELINE_FILES if name != "comparison.png" or (pipeline_dir / name).is_file()]
+    for name in shipped:  # the figure is there when the pipeline ran with one (the CLI's always is)
         atomic_write_bytes(dest / name, (pipeline_dir / name).read_bytes())
-    return {str(dest): len(PIPELINE_FILES)}
+    return {str(dest): len(shipped)}
 
 
 def load_pipeline_results(results_dir: str | os.PathLike | None = None) -> dict[str, dict[str, Any]]:
@@ -205,8 +209,6 @@ def _ship_policies(run_dir: Path, run_id: str, dest: Path) -> dict[str, str]:
 
 def shipped_policy(record: dict[str, Any], results_dir: str | os.PathLike | None = None):
     """The shipped final policy of a published finished run (``load_policy``), or None if none was shipped."""
-    from dacairl.policy import load_policy
-
     rel = (record.get("shipped") or {}).get("policy")
     return None if rel is None else load_policy(Path(results_dir or RESULTS_DIR) / rel)
 
@@ -261,14 +263,7 @@ def augmentation_of(record: dict[str, Any]) -> tuple[int, int] | None:
 def absorbing_action_of(record: dict[str, Any]) -> str | None:
     """The run's ``absorbing_action`` ('policy' where the record predates the setting, as its runs did);
     None where it has no effect (PPO: no critic bootstraps through the absorbing state)."""
-    if record.get("learner") not in OFF_POLICY_LEARNERS:
-        return None
-    algorithm, spec = record.get("algorithm") or {}, record.get("spec") or {}
-    if "absorbing_action" in algorithm:
-        return algorithm["absorbing_action"]
-    if "pipeline" in spec:  # a pipeline arm's record
-        return spec["pipeline"].get("absorbing_action", ABSORBING_ACTION_BEFORE)
-    return dict(map(tuple, spec.get("overrides") or ())).get("absorbing_action", ABSORBING_ACTION_BEFORE)
+    return dict(compat.record_rules(record)).get("absorbing_action")
 
 
 def arm_of(record: dict[str, Any]) -> str:
@@ -291,7 +286,8 @@ def _arm_order(algo: str, aug: tuple[int, int] | None) -> tuple:
 
 
 def final_table(records: list[dict[str, Any]], threshold: float | None = None) -> list[dict[str, Any]]:
-    """One row per (env, algorithm, learner, alpha, n -> m, absorbing action, finished or not): seeds, steps,
+    """One row per (env, algorithm, learner, alpha, n -> m, pinned settings (``compat.record_rules``: the absorbing
+    action, ...), finished or not): seeds, steps,
     and the final returns averaged over seeds. Finished and running runs never share a row (an average over both would
     mix budgets); a row of finished runs comes first.
 
@@ -313,9 +309,10 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in records:
         groups.setdefault((r["env_id"], r["algo"], r.get("learner", ""), alpha_of(r), augmentation_of(r),
-                           absorbing_action_of(r), bool(r.get("complete", True))), []).append(r)
+                           compat.record_rules(r), bool(r.get("complete", True))), []).append(r)
     rows = []
-    for (env_id, algo, learner, alpha, aug, absorbing_action, _), recs in groups.items():
+    for (env_id, algo, learner, alpha, aug, rules, _), recs in groups.items():
+        absorbing_action = dict(rules).get("absorbing_action")
         recs = sorted(recs, key=lambda r: r["seed"])
         per_seed: dict[str, list[float]] = {}
         for r in recs:
@@ -339,6 +336,6 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
             "steps_to_threshold": None if threshold is None else {r["seed"]: steps_to(r, threshold) for r in recs},
         })
     return sorted(rows, key=lambda row: (row["env_id"], *_arm_order(row["algo"], row["augmentation"]),
-                                         row["alpha"] or 0.0, row["absorbing_action"] == ABSORBING_ACTION_BEFORE,
+                                         row["alpha"] or 0.0, row["absorbing_action"] == compat.ABSORBING_ACTION_BEFORE,
                                          row["complete"] == 0))
 

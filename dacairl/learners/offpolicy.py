@@ -1,5 +1,5 @@
 """The off-policy training loop shared by SAC, TD3 and DAC: env steps, replay, updates, evaluation,
-metrics, checkpoints and resume.
+metrics, checkpoints and resume (the run bookkeeping it shares with PPO is ``dacairl.learners.run``).
 
 One loop iteration = one env step + one learner update (after ``learning_starts``) + optional
 ``after_step`` work (DAC's discriminator update). With ``absorbing=True`` the loop stores transitions
@@ -8,9 +8,8 @@ in the absorbing-state representation of ``dacairl.envs`` (true terminations onl
 
 from __future__ import annotations
 
-import random
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
@@ -18,37 +17,13 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from dacairl.envs import HARDCORE_SEEDS, absorbing_state, env_info, make_env
-from dacairl.evaluate import EVAL_SEED_BASE, evaluate, train_reset_seed
-from dacairl.io import MetricsCSV, atomic_write_json, atomic_torch_save, provenance, safe_torch_load
-from dacairl.policy import save_policy
+from dacairl.envs import absorbing_state, env_info, make_env
+from dacairl.evaluate import train_reset_seed
+from dacairl.io import MetricsCSV, atomic_torch_save, safe_torch_load
 from dacairl.learners.replay import ReplayBuffer
-
-
-@dataclass
-class RunConfig:
-    """What to train on and for how long; how often to evaluate, log and checkpoint."""
-
-    env_id: str = "BipedalWalker-v3"
-    """Environment id (see ``dacairl.envs.SUPPORTED_ENVS``)."""
-    hardcore: bool = False
-    """Train on BipedalWalker hardcore terrain (the paper trains on normal terrain)."""
-    total_steps: int = 500_000
-    """Environment steps to train for."""
-    seed: int = 0
-    """Seed of networks, replay sampling, exploration and training episodes."""
-    eval_every: int = 20_000
-    """Evaluate the deterministic policy every this many env steps (0: only at the end)."""
-    eval_episodes: int = 10
-    """Episodes per evaluation (seeds disjoint from training episodes); 0 disables evaluation."""
-    eval_hardcore: bool = False
-    """Also evaluate on the hardcore terrain seeds of the paper's Table 1 (BipedalWalker only)."""
-    checkpoint_every: int = 25_000
-    """Write a resumable checkpoint every this many env steps (needs a run directory)."""
-    log_every: int = 1_000
-    """Write a metrics row every this many env steps."""
-    threads: int = 1
-    """torch CPU threads (1 per process when running two processes on two cores)."""
+from dacairl.learners.run import AgentPolicy, RunConfig, TrainResult, evaluation_row, finish_run, write_config
+from dacairl.learners.run import seed_everything  # noqa: F401  (imported from here by dacairl.algorithms.adversarial)
+from dacairl.policy import save_policy
 
 
 class OffPolicyAgent(Protocol):
@@ -62,42 +37,9 @@ class OffPolicyAgent(Protocol):
     def load_state_dict(self, state: dict) -> None: ...
 
 
-@dataclass
-class TrainResult:
-    """What a training run returns."""
-
-    steps: int
-    wall_time_s: float
-    history: list[dict[str, Any]]
-    final_eval: dict[str, Any] | None = None
-    best_eval_mean: float | None = None
-    policy_path: str | None = None
-    best_policy_path: str | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
-
-
 def _numeric(row: dict[str, Any]) -> dict[str, Any]:
     """A metrics row read back from CSV, with its values as numbers (``step`` as int)."""
     return {k: int(float(v)) if k == "step" else float(v) for k, v in row.items()}
-
-
-def seed_everything(seed: int) -> None:
-    random.seed(seed)
-    np.random.seed(seed % 2**32)
-    torch.manual_seed(seed)
-
-
-class AgentPolicy:
-    """Adapter: an agent's actor as ``act(obs_batch, deterministic)`` on raw env observations."""
-
-    def __init__(self, agent: OffPolicyAgent, absorbing: bool):
-        self.agent, self.absorbing = agent, absorbing
-
-    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        t = torch.as_tensor(np.asarray(obs, dtype=np.float32))
-        if self.absorbing:
-            t = torch.cat([t, torch.zeros(t.shape[:-1] + (1,))], dim=-1)
-        return self.agent.act(t, deterministic=deterministic).numpy()
 
 
 def export_policy(agent: OffPolicyAgent, path: Path, env_id: str, absorbing: bool, meta: dict) -> Path:
@@ -107,49 +49,6 @@ def export_policy(agent: OffPolicyAgent, path: Path, env_id: str, absorbing: boo
         hidden=agent.config.hidden, low=agent.low, high=agent.high, absorbing=absorbing,
         meta={"env_id": env_id, **meta},
     )
-
-
-def evaluation_row(policy, run: RunConfig) -> tuple[dict[str, float], dict[str, Any]]:
-    """Evaluate ``policy`` as the training loops do: ``eval/*`` metrics and the full result record.
-
-    Normal terrain on ``run.eval_episodes`` evaluation seeds; with ``run.eval_hardcore`` (BipedalWalker)
-    also the paper's four hardcore terrain seeds.
-    """
-    ev = evaluate(policy, run.env_id, episodes=run.eval_episodes, seed=EVAL_SEED_BASE)
-    row = {"eval/return_mean": ev.mean, "eval/return_std": ev.std, "eval/length_mean": ev.mean_length}
-    record = ev.to_dict()
-    if run.eval_hardcore and env_info(run.env_id).has_hardcore:
-        hc = evaluate(policy, run.env_id, hardcore=True, seeds=HARDCORE_SEEDS)
-        row["eval/hardcore_return_mean"] = hc.mean
-        record["hardcore"] = hc.to_dict()
-    return row, record
-
-
-def finish_run(run_dir: Path | None, algo: str, step: int, wall: float, history: list[dict[str, Any]],
-               final_eval: dict[str, Any] | None, best_mean: float | None, policy_path: Path | None) -> TrainResult:
-    """Write ``run_dir/result.json`` (if there is a run folder) and return the run's ``TrainResult``."""
-    best_path = None
-    if run_dir:
-        best_path = run_dir / "policy_best.pt" if (run_dir / "policy_best.pt").exists() else None
-        atomic_write_json(run_dir / "result.json", {
-            "algo": algo, "steps": step, "wall_time_s": wall, "final_eval": final_eval,
-            "best_eval_mean": best_mean, "provenance": provenance(),
-        })
-    return TrainResult(step, wall, history, final_eval, best_mean,
-                       str(policy_path) if policy_path else None, str(best_path) if best_path else None)
-
-
-def write_config(run_dir: Path, step: int, record: dict[str, Any]) -> None:
-    """Write run_dir/config.json; a resumed run keeps the original record and appends a segment."""
-    path = run_dir / "config.json"
-    if step > 0 and path.exists():
-        import json
-
-        old = json.loads(path.read_text())
-        old.setdefault("resumed", []).append({"at_step": step, "run": record["run"], "provenance": provenance()})
-        atomic_write_json(path, old)
-    else:
-        atomic_write_json(path, {**record, "provenance": provenance()})
 
 
 def train_off_policy(

@@ -43,7 +43,7 @@ from dacairl.evaluate import train_reset_seed
 from dacairl.io import MetricsCSV, atomic_torch_save, safe_torch_load
 from dacairl.nets import DiagGaussianActor, mlp, orthogonal_init
 from dacairl.policy import save_policy
-from dacairl.learners.offpolicy import AgentPolicy, RunConfig, TrainResult, evaluation_row, finish_run, write_config
+from dacairl.learners.run import AgentPolicy, RunConfig, TrainResult, evaluation_row, finish_run, write_config
 
 
 class RunningMeanStd:

@@ -25,6 +25,14 @@ def absorbing_rows(obs: torch.Tensor) -> torch.Tensor:
     return obs[:, -1] > 0.5
 
 
+def real_row_mean(values: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+    """The mean of ``values`` ``(B,)`` over the rows whose wrapped observation is not the absorbing state
+    (0 when every row is): how an actor loss leaves s_a out (google-research ``dac``, ``ddpg_td3.py``,
+    ``_update_actor``)."""
+    real = (~absorbing_rows(obs)).to(values.dtype)
+    return (values * real).sum() / real.sum().clamp(min=1.0)
+
+
 class ReplayBuffer:
     """FIFO replay of ``capacity`` transitions ``(s, a, r, s', terminated)``.
 

@@ -13,6 +13,12 @@ Pseudocode (one critic step per environment step)::
             actor:  minimise mean -Q_1(s, mu(s))
             Q' <- (1 - tau) Q' + tau Q;   mu' <- (1 - tau) mu' + tau mu
 
+With absorbing states (the last observation feature is the indicator), as the reference does
+(google-research ``dac``, ``ddpg_td3.py``): ``zero_absorbing_action`` makes a' the zero action where s' is
+s_a (``_update_critic_td3``: the target action times ``max(0, mask)``), and ``actor_skips_absorbing``
+takes the actor's mean over the rows not in s_a, with no actor step on a minibatch of s_a rows only
+(``_update_actor``).
+
 The three tricks, each against over-estimation of Q: the *minimum* of two target critics (clipped
 double-Q), *target policy smoothing* (noise on a', so the target cannot exploit a sharp peak of Q'),
 and a *delayed* actor (the critic takes ``policy_delay`` steps per actor step, and the target
@@ -33,14 +39,15 @@ import torch
 from torch import nn
 
 from dacairl.nets import DeterministicActor, TwinQ, polyak_update
-from dacairl.learners.replay import Batch, absorbing_rows
+from dacairl.learners.replay import Batch, absorbing_rows, real_row_mean
 
 RewardFn = Callable[[Batch], torch.Tensor]
 
 
 @dataclass
 class TD3Config:
-    """Hyperparameters of TD3 (defaults: Stable-Baselines3's TD3, with the project's warm-up length)."""
+    """Hyperparameters of TD3 (defaults: Stable-Baselines3's TD3 learning rates, discount, tau, delay and
+    target smoothing, with 256x256 networks (SB3: 400x300) and the project's warm-up length)."""
 
     hidden: tuple[int, ...] = (256, 256)
     """Hidden layer sizes of the actor and of each critic."""
@@ -67,7 +74,7 @@ class TD3Config:
     learning_starts: int = 10_000
     """Uniform-random actions and no updates for this many initial env steps."""
     compile: bool = False
-    """torch.compile the loss functions (a compile pause of tens of seconds; measure before relying on a gain)."""
+    """torch.compile the loss functions (a pause of tens of seconds at start; see docs/findings/cpu-speed.md)."""
 
 
 class TD3:
@@ -81,6 +88,7 @@ class TD3:
     | config        | ``TD3Config`` |
     | reward_fn     | optional ``reward_fn(batch) -> rewards``: replaces the stored env reward (DAC) |
     | zero_absorbing_action | the last observation feature is the absorbing indicator, and the critic's target takes the zero action there |
+    | actor_skips_absorbing | the last observation feature is the absorbing indicator, and rows in s_a leave the actor loss |
 
     Randomness (exploration noise, target smoothing noise) comes from the global torch RNG, which
     the off-policy loop seeds and checkpoints.
@@ -89,9 +97,11 @@ class TD3:
     kind = "deterministic"
 
     def __init__(self, obs_dim: int, act_dim: int, low, high, config: TD3Config | None = None,
-                 reward_fn: RewardFn | None = None, zero_absorbing_action: bool = False):
+                 reward_fn: RewardFn | None = None, zero_absorbing_action: bool = False,
+                 actor_skips_absorbing: bool = False):
         self.config = cfg = config or TD3Config()
         self.zero_absorbing_action = zero_absorbing_action
+        self.actor_skips_absorbing = actor_skips_absorbing
         if cfg.policy_delay < 1:
             raise ValueError(f"policy_delay must be >= 1, got {cfg.policy_delay}")
         self.obs_dim, self.act_dim = obs_dim, act_dim
@@ -145,9 +155,10 @@ class TD3:
         return loss, {"losses/qf_loss": loss.detach(), "losses/qf_values": q.detach().mean()}
 
     def compute_loss_pi(self, batch: Batch) -> tuple[torch.Tensor, dict]:
-        """Deterministic policy gradient: ``mean -Q_1(s, mu(s))`` (the first critic only, as in TD3)."""
+        """Deterministic policy gradient: ``mean -Q_1(s, mu(s))`` (the first critic only, as in TD3), with
+        ``actor_skips_absorbing`` over the rows not in s_a."""
         q1 = self.critic.first(batch.obs, self.actor(batch.obs))
-        loss = -q1.mean()
+        loss = -(real_row_mean(q1, batch.obs) if self.actor_skips_absorbing else q1.mean())
         return loss, {"losses/actor_loss": loss.detach()}
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
@@ -161,12 +172,13 @@ class TD3:
         self.n_updates += 1
 
         if self.n_updates % self.config.policy_delay == 0:
-            loss_pi, info_pi = self.compute_loss_pi(batch)
-            self.actor_opt.zero_grad(set_to_none=True)
-            # Only the actor's gradients are needed: `inputs=` skips the critic's weight gradients.
-            loss_pi.backward(inputs=self._actor_params)
-            self.actor_opt.step()
-            self._last_actor_loss = info_pi["losses/actor_loss"]
+            if not (self.actor_skips_absorbing and bool(absorbing_rows(batch.obs).all())):  # else: no actor step
+                loss_pi, info_pi = self.compute_loss_pi(batch)
+                self.actor_opt.zero_grad(set_to_none=True)
+                # Only the actor's gradients are needed: `inputs=` skips the critic's weight gradients.
+                loss_pi.backward(inputs=self._actor_params)
+                self.actor_opt.step()
+                self._last_actor_loss = info_pi["losses/actor_loss"]
             polyak_update(self.critic_target, self.critic, self.config.tau)
             polyak_update(self.actor_target, self.actor, self.config.tau)
 

@@ -14,7 +14,24 @@ import sys
 from pathlib import Path
 from typing import Any, Callable
 
-from dacairl.envs import SUPPORTED_ENVS
+import torch
+
+from dacairl.algorithms.registry import ALGORITHMS, LEARNING_STARTS, algorithm_config, learner_config, make_trainer
+from dacairl.data import collect_expert_dataset, load_dataset
+from dacairl.envs import HARDCORE_SEEDS, SUPPORTED_ENVS, env_info, make_env
+from dacairl.evaluate import evaluate
+from dacairl.lab.experiments import ALGO_NAMES, EXPERIMENTS, PIPELINE_ALGO, SIZES, get_experiment
+from dacairl.lab.pipeline import STAGES, PipelineConfig, PipelineError, run_pipeline
+from dacairl.lab.results import publish
+from dacairl.lab.sweep import SweepError, run_sweep
+from dacairl.learners import SAC, train_off_policy
+from dacairl.learners.expert import make_card, train_expert
+from dacairl.learners.replay import ReplayBuffer
+from dacairl.learners.run import RunConfig, seed_everything
+from dacairl.policy import load_policy
+from dacairl.ui.demo import run_demo
+from dacairl.ui.notebooks import execute_all
+from dacairl.ui.plots import save_comparison_figure
 
 EPILOG = """examples:
   python -m dacairl demo
@@ -139,10 +156,6 @@ a folder made by another algorithm, env, learner, network size or seed; without 
 folder is refused rather than overwritten.
 """
 
-#: --learning-starts default of the off-policy learners here (their configs' 10,000 suits long runs only).
-TRAIN_LEARNING_STARTS = 1_000
-
-
 def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
     q.add_argument("--env", type=_env_id, required=True, help="environment id")
     if algo == "sac":
@@ -155,7 +168,7 @@ def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
         q.add_argument("--expert-size", type=_positive(), default=None, metavar="N",
                        help="use only the first N transitions of FILE (default: all)")
     if algo in ("dac", "airl"):
-        learners = {"dac": ("td3", "sac"), "airl": ("ppo", "sac")}[algo]
+        learners = ALGORITHMS[algo].learners
         q.add_argument("--learner", choices=learners, default=learners[0],
                        help=f"policy optimiser (default {learners[0]})")
     if algo == "mixed":
@@ -187,7 +200,7 @@ def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
     off_policy = "" if algo != "airl" else " (not with --learner ppo, which has no warm-up)"
     q.add_argument("--learning-starts", type=_nonnegative, default=None, metavar="N",
                    help=f"random actions and no updates for the first N steps{off_policy} "
-                        f"(default {TRAIN_LEARNING_STARTS})")
+                        f"(default {LEARNING_STARTS})")
     defaults = {"sac": "256,256", "dac": "256,256 (td3, sac)", "airl": "64,64 (ppo), 256,256 (sac)",
                 "mixed": "256,256 (sac)"}[algo]
     q.add_argument("--hidden", type=_hidden, default=None, metavar="SIZES",
@@ -196,15 +209,19 @@ def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
     _common(q)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m dacairl",
-        description="DAC-Augmented AIRL: train SAC experts, collect expert data, train DAC / AIRL / "
-                    "DAC-AIRL, evaluate on normal and hardcore BipedalWalker.",
-        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+PIPELINE_EPILOG = """stages: expert -> dac -> augment -> dac-airl -> airl-only -> evaluate -> report. Rerunning
+the same command resumes at the first unfinished stage (a training stage from its checkpoint); a folder
+made with other settings is refused. OUT: pipeline.json, expert.npz, dac/, augmented.npz, dac-airl/,
+airl-only/, evaluation.json, comparison.txt, comparison.png, results.json, stages/<stage>.json.
 
+example (the paper's main case, 30k -> 300k, hours):
+  python -m dacairl pipeline --env BipedalWalker-v3 --expert-size 30000 --augmented-size 300000 \\
+      --dac-steps 600000 --airl-steps 600000 --seed 0 --out runs/dac-airl-30k-300k
+"""
+
+
+def _add_demo(sub) -> None:
+    """The ``demo`` command."""
     p = sub.add_parser("demo", help="the shipped BipedalWalker expert on both terrains, then the DAC-AIRL "
                                     "workflow at demo size (a minute or two)",
                        description="Part 1: evaluate the shipped BipedalWalker-v3 expert on normal and hardcore "
@@ -219,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", choices=["expert", "workflow"], default=None, help="run only this part")
     _common(p)
 
+
+def _add_expert(sub) -> None:
+    """The ``expert`` command."""
     p = sub.add_parser("expert", help="train, card and collect data from SAC experts")
     esub = p.add_subparsers(dest="expert_command", metavar="ACTION", required=True)
     q = esub.add_parser("train", help="train a SAC expert with the project's preset for the env",
@@ -250,6 +270,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--envs", type=_positive(), default=8, help="environments stepped in lockstep (default 8)")
     _common(q)
 
+
+def _add_evaluate(sub) -> None:
+    """The ``evaluate`` command."""
     p = sub.add_parser("evaluate", help="evaluate a policy file",
                        description="Evaluate a policy (deterministic actions) and print mean/std/min/max "
                                    "return and episode length.")
@@ -262,6 +285,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     _common(p, seed_default=10_000_000)
 
+
+def _add_notebooks(sub) -> None:
+    """The ``notebooks`` command."""
     p = sub.add_parser("notebooks", help="execute the lab notebooks in quick mode and store their outputs",
                        description="Run notebooks/*.ipynb top to bottom with DACAIRL_QUICK=1 and write them "
                                    "back with outputs (what nbval checks in CI).")
@@ -269,11 +295,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=_positive(), default=900, help="seconds per cell (default 900)")
     _common(p)
 
+
+def _add_report(sub) -> None:
+    """The ``report`` command."""
     p = sub.add_parser("report", help="regenerate the README's tables from assets/",
                        description="Rewrite the README sections between <!-- NAME:start/end --> markers from "
                                    "the expert cards and benchmark records in assets/.")
     p.add_argument("--check", action="store_true", help="exit 1 if the README is out of date")
     _common(p)
+
+
+def _add_train(sub) -> None:
+    """The ``train`` command."""
     p = sub.add_parser("train", help="train SAC, DAC, AIRL or DAC-regulated AIRL into a resumable run folder",
                        description="Train one algorithm into a run folder (config.json, metrics.csv, "
                                    "checkpoint.pt, policy.pt, policy_best.pt, result.json; AIRL and mixed "
@@ -286,11 +319,17 @@ def build_parser() -> argparse.ArgumentParser:
         q = tsub.add_parser(algo, help=summary, description=description, epilog=TRAIN_EPILOG)
         _train_flags(q, algo)
 
+
+def _add_experiments(sub) -> None:
+    """The ``experiments`` command."""
     p = sub.add_parser("experiments", help="list the paper's experiments, their paper reference and run counts",
                        description="List the experiment presets of dacairl.lab.experiments: where each is in the "
                                    "paper, what it runs, and how many runs each size (quick, lab, paper) has.")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
 
+
+def _add_sweep(sub) -> None:
+    """The ``sweep`` command."""
     p = sub.add_parser("sweep", help="run an experiment's grid of runs on a local process pool or Ray (resumable)",
                        description="Run every run of an experiment at one size into OUT: expert datasets in "
                                    "OUT/data/ (collected once from the shipped experts), run folders in "
@@ -335,6 +374,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
     p.add_argument("--no-progress", action="store_true", help="no line per finished run")
 
+
+def _add_results(sub) -> None:
+    """The ``results`` command."""
     p = sub.add_parser("results", help="publish a sweep's records into assets/results/ (what notebooks and README read)",
                        description="Merge the records of a sweep folder (OUT/records.jsonl of `sweep`) into "
                                    "assets/results/<experiment>-<size>.jsonl, keyed by run id. Runs still training "
@@ -350,28 +392,87 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--no-policies", action="store_true", help="do not copy the finished runs' policies")
     q.add_argument("--json", action="store_true", help="print one final JSON line of results")
 
-    from dacairl.lab.pipeline import add_parser as add_pipeline_parser
 
-    add_pipeline_parser(sub)
+def _add_pipeline(sub) -> None:
+    """The ``pipeline`` command: the DAC-AIRL workflow."""
+    defaults = PipelineConfig()
+    p = sub.add_parser(
+        "pipeline",
+        help="the DAC-AIRL workflow: expert data -> DAC -> augment -> AIRL, vs AIRL-only (resumable)",
+        description="The DAC-AIRL workflow (paper sections 5.1-5.2, 6.4): collect n expert transitions, train\n"
+                    "DAC on them, augment them to m with DAC rollouts, train AIRL on the m and, for comparison,\n"
+                    "AIRL on the n alone; evaluate DAC, DAC-AIRL and AIRL-only on normal and (BipedalWalker)\n"
+                    "hardcore terrain. Writes a table, a figure and results.json into OUT.",
+        epilog=PIPELINE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", type=_env_id, required=True, help="environment id")
+    p.add_argument("--expert-size", type=_positive(), required=True, metavar="N",
+                   help="n: expert transitions")
+    p.add_argument("--augmented-size", type=_positive(), required=True, metavar="M",
+                   help="m: transitions after augmentation (M > N)")
+    p.add_argument("--dac-steps", type=_positive(), required=True, metavar="STEPS", help="env steps of DAC")
+    p.add_argument("--airl-steps", type=_positive(), required=True, metavar="STEPS",
+                   help="env steps of each AIRL run (DAC-AIRL and AIRL-only)")
+    p.add_argument("--out", type=Path, required=True, help="output folder (new, or one to resume)")
+    p.add_argument("--data-seed", type=_nonnegative, default=0, help="seed of the expert data (default 0)")
+    p.add_argument("--filter", type=_positive(), default=1, metavar="K",
+                   help="roll out K times the transitions needed and keep the episodes the DAC discriminator "
+                        "scores highest (default 1: no filter)")
+    p.add_argument("--stochastic-rollouts", action="store_true",
+                   help="augment with sampled actions instead of the mean (needs --dac-learner sac)")
+    p.add_argument("--eval-episodes", type=_positive(), default=defaults.eval_episodes, metavar="N",
+                   help=f"normal-terrain episodes of the final evaluation (default {defaults.eval_episodes})")
+    p.add_argument("--eval-every", type=_nonnegative, default=0, metavar="N",
+                   help="also evaluate during training every N steps, for learning curves (default 0: no)")
+    p.add_argument("--dac-learner", choices=["td3", "sac"], default="td3", help="DAC's learner (default td3)")
+    p.add_argument("--airl-learner", choices=["ppo", "sac"], default="ppo",
+                   help="AIRL's learner (default ppo)")
+    p.add_argument("--dac-hidden", type=_hidden, default=None, metavar="SIZES",
+                   help="DAC's actor/critic layers, e.g. 64,64 (default 256,256)")
+    p.add_argument("--airl-hidden", type=_hidden, default=None, metavar="SIZES",
+                   help="AIRL's actor/critic layers (default 64,64 with ppo, 256,256 with sac)")
+    p.add_argument("--ppo-n-steps", type=_positive(), default=defaults.ppo_n_steps, metavar="N",
+                   help=f"steps per PPO rollout of AIRL (default {defaults.ppo_n_steps}; less: quicker runs)")
+    p.add_argument("--learning-starts", type=_nonnegative, default=defaults.learning_starts, metavar="N",
+                   help=f"random-action warm-up of the off-policy learners "
+                        f"(default {defaults.learning_starts})")
+    p.add_argument("--absorbing-action", choices=["zero", "policy"], default=defaults.absorbing_action,
+                   help="the action DAC's critic target takes in the absorbing state: the zero action of its "
+                        "self-loop (zero, the default) or the actor's (policy, as the DAC paper's code)")
+    p.add_argument("--threads", type=_positive(), default=1, help="torch threads (default 1)")
+    p.add_argument("--until", choices=STAGES, default=None, metavar="STAGE",
+                   help=f"stop after this stage ({', '.join(STAGES)}); rerun without it to continue")
+    p.add_argument("--reuse-from", type=Path, action="append", default=[], metavar="DIR",
+                   help="another pipeline folder, or a training run folder (repeatable): copy each stage it "
+                        "finished with the same inputs instead of running it (e.g. 30k->150k takes the expert "
+                        "set, DAC and AIRL-only runs of a 30k->300k pipeline; a `train dac` run with the same "
+                        "settings, expert data and seed is the DAC stage)")
+    _common(p)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m dacairl",
+        description="DAC-Augmented AIRL: train SAC experts, collect expert data, train DAC / AIRL / "
+                    "DAC-AIRL, evaluate on normal and hardcore BipedalWalker.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for add in (_add_demo, _add_expert, _add_evaluate, _add_notebooks, _add_report, _add_train, _add_experiments, _add_sweep, _add_results, _add_pipeline):
+        add(sub)
     return parser
-
 
 # ------------------------------------------------------------------------------------------------
 
 
 def cmd_demo(args) -> dict:
-    from dacairl.ui.demo import run_demo
-
     return run_demo(episodes=args.episodes, out=args.out, video=not args.no_video, seed=args.seed,
                     progress=not args.no_progress, parts=(args.only,) if args.only else ("expert", "workflow"))
 
 
 def cmd_expert(args) -> dict:
-    from dacairl import expert
-
     if args.expert_command == "train":
         overrides = {"compile": False} if args.no_compile else None
-        result = expert.train_expert(args.env, args.out, steps=args.steps, seed=args.seed, threads=args.threads,
+        result = train_expert(args.env, args.out, steps=args.steps, seed=args.seed, threads=args.threads,
                                      resume=args.resume, progress=not args.no_progress, overrides=overrides)
         out = {"env_id": args.env, "steps": result.steps, "wall_time_s": result.wall_time_s,
                "best_eval_mean": result.best_eval_mean, "final_eval_mean": (result.final_eval or {}).get("mean"),
@@ -384,7 +485,7 @@ def cmd_expert(args) -> dict:
     if args.expert_command == "card":
         if not (args.run / "config.json").exists():
             raise CLIError(f"{args.run} is not a run folder of `expert train` (no config.json)")
-        card = expert.make_card(args.env, args.run, episodes=args.episodes, which=args.which,
+        card = make_card(args.env, args.run, episodes=args.episodes, which=args.which,
                                 install=not args.no_install)
         if not args.json:
             ev = card["evaluation"]
@@ -393,8 +494,6 @@ def cmd_expert(args) -> dict:
                   f"{'met' if card['meets_target'] else 'NOT met'}")
         return card
     if args.expert_command == "collect":
-        from dacairl.data import collect_expert_dataset
-
         ds = collect_expert_dataset(args.env, args.size, seed=args.seed, policy_path=args.policy,
                                     n_envs=args.envs, progress=not args.no_progress)
         ds.save(args.out)
@@ -407,10 +506,6 @@ def cmd_expert(args) -> dict:
 
 
 def cmd_evaluate(args) -> dict:
-    from dacairl.envs import HARDCORE_SEEDS
-    from dacairl.evaluate import evaluate
-    from dacairl.policy import load_policy
-
     policy = load_policy(args.policy)
     env_id = args.env or policy.env_id
     if env_id is None:
@@ -427,14 +522,12 @@ def cmd_evaluate(args) -> dict:
 
 
 def cmd_notebooks(args) -> dict:
-    from dacairl.ui.notebooks import execute_all
-
     done = execute_all(args.names, timeout=args.timeout)
     return {"executed": [str(p) for p in done]}
 
 
 def cmd_report(args) -> dict:
-    from dacairl.ui.report import update_readme
+    from dacairl.ui.report import update_readme  # local until dacairl.ui.report stops importing this module
 
     current = update_readme(check=args.check)
     if args.check and not current:
@@ -476,82 +569,29 @@ def _check_run_folder(args, learner: str, hidden: tuple[int, ...]) -> None:
                            f"(match {flags[key]} or choose another --out)")
 
 
-def train_learner_config(learner: str, hidden: tuple[int, ...] | None = None,
-                         learning_starts: int | None = None) -> Any:
-    """The learner settings ``train`` uses: the config's defaults, then ``--hidden`` if given and, for the
-    off-policy learners (sac, td3), ``--learning-starts`` (default ``TRAIN_LEARNING_STARTS``).
-
-    Shared with ``dacairl.lab.experiments``, so a sweep run is built exactly as ``train`` builds one.
-    """
-    from dataclasses import replace
-
-    from dacairl.learners import PPOConfig, SACConfig, TD3Config
-
-    learner_cfg = {"sac": SACConfig, "td3": TD3Config, "ppo": PPOConfig}[learner]()
-    overrides: dict[str, Any] = {}
-    if hidden is not None:
-        overrides["hidden"] = hidden
-    if learner != "ppo":
-        overrides["learning_starts"] = TRAIN_LEARNING_STARTS if learning_starts is None else learning_starts
-    return replace(learner_cfg, **overrides)
-
-
-def train_algorithm_config(algo: str, learner: str, learner_cfg: Any, expert_size: int | None = None,
-                           alpha: float | None = None, absorbing_action: str | None = None,
-                           absorbing: bool | None = None) -> Any:
-    """``DACConfig``, ``AIRLConfig`` or ``MixedConfig`` for ``train dac|airl|mixed``: the learner's settings
-    under its name; ``alpha`` (mixed only; None: ``MixedConfig``'s default) is DAC's weight in the loss;
-    ``absorbing_action`` (None: the config's default) the critic target's action in the absorbing state;
-    ``absorbing`` (dac and airl; None: the default, True) whether terminations lead to absorbing states."""
-    if alpha is not None and algo != "mixed":
-        raise ValueError(f"alpha is a setting of mixed (DAC-regulated AIRL), not of {algo}")
-    if absorbing is not None and algo not in ("dac", "airl"):
-        raise ValueError(f"absorbing is a setting of dac and airl, not of {algo} (which always uses absorbing states)")
-    extra: dict[str, Any] = {} if absorbing_action is None else {"absorbing_action": absorbing_action}
-    if absorbing is not None:
-        extra["absorbing"] = absorbing
-    if algo == "mixed":
-        from dacairl.algorithms.mixed import MixedConfig
-
-        weight = {} if alpha is None else {"alpha": alpha}
-        return MixedConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg}, **weight, **extra)
-    if algo == "dac":
-        from dacairl.algorithms.dac import DACConfig
-
-        return DACConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg}, **extra)
-    if algo == "airl":
-        from dacairl.algorithms.airl import AIRLConfig
-
-        return AIRLConfig(learner=learner, expert_size=expert_size, **{learner: learner_cfg}, **extra)
-    raise ValueError(f"unknown imitation algorithm {algo!r}; expected dac, airl or mixed")
-
-
 def cmd_train(args) -> dict:
-    import torch
-
-    from dacairl.envs import env_info
-    from dacairl.learners import RunConfig
-
     torch.set_num_threads(args.threads)
     algo = args.algo
     info = env_info(args.env)
     if algo == "sac" and (args.expert is not None or args.expert_size is not None):
         raise CLIError("sac trains on the env reward; --expert/--expert-size are for dac/airl/mixed")
-    learner = getattr(args, "learner", "sac")
+    learner = getattr(args, "learner", None) or ("sac" if algo == "sac" else ALGORITHMS[algo].default_learner)
     if args.hardcore_eval and not info.has_hardcore:
         raise CLIError(f"--hardcore-eval: {args.env} has no hardcore terrain (only BipedalWalker-v3 does)")
     if learner == "ppo" and args.learning_starts is not None:
         raise CLIError("--learning-starts is for off-policy learners (sac, td3); PPO has no warm-up")
-    learner_cfg = train_learner_config(learner, hidden=args.hidden, learning_starts=args.learning_starts)
-    config = None if algo == "sac" else train_algorithm_config(  # bad settings (--alpha) fail here
-        algo, learner, learner_cfg, expert_size=args.expert_size, alpha=getattr(args, "alpha", None),
-        absorbing_action=getattr(args, "absorbing_action", None), absorbing=getattr(args, "absorbing", None))
+    if algo == "sac":
+        config, learner_cfg = None, learner_config("sac", hidden=args.hidden, learning_starts=args.learning_starts)
+    else:  # bad settings (--alpha) fail here
+        config = algorithm_config(algo, learner, hidden=args.hidden, learning_starts=args.learning_starts,
+                                  expert_size=args.expert_size, alpha=getattr(args, "alpha", None),
+                                  absorbing_action=getattr(args, "absorbing_action", None),
+                                  absorbing=getattr(args, "absorbing", None))
+        learner_cfg = getattr(config, learner)
     _check_run_folder(args, learner, tuple(learner_cfg.hidden))
 
     expert = None
     if algo != "sac":
-        from dacairl.data import load_dataset
-
         try:
             expert = load_dataset(args.expert, env_id=args.env)
         except (ValueError, FileNotFoundError) as exc:
@@ -565,11 +605,6 @@ def cmd_train(args) -> dict:
     common = dict(run_dir=args.out, resume=args.resume, progress=not args.no_progress)
     args.out.mkdir(parents=True, exist_ok=True)
     if algo == "sac":
-        from dacairl.envs import make_env
-        from dacairl.learners import SAC, train_off_policy
-        from dacairl.learners.offpolicy import seed_everything
-        from dacairl.learners.replay import ReplayBuffer
-
         seed_everything(args.seed)
         env = make_env(args.env)
         low, high = env.action_space.low, env.action_space.high
@@ -577,18 +612,8 @@ def cmd_train(args) -> dict:
         agent = SAC(info.obs_dim, info.act_dim, low, high, learner_cfg)
         buffer = ReplayBuffer(info.obs_dim, info.act_dim, learner_cfg.buffer_size)
         result = train_off_policy(agent, run, buffer, algo="sac", **common)
-    elif algo == "dac":
-        from dacairl.algorithms.dac import DAC
-
-        result = DAC(expert, config).train(run, **common)
-    elif algo == "airl":
-        from dacairl.algorithms.airl import AIRL
-
-        result = AIRL(expert, config).train(run, **common)
     else:
-        from dacairl.algorithms.mixed import Mixed
-
-        result = Mixed(expert, config).train(run, **common)
+        result = make_trainer(algo, expert, config).train(run, **common)
 
     out = {"algo": algo, "env_id": args.env, "steps": result.steps, "wall_time_s": result.wall_time_s,
            "best_eval_mean": result.best_eval_mean, "final_eval_mean": (result.final_eval or {}).get("mean"),
@@ -604,9 +629,8 @@ def cmd_train(args) -> dict:
     return out
 
 
-def cmd_experiments(args) -> dict:
-    from dacairl.lab.experiments import ALGO_NAMES, EXPERIMENTS, SIZES
 
+def cmd_experiments(args) -> dict:
     out = {"experiments": [e.summary() for e in EXPERIMENTS.values()]}
     if not args.json:
         for e in EXPERIMENTS.values():
@@ -620,8 +644,6 @@ def cmd_experiments(args) -> dict:
 
 
 def cmd_sweep(args) -> dict:
-    from dacairl.lab.experiments import PIPELINE_ALGO, SweepError, get_experiment, run_sweep
-
     get_experiment(args.experiment)  # an unknown name fails before anything else
     for folder in args.reuse_from:
         if not (folder / "runs").is_dir():
@@ -640,7 +662,7 @@ def cmd_sweep(args) -> dict:
         report = run_sweep(args.experiment, args.size, args.out, workers=args.workers,
                            progress=not args.no_progress, only_env=args.env, select=select,
                            file=sys.stderr if args.json else sys.stdout, reuse_from=args.reuse_from,
-                           backend=args.backend, ray_address=args.ray_address)
+                           backend=args.backend, ray_address=args.ray_address, figure=save_comparison_figure)
     except SweepError as exc:
         raise CLIError(str(exc)) from None
     if not args.json:
@@ -652,8 +674,6 @@ def cmd_sweep(args) -> dict:
 
 
 def cmd_results(args) -> dict:
-    from dacairl.lab.results import publish
-
     try:
         written = publish(args.sweep_dir, include_progress=not args.no_progress_records,
                           policies=not args.no_policies)
@@ -665,11 +685,31 @@ def cmd_results(args) -> dict:
     return {"written": written}
 
 
-def cmd_pipeline(args) -> dict:
-    from dacairl.lab.pipeline import cmd_pipeline
-
-    return cmd_pipeline(args)
-
+def cmd_pipeline(args) -> dict[str, Any]:
+    """``python -m dacairl pipeline``: run or resume; prints the table (or, with --json, the results)."""
+    config = PipelineConfig(
+        env_id=args.env, expert_size=args.expert_size, augmented_size=args.augmented_size,
+        dac_steps=args.dac_steps, airl_steps=args.airl_steps, seed=args.seed, data_seed=args.data_seed,
+        eval_episodes=args.eval_episodes, eval_every=args.eval_every, filter_oversample=args.filter,
+        deterministic_rollouts=not args.stochastic_rollouts, dac_learner=args.dac_learner,
+        airl_learner=args.airl_learner, dac_hidden=args.dac_hidden, airl_hidden=args.airl_hidden,
+        ppo_n_steps=args.ppo_n_steps, learning_starts=args.learning_starts, threads=args.threads,
+        absorbing_action=args.absorbing_action)
+    for folder in args.reuse_from:
+        if not ((folder / "pipeline.json").is_file() or (folder / "config.json").is_file()):
+            raise PipelineError(f"--reuse-from {folder}: neither a pipeline folder (pipeline.json) nor a training "
+                                f"run folder (config.json)")
+    result = run_pipeline(config, args.out, until=args.until, progress=not args.no_progress,
+                          file=sys.stderr if args.json else sys.stdout, reuse_from=args.reuse_from,
+                          figure=save_comparison_figure)
+    if not args.json:
+        if result.results is not None:
+            print(f"\n{result.results['table']}\n\nwrote {args.out / 'comparison.txt'}, "
+                  f"{args.out / 'comparison.png'} and {args.out / 'results.json'}")
+        else:
+            print(f"stopped after stage {result.done[-1]!r}; rerun without --until to continue")
+    return {"out": result.out_dir, "done": result.done, "ran": result.ran, "copied": result.copied,
+            "results": result.results}
 
 COMMANDS = {"demo": cmd_demo, "expert": cmd_expert, "evaluate": cmd_evaluate, "notebooks": cmd_notebooks,
             "report": cmd_report, "train": cmd_train, "experiments": cmd_experiments, "sweep": cmd_sweep,

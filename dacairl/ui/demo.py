@@ -24,6 +24,7 @@ from dacairl.envs import HARDCORE_SEEDS, filmstrip, rollout_frames, save_gif
 from dacairl.evaluate import evaluate
 from dacairl.expert import CARD_SEED_BASE, load_expert
 from dacairl.lab.pipeline import REACHED_SHARE, PipelineConfig, format_table, run_pipeline
+from dacairl.ui.plots import save_comparison_figure, save_figure
 
 ENV_ID = "BipedalWalker-v3"
 #: A return above this means the walker reached the far end (a fall costs 100; a full walk earns ~300).
@@ -116,8 +117,6 @@ def _stats(ev) -> dict:
 def _save_strips(frames_n, ret_n, seed_n, frames_h, ret_h, seed_h, path: Path) -> str:
     from matplotlib.figure import Figure
 
-    from dacairl.ui.plots import save_figure
-
     fig = Figure(figsize=(12, 4.5))
     axes = fig.subplots(2, 1)
     for ax, frames, ret, seed, name in ((axes[0], frames_n, ret_n, seed_n, "normal"),
@@ -138,7 +137,7 @@ def _workflow_part(config: PipelineConfig, out: Path, progress: bool) -> dict:
           f"augmented to m = {c.augmented_size:,} with DAC rollouts -> AIRL ({c.airl_learner}, {c.airl_steps:,} "
           f"steps);\n  the baseline, AIRL-only, gets the same {c.airl_steps:,} steps on the {c.expert_size:,} "
           f"expert transitions alone. Folder: {out} (resumable)\n", flush=True)
-    result = run_pipeline(config, out, progress=progress).results
+    result = run_pipeline(config, out, progress=progress, figure=save_comparison_figure).results
     rows = {r["method"]: r for r in result["rows"]}
     expert, dac, dac_airl, airl = (rows[k]["normal_mean"] for k in ("expert", "DAC", "DAC-AIRL", "AIRL-only"))
     verdict = ("beats" if dac_airl > airl else "does not beat" if dac_airl < airl else "ties")

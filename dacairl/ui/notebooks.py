@@ -11,6 +11,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from dacairl.io import atomic_write_bytes
+
 NOTEBOOKS_DIR = Path(__file__).resolve().parents[2] / "notebooks"
 
 
@@ -18,8 +20,6 @@ def execute_notebook(path: str | Path, timeout: int = 900, quick: bool = True) -
     """Execute one notebook in place; returns its path. Raises if a cell fails."""
     import nbformat
     from nbclient import NotebookClient
-
-    from dacairl.io import atomic_write_bytes
 
     path = Path(path)
     nb = nbformat.read(path, as_version=4)

@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
+
+from dacairl.envs import filmstrip
+from dacairl.io import read_metrics
+from dacairl.lab.experiments import PIPELINE_ARMS, augmentation_label
+from dacairl.lab.pipeline import ARMS, PipelineConfig
+from dacairl.lab.results import arm_of, augmentation_of
 
 
 def _plt():
@@ -56,8 +62,6 @@ def record_curves(
     A run still training is drawn dashed and labelled with the steps it has reached. ``lines`` adds
     labelled horizontal references, e.g. ``{"expert": 307.9, "paper AIRL (Table 1)": -56.6}``.
     """
-    from dacairl.lab.results import arm_of
-
     plt = _plt()
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 4))
@@ -155,9 +159,6 @@ def augmentation_bars(
     per arm (DAC, DAC-AIRL, AIRL-only; the mean over seeds), each seed a dot, and the paper's DAC-AIRL and
     AIRL-only values (``paper``: (n, m) -> (DAC-AIRL, AIRL-only), as ``dacairl.lab.pipeline.PAPER_TABLE2``) as
     black ticks. ``key``: 'hardcore_mean' (Table 2) or 'normal_mean' (Fig. 8)."""
-    from dacairl.lab.experiments import PIPELINE_ARMS, augmentation_label
-    from dacairl.lab.results import augmentation_of
-
     finals = {"hardcore_mean": "final_hardcore_eval", "normal_mean": "final_eval"}
     if key not in finals:
         raise ValueError(f"key must be one of {', '.join(finals)}, got {key!r}")
@@ -194,8 +195,6 @@ def augmentation_bars(
 
 def show_frames(frames: Sequence[np.ndarray], n: int = 5, title: str | None = None, ax=None):
     """``n`` evenly spaced frames of an episode as one strip."""
-    from dacairl.envs import filmstrip
-
     plt = _plt()
     if ax is None:
         _, ax = plt.subplots(figsize=(12, 2.6))
@@ -224,6 +223,46 @@ def histogram_grid(data: np.ndarray, names: Sequence[str] | None = None, cols: i
         fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def save_comparison_figure(arms: list[dict[str, Any]], out: Path, config: PipelineConfig, path: Path) -> Path:
+    """The comparison figure of a DAC-AIRL pipeline folder ``out`` (its ``evaluation.json`` arms), the
+    ``figure`` of ``dacairl.lab.pipeline.run_pipeline``: returns per episode of every arm on each terrain, and
+    the runs' learning curves when recorded.
+
+    Each arm has the same colour in every panel; the dashed line of the curves is the expert's return.
+    """
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter
+
+    terrains = ["normal"] + (["hardcore"] if arms[0]["hardcore"] is not None else [])
+    panels = len(terrains) + (1 if config.eval_every > 0 else 0)
+    fig = Figure(figsize=(4.5 * panels, 3.6))
+    axes = fig.subplots(1, panels, squeeze=False)[0]
+    for ax, terrain in zip(axes, terrains):
+        return_bars({a["name"]: a[terrain]["returns"] for a in arms}, ax=ax,
+                    title=f"{config.env_id}, {terrain} terrain" if len(terrains) > 1 else config.env_id)
+    if config.eval_every > 0:
+        ax = axes[-1]
+        for i, (name, folder, _) in enumerate(ARMS):
+            if folder is None:
+                ax.axhline(arms[i]["normal"]["mean"], color=f"C{i}", linestyle="--", linewidth=1, label=name)
+                continue
+            cols = read_metrics(out / folder / "metrics.csv")
+            steps = np.asarray(cols["step"], dtype=float)
+            values = np.asarray(cols.get("eval/return_mean", [np.nan] * len(steps)), dtype=float)
+            ok = np.isfinite(values)
+            ax.plot(steps[ok], values[ok], marker="o", markersize=3, color=f"C{i}", label=name)
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k"))
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("evaluation return" + (" (normal terrain)" if len(terrains) > 1 else ""))
+        ax.set_title("evaluation during training")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(f"DAC-AIRL: n = {config.expert_size:,} expert transitions, augmented to m = "
+                 f"{config.augmented_size:,}", fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
 
 
 def save_figure(fig, path: str | Path, dpi: int = 100) -> Path:

@@ -1,20 +1,45 @@
-"""``python -m dacairl report``: regenerate the README's tables from the records in ``assets/``.
+"""``python -m dacairl report``: write the generated parts of the README and of ``docs/`` from ``assets/``.
 
-Every number in the README between ``<!-- NAME:start -->`` and ``<!-- NAME:end -->`` markers is
-written by this module from a file in ``assets/`` (expert cards, benchmark records); none is typed
-by hand. ``--check`` fails if the README is out of date (used by the tests).
+Every number between ``<!-- NAME:start -->`` and ``<!-- NAME:end -->`` markers in these files is written
+by this module from a file in ``assets/`` (expert cards, published run records, benchmark records) or
+from the command line's own parsers; none is typed by hand:
+
+| file | blocks |
+|---|---|
+| ``README.md`` | ``claims``: one row per claim of the paper, the paper's number, this project's, a verdict |
+| ``docs/results.md`` | ``experts`` (the shipped experts' cards), ``results`` (every published table) |
+| ``docs/benchmarks.md`` | ``speed``, ``imitation-speed`` (the throughput records) |
+| ``docs/cli.md`` | ``cli`` (each command's ``--help``) |
+
+A verdict follows a rule written in code beside its claim (``CLAIMS``) and printed under the table.
+``regenerate(check=True)`` lists the files that are out of date without writing (the tests use it).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
+import math
 import re
+import statistics
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable, Iterable
 
-from dacairl.envs import ABSORBING_ACTION_BEFORE, SUPPORTED_ENVS
+from dacairl.envs import HARDCORE_SEEDS, SUPPORTED_ENVS
+from dacairl.io import atomic_write_bytes
+from dacairl.lab import results as published
+from dacairl.lab.compat import ABSORBING_ACTION_BEFORE
+from dacairl.lab.experiments import (ALGO_NAMES, AUGMENTATIONS_HARDCORE, AUGMENTATIONS_NORMAL, EXPERIMENTS,
+                                     PIPELINE_ARMS, augmentation_label)
+from dacairl.lab.pipeline import REACHED_SHARE
+from dacairl.lab.results import (LAST_EVALS, absorbing_action_of, alpha_of, arm_of, augmentation_of, final_table,
+                                 load_pipeline_results, load_results, steps_to)
+from dacairl.ui.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
+DOCS = ROOT / "docs"
 ASSETS = ROOT / "assets"
 
 
@@ -24,6 +49,16 @@ def _count(n) -> str:
 
 def _hours(seconds) -> str:
     return "?" if seconds is None else f"{seconds / 3600:.1f} h"
+
+
+def _plural(n: int, word: str = "seed") -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def expert_return(env_id: str) -> float:
+    """The shipped expert's mean return on its card's evaluation seeds."""
+    card = json.loads((ASSETS / "experts" / f"{env_id}.json").read_text())
+    return card["evaluation"]["return_mean"]
 
 
 def experts_section() -> str:
@@ -115,21 +150,15 @@ def _fmt(x, digits: int = 1) -> str:
 def _status(row: dict) -> str:
     n = len(row["seeds"])
     if row["complete"] == n:
-        return f"{n} seed{'s' if n > 1 else ''}, finished"
-    return f"{n} seed{'s' if n > 1 else ''}, {row['complete']} finished; at {row['steps'] // 1000}k of " \
-           f"{row['target_steps'] // 1000}k steps"
+        return f"{_plural(n)}, finished"
+    return f"{_plural(n)}, {row['complete']} finished; at {row['steps'] // 1000}k of {row['target_steps'] // 1000}k steps"
 
 
 def results_section() -> str:
-    from dacairl.envs import HARDCORE_SEEDS
-    from dacairl.lab.experiments import EXPERIMENTS
-    from dacairl.lab.results import LAST_EVALS, final_table, load_results
-
     parts = []
     ds = load_results("domain-shift", "paper")
     ref = EXPERIMENTS["domain-shift"].paper_reference
-    card = json.loads((ASSETS / "experts" / "BipedalWalker-v3.json").read_text())
-    expert = card["evaluation"]["return_mean"]
+    expert = expert_return("BipedalWalker-v3")
     if ds:
         rows = final_table(ds)  # finished and running runs in separate rows
         lines = ["**Table 1 (domain shift)**: BipedalWalker-v3, trained on normal terrain (30k expert transitions), "
@@ -153,15 +182,14 @@ def results_section() -> str:
                              + f" | {_fmt(row['hardcore_mean'])} | {_fmt(row['normal_mean'])} | "
                              f"{_fmt(row['hardcore_last'])} | {_fmt(row['normal_last'])} | {_status(row)} |")
         lines += ["", f"**Fig. 6 (sample efficiency)**, the same runs on normal terrain: first evaluation at or above "
-                      f"90% of the expert ({0.9 * expert:.1f}) and at or above 280 (the issue's target for DAC):", "",
-                  "| | seed | steps to 90% of expert | steps to 280 | latest return |", "|---|---|---|---|---|"]
-        from dacairl.lab.results import arm_of, steps_to
-
+                      f"{REACHED_SHARE:.0%} of the expert ({REACHED_SHARE * expert:.1f}) and at or above 280:", "",
+                  f"| | seed | steps to {REACHED_SHARE:.0%} of expert | steps to 280 | latest return |",
+                  "|---|---|---|---|---|"]
         for r in sorted(ds, key=lambda r: (r["algo"], r["seed"])):
             def at(t, r=r):
                 v = steps_to(r, t)
                 return f"{v:,}" if v is not None else f"not within {r['steps']:,}"
-            lines.append(f"| dacairl {arm_of(r)} | {r['seed']} | {at(0.9 * expert)} | {at(280)} "
+            lines.append(f"| dacairl {arm_of(r)} | {r['seed']} | {at(REACHED_SHARE * expert)} | {at(280)} "
                          f"| {_fmt((r.get('final_eval') or {}).get('mean'))} |")
         parts.append("\n".join(lines))
     for name, block in (("augmentation-hardcore", table2_block),
@@ -172,18 +200,15 @@ def results_section() -> str:
                 parts.append(block(load_results(name, size), size))
     sanity = load_results("sanity", "paper")
     if sanity:
-        lines = ["**Fig. 2 (sanity)**: 50k expert transitions; target 90% of the shipped expert.", "",
+        lines = [f"**Fig. 2 (sanity)**: 50k expert transitions; target {REACHED_SHARE:.0%} of the shipped expert.", "",
                  "| env | algorithm | final return | % of expert | runs |", "|---|---|---|---|---|"]
         for row in final_table(sanity):
-            exp_ret = json.loads((ASSETS / "experts" / f"{row['env_id']}.json").read_text())["evaluation"]["return_mean"]
             lines.append(f"| {row['env_id']} | {row['arm']} | {_fmt(row['normal_mean'])} | "
-                         f"{100 * row['normal_mean'] / exp_ret:.0f}% | {_status(row)} |")
+                         f"{100 * row['normal_mean'] / expert_return(row['env_id']):.0f}% | {_status(row)} |")
         parts.append("\n".join(lines))
-    from dacairl.lab.results import RESULTS_DIR, load_pipeline_results
-
     for name, res in load_pipeline_results().items():
         c = res["config"]
-        table = (RESULTS_DIR / "pipelines" / name / "comparison.txt").read_text().rstrip()
+        table = (published.RESULTS_DIR / "pipelines" / name / "comparison.txt").read_text().rstrip()
         parts.append(f"**A one-off DAC-AIRL pipeline run** (`assets/results/pipelines/{name}/`, below the paper's "
                      f"budgets): {c['env_id']}, {c['expert_size']:,} -> {c['augmented_size']:,} transitions, DAC "
                      f"{c['dac_steps']:,} steps, each AIRL {c['airl_steps']:,} steps, seed {c['seed']}; made with "
@@ -199,8 +224,6 @@ def results_section() -> str:
 
 def _pipeline_rows(records: list[dict]) -> dict[tuple[int, int], dict[str, dict]]:
     """``final_table`` rows of DAC-AIRL pipeline records: (n, m) -> arm algo -> row."""
-    from dacairl.lab.results import final_table
-
     out: dict[tuple[int, int], dict[str, dict]] = {}
     for row in final_table(records):
         if row["augmentation"] is not None:
@@ -210,16 +233,12 @@ def _pipeline_rows(records: list[dict]) -> dict[tuple[int, int], dict[str, dict]
 
 def _of(records: list[dict], pair: tuple[int, int]) -> list[dict]:
     """The records of the pipelines of (n, m) ``pair``."""
-    from dacairl.lab.results import augmentation_of
-
     return [r for r in records if augmentation_of(r) == pair]
 
 
 def _pipeline_status(records: list[dict]) -> str:
     """Run status of the pipelines of one n -> m: how many seeds, how many finished (every arm's record
     complete), and for each other seed its latest arm and the steps it reached."""
-    from dacairl.lab.experiments import ALGO_NAMES, PIPELINE_ARMS
-
     by_seed: dict[int, dict[str, dict]] = {}
     for r in records:
         by_seed.setdefault(r["seed"], {})[r["algo"]] = r
@@ -231,14 +250,12 @@ def _pipeline_status(records: list[dict]) -> str:
         latest = arms[max(arms, key=PIPELINE_ARMS.index)]
         running.append(f"seed {seed} {ALGO_NAMES[latest['algo']]} at {latest['steps'] // 1000}k of "
                        f"{latest['target_steps'] // 1000}k")
-    text = f"{n} seed{'s' if n != 1 else ''}"
+    text = _plural(n)
     return text + (f", {n - len(running)} finished; " + ", ".join(running) if running else ", finished")
 
 
 def _pipeline_budget(records: list[dict], size: str) -> str:
     """'`--size lab`: DAC 100k steps, each AIRL run 600k (the paper: 600k each; ...)', from the records."""
-    from dacairl.lab.results import absorbing_action_of
-
     dac = max((r["target_steps"] for r in records if r["algo"] == "dac"), default=None)
     airl = max((r["target_steps"] for r in records if r["algo"] != "dac"), default=None)
 
@@ -257,10 +274,8 @@ def _pipeline_budget(records: list[dict], size: str) -> str:
 
 
 def table2_block(records: list[dict], size: str = "paper") -> str:
-    """The README's Table 2 block: the paper's DAC-AIRL and AIRL-only hardcore averages per n -> m beside
-    this project's (and its DAC arm's), from ``augmentation-hardcore`` records of one size."""
-    from dacairl.lab.experiments import AUGMENTATIONS_HARDCORE, EXPERIMENTS, augmentation_label
-
+    """The Table 2 block: the paper's DAC-AIRL and AIRL-only hardcore averages per n -> m beside this
+    project's (and its DAC arm's), from ``augmentation-hardcore`` records of one size."""
     ref = EXPERIMENTS["augmentation-hardcore"].paper_reference
     rows = _pipeline_rows(records)
     lines = ["**Table 2 (augmentation, domain shift)**: BipedalWalker-v3, trained on normal terrain; DAC-AIRL = "
@@ -290,22 +305,20 @@ def table2_block(records: list[dict], size: str = "paper") -> str:
 
 
 def fig8_block(records: list[dict], expert: float, size: str = "paper") -> str:
-    """The README's Fig. 8 block: final normal-terrain return of DAC, DAC-AIRL and AIRL-only per n -> m, and
-    per seed when DAC-AIRL and AIRL-only first reached 90% of the expert, from ``augmentation-normal`` records."""
-    from dacairl.lab.experiments import augmentation_label
-    from dacairl.lab.results import steps_to
-
+    """The Fig. 8 block: final normal-terrain return of DAC, DAC-AIRL and AIRL-only per n -> m, and per seed
+    when DAC-AIRL and AIRL-only first reached 90% of the expert, from ``augmentation-normal`` records."""
     def reached(algo: str, pair: tuple[int, int]) -> str:
         recs = sorted((r for r in _of(records, pair) if r["algo"] == algo), key=lambda r: r["seed"])
-        return ", ".join(f"{v:,}" if (v := steps_to(r, 0.9 * expert)) is not None else f"not within {r['steps']:,}"
-                         for r in recs) or "-"
+        return ", ".join(f"{v:,}" if (v := steps_to(r, REACHED_SHARE * expert)) is not None
+                         else f"not within {r['steps']:,}" for r in recs) or "-"
 
     rows = _pipeline_rows(records)
     lines = [f"**Fig. 8 (augmentation, normal terrain)**: BipedalWalker-v3, DAC, DAC-AIRL and AIRL-only (as in "
              f"Table 2) at the augmentation scales of Fig. 8 (the paper shows curves only): final normal-terrain "
-             f"return, and per seed the first evaluation at or above 90% of the expert ({0.9 * expert:.1f}); "
-             f"{_pipeline_budget(records, size)}.", "",
-             "| n -> m | DAC | DAC-AIRL | AIRL-only | DAC-AIRL steps to 90% | AIRL-only steps to 90% | runs |",
+             f"return, and per seed the first evaluation at or above {REACHED_SHARE:.0%} of the expert "
+             f"({REACHED_SHARE * expert:.1f}); {_pipeline_budget(records, size)}.", "",
+             f"| n -> m | DAC | DAC-AIRL | AIRL-only | DAC-AIRL steps to {REACHED_SHARE:.0%} | "
+             f"AIRL-only steps to {REACHED_SHARE:.0%} | runs |",
              "|---|---|---|---|---|---|---|"]
     for pair in sorted(rows):
         arms = rows[pair]
@@ -316,10 +329,8 @@ def fig8_block(records: list[dict], expert: float, size: str = "paper") -> str:
 
 
 def fig10_block(records: list[dict], size: str) -> str:
-    """The README's Fig. 10 block: DAC-regulated AIRL's hardcore and normal returns per alpha, from
-    ``alpha-sweep`` records of one size (the budget is named: lab runs are far shorter than the paper's)."""
-    from dacairl.lab.results import LAST_EVALS, final_table
-
+    """The Fig. 10 block: DAC-regulated AIRL's hardcore and normal returns per alpha, from ``alpha-sweep``
+    records of one size (the budget is named: lab runs are far shorter than the paper's)."""
     rows = [row for row in final_table(records) if row["algo"] == "mixed"]
     budget = max(row["target_steps"] for row in rows)
     by_seed = any(len(row["seeds"]) > 1 for row in rows)  # a mean of two runs hides how far apart they are
@@ -345,27 +356,325 @@ def fig10_block(records: list[dict], size: str) -> str:
     return "\n".join(lines)
 
 
-SECTIONS = {"experts": experts_section, "speed": speed_section, "imitation-speed": imitation_speed_section,
-            "results": results_section}
+# ------------------------------------------------------------------------------------------------
+# The paper's claims and their verdicts
+# ------------------------------------------------------------------------------------------------
+
+REPRODUCED, PARTIAL, NOT_REPRODUCED = "reproduced", "partial", "not reproduced"
+LAB_SIZE_ONLY, NOT_YET_RUN = "lab size only", "not yet run"
+#: Fig. 10's "near -40": a mean hardcore return at or above this counts as settling there.
+FIG10_HARDCORE_BAR = -50.0
 
 
-def render(text: str) -> str:
-    for name, fn in SECTIONS.items():
+@dataclass(frozen=True)
+class Verdict:
+    """What a claim's rule makes of one size's records: this project's number, in words, and the verdict."""
+
+    ours: str
+    """This project's number, with its seeds and steps."""
+    verdict: str
+    """REPRODUCED, PARTIAL or NOT_REPRODUCED."""
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper, the experiments whose records test it, and the rule that decides it."""
+
+    paper: str
+    """Where the paper makes the claim."""
+    claim: str
+    """The claim, in words."""
+    paper_number: str
+    """What the paper prints (or shows) for it."""
+    experiments: tuple[str, ...]
+    """Experiments whose published records the rule reads (their records pooled)."""
+    rule: str
+    """How the verdict is decided, in words (printed under the table)."""
+    judge: Callable[[list[dict]], Verdict | None]
+    """The rule in code: the records of one size -> a verdict (None: no finished run to judge)."""
+
+
+def _finished(records: Iterable[dict]) -> list[dict]:
+    return [r for r in records if r.get("complete", True)]
+
+
+def _mean_of(records: Iterable[dict], key: str) -> float | None:
+    values = [(r.get(key) or {}).get("mean") for r in records]
+    values = [v for v in values if v is not None and math.isfinite(v)]
+    return sum(values) / len(values) if values else None
+
+
+def _k(steps: int) -> str:
+    return f"{steps // 1000}k"
+
+
+def _budget(records: Iterable[dict]) -> str:
+    """'600k steps' (or '100k-600k steps' where the runs' budgets differ)."""
+    budgets = sorted({(r.get("target_steps") or r["steps"]) // 1000 for r in records})
+    return "-".join(f"{k}k" for k in dict.fromkeys((budgets[0], budgets[-1]))) + " steps"
+
+
+def judge_sanity(records: list[dict], expert: Callable[[str], float] = expert_return) -> Verdict | None:
+    """Fig. 2: both algorithms reach REACHED_SHARE of the expert's return on both MuJoCo tasks."""
+    finished = _finished(records)
+    if not finished:
+        return None
+    envs, algos = EXPERIMENTS["sanity"].envs, [algo for algo, _ in EXPERIMENTS["sanity"].algos]
+    shares, parts = [], []
+    for env_id in envs:
+        cells = []
+        for algo in algos:
+            done = [r for r in finished if r["env_id"] == env_id and r["algo"] == algo]
+            if done:
+                share = _mean_of(done, "final_eval") / expert(env_id)
+                shares.append(share)
+                cells.append(f"{ALGO_NAMES[algo]} {share:.0%} ({_plural(len(done))}, {_budget(done)})")
+                continue
+            running = [r for r in records if r["env_id"] == env_id and r["algo"] == algo]
+            cells.append(f"{ALGO_NAMES[algo]} not finished" + "".join(
+                f" (at {_k(r['steps'])} of {_k(r['target_steps'])}: {_mean_of([r], 'final_eval') / expert(env_id):.0%})"
+                for r in running[:1]))
+        parts.append(f"{env_id}: " + ", ".join(cells))
+    text = "; ".join(parts) + " of the expert's return"
+    if any(share < REACHED_SHARE for share in shares):
+        return Verdict(text, NOT_REPRODUCED)
+    return Verdict(text, REPRODUCED if len(shares) == len(envs) * len(algos) else PARTIAL)
+
+
+def _steps_list(records: list[dict], threshold: float) -> list[float]:
+    return [float(s) if (s := steps_to(r, threshold)) is not None else math.inf
+            for r in sorted(records, key=lambda r: r["seed"])]
+
+
+def judge_sample_efficiency(records: list[dict], expert: Callable[[str], float] = expert_return) -> Verdict | None:
+    """Fig. 6: DAC reaches the expert's return in fewer steps than AIRL."""
+    finished = _finished(records)
+    dac = [r for r in finished if r["algo"] == "dac"]
+    airl = [r for r in finished if r["algo"] == "airl"]
+    if not dac or not airl:
+        return None
+    threshold = REACHED_SHARE * expert(dac[0]["env_id"])
+    steps = {"DAC": _steps_list(dac, threshold), "AIRL": _steps_list(airl, threshold)}
+    text = f"steps to {REACHED_SHARE:.0%} of the expert ({threshold:.1f}), per seed: " + "; ".join(
+        f"{name} " + ", ".join("never" if math.isinf(s) else _k(int(s)) for s in values) + f" ({_plural(len(values))})"
+        for name, values in steps.items()) + f"; {_budget(dac + airl)}"
+    if max(steps["DAC"]) < min(steps["AIRL"]):
+        return Verdict(text, REPRODUCED)
+    if statistics.median(steps["DAC"]) < statistics.median(steps["AIRL"]):
+        return Verdict(text, PARTIAL)
+    return Verdict(text, NOT_REPRODUCED)
+
+
+def judge_domain_shift(records: list[dict]) -> Verdict | None:
+    """Table 1: AIRL's mean hardcore return is above DAC's."""
+    finished = _finished(records)
+    dac = [r for r in finished if r["algo"] == "dac"]
+    airl = [r for r in finished if r["algo"] == "airl"]
+    if not dac or not airl:
+        return None
+    mean_dac, mean_airl = _mean_of(dac, "final_hardcore_eval"), _mean_of(airl, "final_hardcore_eval")
+    text = (f"AIRL {mean_airl:.1f} ({_plural(len(airl))}), DAC {mean_dac:.1f} ({_plural(len(dac))}); "
+            f"{_budget(dac + airl)}")
+    return Verdict(text, REPRODUCED if mean_airl > mean_dac else NOT_REPRODUCED)
+
+
+def _paired(records: list[dict], pair: tuple[int, int], key: str) -> tuple[float, float, int] | None:
+    """Mean ``key`` of DAC-AIRL and of AIRL-only over the seeds where both finished at ``pair``, and how many."""
+    arms: dict[int, dict[str, dict]] = {}
+    for r in _finished(records):
+        if augmentation_of(r) == pair and r["algo"] in ("dac-airl", "airl-only"):
+            arms.setdefault(r["seed"], {})[r["algo"]] = r
+    both = [a for a in arms.values() if len(a) == 2]
+    if not both:
+        return None
+    return (_mean_of((a["dac-airl"] for a in both), key), _mean_of((a["airl-only"] for a in both), key), len(both))
+
+
+def _judge_augmentation(records: list[dict], scales: tuple[tuple[int, int], ...], key: str) -> Verdict | None:
+    """DAC-AIRL above AIRL-only at every scale of ``scales`` (by ``key``, over seeds where both finished)."""
+    done = {pair: means for pair in scales if (means := _paired(records, pair, key)) is not None}
+    if not done:
+        return None
+    text = "DAC-AIRL vs AIRL-only: " + "; ".join(
+        f"{augmentation_label(*pair)} {dac_airl:.1f} vs {airl_only:.1f} ({_plural(n)})"
+        for pair, (dac_airl, airl_only, n) in done.items())
+    missing = [augmentation_label(*pair) for pair in scales if pair not in done]
+    text += (f"; not run: {', '.join(missing)}" if missing else "") + f"; {_budget(_finished(records))}"
+    if not all(dac_airl > airl_only for dac_airl, airl_only, _ in done.values()):
+        return Verdict(text, NOT_REPRODUCED)
+    return Verdict(text, PARTIAL if missing else REPRODUCED)
+
+
+def judge_augmentation_normal(records: list[dict]) -> Verdict | None:
+    """Fig. 8: DAC-AIRL ends above AIRL-only on normal terrain at every scale."""
+    return _judge_augmentation(records, AUGMENTATIONS_NORMAL, "final_eval")
+
+
+def judge_augmentation_hardcore(records: list[dict]) -> Verdict | None:
+    """Table 2: DAC-AIRL ends above AIRL-only on the hardcore seeds at every scale."""
+    return _judge_augmentation(records, AUGMENTATIONS_HARDCORE, "final_hardcore_eval")
+
+
+def judge_alpha_sweep(records: list[dict], expert: Callable[[str], float] = expert_return) -> Verdict | None:
+    """Fig. 10: some 0 < alpha < 1 walks on normal terrain and settles near -40 on hardcore."""
+    rows = [row for row in final_table(_finished(records))
+            if row["algo"] == "mixed" and 0.0 < row["alpha"] < 1.0 and row["hardcore_last"] is not None]
+    if not rows:
+        return None
+    walk = REACHED_SHARE * expert(rows[0]["env_id"])
+    walking = [row for row in rows if (row["normal_last"] or -math.inf) >= walk]
+
+    def describe(row: dict) -> str:
+        return (f"alpha {row['alpha']:g}: hardcore {row['hardcore_last']:.1f}, normal {_fmt(row['normal_last'])} "
+                f"(means of the last {LAST_EVALS} evaluations, {_plural(len(row['seeds']))}, "
+                f"{_k(row['target_steps'])} steps)")
+
+    if not walking:
+        best = max(rows, key=lambda row: row["normal_last"] or -math.inf)
+        return Verdict(f"no 0 < alpha < 1 walks (normal terrain at least {walk:.1f}); the closest, "
+                       + describe(best), NOT_REPRODUCED)
+    best = max(walking, key=lambda row: row["hardcore_last"])
+    return Verdict("best walking 0 < alpha < 1, " + describe(best),
+                   REPRODUCED if best["hardcore_last"] >= FIG10_HARDCORE_BAR else NOT_REPRODUCED)
+
+
+_T1, _T2 = EXPERIMENTS["domain-shift"].paper_reference, EXPERIMENTS["augmentation-hardcore"].paper_reference
+_BOTH_RULES = "DAC runs of both absorbing-state rules count"
+CLAIMS: tuple[Claim, ...] = (
+    Claim("Fig. 2", "sanity: DAC and AIRL both reach the expert on InvertedPendulum and Hopper",
+          "both near-perfect (curves)", ("sanity",),
+          f"reproduced if DAC and AIRL each reach {REACHED_SHARE:.0%} of the shipped expert's return (final "
+          "evaluation, mean over finished runs) on both tasks; not reproduced if a finished one falls short; "
+          f"partial while one has no finished run ({_BOTH_RULES})", judge_sanity),
+    Claim("Fig. 6", "sample efficiency: DAC learns faster than AIRL on BipedalWalker",
+          "DAC reaches ~300 in fewer steps (curves)", ("sample-efficiency", "domain-shift"),
+          f"first evaluation at or above {REACHED_SHARE:.0%} of the expert's return, per finished run (the "
+          "domain-shift runs, trained as this experiment): reproduced if every DAC run gets there before any AIRL "
+          f"run, partial if only DAC's median is earlier, else not reproduced ({_BOTH_RULES})",
+          judge_sample_efficiency),
+    Claim("Table 1", "domain shift: AIRL transfers better than DAC (train normal, test hardcore)",
+          f"hardcore AIRL {_T1['average']['airl']:.1f}, DAC {_T1['average']['dac']:.1f} (600k steps)",
+          ("domain-shift",),
+          "reproduced if the finished AIRL runs' mean final return on the hardcore terrain seeds "
+          f"{', '.join(map(str, HARDCORE_SEEDS))} is above the finished DAC runs', else not reproduced "
+          f"({_BOTH_RULES})", judge_domain_shift),
+    Claim("Fig. 8", "augmentation, normal terrain: DAC-AIRL beats AIRL on the original data at every scale",
+          "DAC-AIRL converges faster and more stably at every scale (curves)", ("augmentation-normal",),
+          "at each scale " + ", ".join(augmentation_label(*p) for p in AUGMENTATIONS_NORMAL) + ", over the seeds "
+          "where both arms finished: DAC-AIRL's mean final normal-terrain return above AIRL-only's. Reproduced if "
+          "so at every scale, partial if so at every scale run but not all are run, not reproduced if not at one",
+          judge_augmentation_normal),
+    Claim("Table 2", "augmentation, domain shift: DAC-AIRL transfers better than AIRL-only at every scale",
+          f"hardcore DAC-AIRL {_T2['average']['dac-airl']:.1f}, AIRL-only {_T2['average']['airl-only']:.1f} "
+          "(average of 3 scales, 600k steps)", ("augmentation-hardcore",),
+          "as Fig. 8, with the mean final hardcore return, at the scales "
+          + ", ".join(augmentation_label(*p) for p in AUGMENTATIONS_HARDCORE), judge_augmentation_hardcore),
+    Claim("Fig. 10", "DAC-regulated AIRL settles near -40 on hardcore", "hardcore return near -40 (curves)",
+          ("alpha-sweep",),
+          f"reproduced if some 0 < alpha < 1, averaged over its finished runs' last {LAST_EVALS} evaluations, has "
+          f"a hardcore return of at least {FIG10_HARDCORE_BAR:g} and walks on normal terrain (at least "
+          f"{REACHED_SHARE:.0%} of the expert's return: a policy that only stands scores -15 to -40 on "
+          "hardcore); else not reproduced", judge_alpha_sweep),
+)
+
+
+def _records(claim: Claim, size: str) -> list[dict]:
+    return [r for name in claim.experiments for r in load_results(name, size)]
+
+
+def verdict_of(claim: Claim, paper_records: list[dict], lab_records: list[dict]) -> Verdict:
+    """The claim's verdict: its rule on the paper-size records; 'lab size only' (with the lab runs' number)
+    where only lab-size runs have finished; 'not yet run' where none has."""
+    at_paper = claim.judge(paper_records)
+    if at_paper is not None:
+        return at_paper
+    at_lab = claim.judge(lab_records)
+    if at_lab is not None:
+        return Verdict(f"`--size lab` only: {at_lab.ours}", LAB_SIZE_ONLY)
+    return Verdict("no finished run", NOT_YET_RUN)
+
+
+def claims_section() -> str:
+    lines = ["| paper | claim | the paper | this project | verdict |", "|---|---|---|---|---|"]
+    for claim in CLAIMS:
+        v = verdict_of(claim, _records(claim, "paper"), _records(claim, "lab"))
+        lines.append(f"| {claim.paper} | {claim.claim} | {claim.paper_number} | {v.ours} | **{v.verdict}** |")
+    lines += ["", "Only finished runs of the paper's budget (`--size paper`) decide a verdict; where only lab-size "
+                  "runs have finished it is 'lab size only' (their number shown), and with none 'not yet run'. "
+                  "The rules:", ""]
+    lines += [f"- {claim.paper}: {claim.rule}." for claim in CLAIMS]
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------------------
+# The command line reference
+# ------------------------------------------------------------------------------------------------
+
+#: Width of the generated ``--help`` texts (argparse otherwise follows the terminal).
+HELP_WIDTH = 100
+
+
+def _commands(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()):
+    """(command words, parser) of every command that takes no further subcommand, in definition order."""
+    subcommands = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subcommands:
+        yield path, parser
+    for action in subcommands:
+        for name, sub in action.choices.items():
+            yield from _commands(sub, path + (name,))
+
+
+def cli_section() -> str:
+    parts = []
+    for words, parser in _commands(build_parser()):
+        formatter = parser.formatter_class
+        parser.formatter_class = lambda prog, formatter=formatter: formatter(prog, width=HELP_WIDTH)
+        parts.append(f"### `{' '.join(words)}`\n\n```\n{parser.format_help().rstrip()}\n```")
+    return "\n\n".join(parts)
+
+
+# ------------------------------------------------------------------------------------------------
+# Writing the files
+# ------------------------------------------------------------------------------------------------
+
+SECTIONS: dict[str, Callable[[], str]] = {
+    "claims": claims_section, "experts": experts_section, "results": results_section, "speed": speed_section,
+    "imitation-speed": imitation_speed_section, "cli": cli_section}
+#: Each generated file and the blocks it holds.
+GENERATED: dict[Path, tuple[str, ...]] = {
+    README: ("claims",), DOCS / "results.md": ("experts", "results"),
+    DOCS / "benchmarks.md": ("speed", "imitation-speed"), DOCS / "cli.md": ("cli",)}
+
+
+def render(text: str, names: Iterable[str]) -> str:
+    """``text`` with each block of ``names`` rewritten; a missing marker pair raises ``ValueError``."""
+    for name in names:
         pattern = re.compile(rf"(<!-- {name}:start -->\n).*?(<!-- {name}:end -->)", re.S)
         if not pattern.search(text):
-            raise ValueError(f"README has no <!-- {name}:start --> ... <!-- {name}:end --> markers")
-        text = pattern.sub(lambda m: m.group(1) + fn() + "\n" + m.group(2), text)
+            raise ValueError(f"no <!-- {name}:start --> ... <!-- {name}:end --> markers")
+        block = SECTIONS[name]()
+        text = pattern.sub(lambda m: m.group(1) + block + "\n" + m.group(2), text)
     return text
 
 
-def update_readme(check: bool = False, path: Path = README) -> bool:
-    """Rewrite the generated sections; with ``check``, only report whether they are current."""
-    from dacairl.io import atomic_write_bytes
+def regenerate(check: bool = False, files: dict[Path, tuple[str, ...]] | None = None) -> list[Path]:
+    """Rewrite the generated blocks of ``files`` (default ``GENERATED``); the files that were out of date.
+    With ``check``, write nothing and only list them."""
+    stale = []
+    for path, names in (GENERATED if files is None else files).items():
+        text = path.read_text()
+        try:
+            new = render(text, names)
+        except ValueError as err:
+            raise ValueError(f"{path}: {err}") from None
+        if new != text:
+            stale.append(path)
+            if not check:
+                atomic_write_bytes(path, new.encode())
+    return stale
 
-    text = path.read_text()
-    new = render(text)
-    if check:
-        return new == text
-    if new != text:
-        atomic_write_bytes(path, new.encode())
-    return True
+
+def update_readme(check: bool = False) -> bool:
+    """What ``python -m dacairl report [--check]`` calls: True if every generated file is (now) current."""
+    stale = regenerate(check=check)
+    return not (check and stale)

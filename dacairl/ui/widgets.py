@@ -11,26 +11,31 @@ is a plain ``ipywidgets.VBox`` that tests can drive headlessly by setting ``.val
 from __future__ import annotations
 
 import ast
-import importlib
+import base64
 import inspect
 import io
 import math
 import os
+import tempfile
 import textwrap
 import threading
 import time
 import traceback
 from dataclasses import fields, is_dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import ipywidgets as widgets
 
+from dacairl.algorithms.adversarial import AdversarialConfig
+from dacairl.algorithms.registry import ALGORITHMS, LEARNING_STARTS, algorithm_config, make_trainer
+from dacairl.data import TransitionDataset, collect_expert_dataset, load_dataset
 from dacairl.envs import SUPPORTED_ENVS
-
-if TYPE_CHECKING:
-    from dacairl.data import TransitionDataset
-    from dacairl.lab.pipeline import PipelineConfig
+from dacairl.expert import expert_path
+from dacairl.lab.pipeline import STAGES, PipelineConfig, describe_stage, run_pipeline
+from dacairl.learners.run import RunConfig
+from dacairl.ui.demo import DEMO_WORKFLOW
+from dacairl.ui.plots import learning_curve, save_comparison_figure
 
 
 def field_doc(cls: type, name: str) -> str:
@@ -109,9 +114,6 @@ def dataset_panel(default_env: str = "BipedalWalker-v3", default_size: int = 5_0
     """Pick an env and a data size, collect expert transitions, show their statistics."""
     from IPython.display import display
 
-    from dacairl.data import collect_expert_dataset
-    from dacairl.expert import expert_path
-
     shipped = [e for e in SUPPORTED_ENVS if expert_path(e).exists()] or list(SUPPORTED_ENVS)
     env = widgets.Dropdown(options=shipped, value=default_env, description="env")
     size = widgets.IntSlider(value=default_size, min=1_000, max=max_size, step=1_000, description="size",
@@ -168,8 +170,6 @@ def curve_png(curve: Mapping[str, Sequence[float]], title: str = "") -> bytes:
     evaluation yet").
     """
     from matplotlib.figure import Figure
-
-    from dacairl.ui.plots import learning_curve
 
     fig = Figure(figsize=(10, 3.4))
     axes = fig.subplots(1, 2)
@@ -284,35 +284,6 @@ class TrainingPanel(Panel):
         return not self.running
 
 
-#: Imitation algorithms a training panel offers: module, and the label shown in the dropdown.
-ALGORITHMS = {
-    "dac": ("dacairl.algorithms.dac", "DAC"),
-    "airl": ("dacairl.algorithms.airl", "AIRL"),
-    "mixed": ("dacairl.algorithms.mixed", "DAC-regulated AIRL (mixed)"),
-}
-
-
-def load_algorithm(name: str) -> tuple[type, type]:
-    """The trainer class and config class of an algorithm of ``ALGORITHMS``, imported now.
-
-    The trainer is the class of the module whose ``algo`` is ``name`` (as ``DAC.algo == "dac"``); its
-    config class is the annotation of its ``config`` attribute (as ``config: DACConfig``).
-    """
-    module_name, label = ALGORITHMS[name]
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise RuntimeError(f"{label} is not available: {module_name} cannot be imported ({exc}). "
-                           f"Pick another algorithm.") from None
-    for obj in vars(module).values():
-        if isinstance(obj, type) and obj.__module__ == module_name and getattr(obj, "algo", None) == name:
-            config_cls = inspect.get_annotations(obj, eval_str=True).get("config")
-            if is_dataclass(config_cls):
-                return obj, config_cls
-    raise RuntimeError(f"{label} is not available: {module_name} has no trainer class with algo = {name!r} "
-                       f"and a dataclass-annotated 'config' attribute")
-
-
 def field_names(config: Any) -> set[str]:
     """Names of the fields of dataclass instance ``config`` and of the dataclasses nested in it."""
     names = set()
@@ -400,30 +371,20 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
     with ``eval_episodes`` every ``max(DAC steps, AIRL steps) // evals`` steps, and on BipedalWalker-v3
     also on the hardcore seeds.
     """
-    from dacairl.algorithms.adversarial import AdversarialConfig
-    from dacairl.ui.cli import TRAIN_LEARNING_STARTS
-    from dacairl.learners import RunConfig
-
     for name in algos:
         if name not in ALGORITHMS and name != WORKFLOW:
             raise ValueError(f"unknown algorithm {name!r}; valid: {', '.join([*ALGORITHMS, WORKFLOW])}")
-    configs = {}  # the config classes that load now ("mixed" may not exist yet: Run then says so)
-    for name in algos:
-        if name != WORKFLOW:
-            try:
-                configs[name] = load_algorithm(name)[1]
-            except RuntimeError:
-                pass
+    configs = {name: ALGORITHMS[name].config_class for name in algos if name != WORKFLOW}
     if settings and all(a == WORKFLOW for a in algos):
         raise ValueError(f"settings set fields of single runs' configs and {algos} has none; the workflow's "
                          f"settings are workflow=PipelineConfig(...)")
     unknown = set(settings or {}) - set().union(*(field_names(c()) for c in configs.values()))
     if unknown:
         raise ValueError(f"settings {sorted(unknown)} name no field of the {'/'.join(configs)} configs")
-    settings = {"learning_starts": TRAIN_LEARNING_STARTS, **(settings or {})}
+    settings = {"learning_starts": LEARNING_STARTS, **(settings or {})}
 
     wide = {"description_width": "initial"}
-    labels = {**{a: label for a, (_, label) in ALGORITHMS.items()}, WORKFLOW: WORKFLOW_LABEL}
+    labels = {**{a: spec.label for a, spec in ALGORITHMS.items()}, WORKFLOW: WORKFLOW_LABEL}
     algo_w = widgets.Dropdown(options=[(labels[a], a) for a in algos], value=algos[0],
                               description="algorithm", style=wide)
     alpha_doc, alpha_default = "weight of DAC's actor loss: alpha L_DAC + (1 - alpha) L_AIRL", 0.5
@@ -434,9 +395,6 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
                                   tooltip=alpha_doc, continuous_update=False)
     base, sizes, budgets = None, [expert_size], [steps]  # base: the workflow's settings, if offered
     if WORKFLOW in algos:
-        from dacairl.ui.demo import DEMO_WORKFLOW
-        from dacairl.lab.pipeline import STAGES, PipelineConfig
-
         base = workflow if workflow is not None else DEMO_WORKFLOW
         sizes, budgets = sizes + [base.expert_size], budgets + [base.dac_steps, base.airl_steps]
     size_w = widgets.IntSlider(**_grid(max(1, max_expert_size // 500), max_expert_size, *sizes),
@@ -496,14 +454,10 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
     def expert_data(size: int, panel: TrainingPanel):
         if expert is not None:
             if not datasets:
-                from dacairl.data import TransitionDataset, load_dataset
-
                 given = isinstance(expert, TransitionDataset)
                 datasets[0] = expert if given else load_dataset(expert, env_id=env_id)
             return datasets[0]
         if size not in datasets:
-            from dacairl.data import collect_expert_dataset
-
             panel.output.append_stdout(f"collecting {size:,} transitions of the shipped {env_id} expert\n")
             datasets[size] = collect_expert_dataset(env_id, size, seed=data_seed, progress=False)
         return datasets[size]
@@ -512,20 +466,17 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
         algo, n = values["algo"], values["expert_size"]
         if algo == WORKFLOW:
             return run_workflow(values, panel)
-        trainer_cls, config_cls = load_algorithm(algo)
-        chosen = {**settings, "expert_size": n}
-        if algo == "mixed":
-            chosen["alpha"] = values["alpha"]
-        config = with_fields(config_cls(), chosen)
+        config = with_fields(algorithm_config(algo, expert_size=n, alpha=values["alpha"] if algo == "mixed" else None),
+                             settings)
         data = expert_data(n, panel)
         run = RunConfig(env_id=env_id, total_steps=values["steps"], seed=values["seed"],
                         eval_every=max(1, values["steps"] // evals), eval_episodes=eval_episodes,
                         eval_hardcore=eval_hardcore, log_every=max(1, values["steps"] // 100))
         panel.result = panel.trainer = None
-        panel.trainer = trainer_cls(data, config)
+        panel.trainer = make_trainer(algo, data, config)
         panel.progress.max = run.total_steps
         mix = f", alpha {values['alpha']:g}" if algo == "mixed" else ""
-        panel.plot_title = f"{ALGORITHMS[algo][1]}{mix}: {env_id}, {n:,} expert transitions, seed {run.seed}"
+        panel.plot_title = f"{ALGORITHMS[algo].label}{mix}: {env_id}, {n:,} expert transitions, seed {run.seed}"
         panel.draw()
         panel.check_stop()  # Stop pressed while the data was collected
         panel.result = panel.trainer.train(run, progress=False, callback=panel.callback)
@@ -534,11 +485,6 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
         return f"done: {result.steps:,} steps, {result.wall_time_s:.0f} s, final evaluation {final:.1f}"
 
     def run_workflow(values: dict, panel: TrainingPanel) -> str:
-        import base64
-        import tempfile
-
-        from dacairl.lab.pipeline import describe_stage, run_pipeline
-
         panel.result = panel.trainer = panel.out_dir = None
         stages_w.value = 0
         budget = {"dac": values["steps"], "dac-airl": values["airl_steps"], "airl-only": values["airl_steps"]}
@@ -574,7 +520,8 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
             panel.status.value = f"running {panel.phase}: {text}"
             started = time.monotonic()
             try:
-                result = run_pipeline(config, folder, until=stage, progress=False, callback=on_row)
+                result = run_pipeline(config, folder, until=stage, progress=False, callback=on_row,
+                                      figure=save_comparison_figure)
             except StopTraining:
                 last = panel.history[-1]["step"] if panel.history else 0
                 return f"stopped in stage {stage} at step {last:,}"

@@ -1,0 +1,163 @@
+"""Record compatibility: settings whose default changed after runs were recorded with the old one.
+
+A run id hashes a run's spec, not the config defaults, so a changed default alone would make a recorded
+spec rebuild as a run it never was. Each such setting is a ``Pin`` of ``PINS``: every new grid run it
+applies to names it in its overrides (``pin``), with the value it has now, so new runs get new ids; a
+spec, record or pipeline setting without it was recorded before and is read with the value it ran with
+(``with_before``, ``PipelineConfig.from_dict``, ``fill_before``). The history of each default is in
+``docs/findings/`` (absorbing-action.md, dac-loss-weighting.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Iterable
+
+from dacairl.algorithms.registry import OFF_POLICY_LEARNERS, get_setting, set_setting
+
+Override = tuple[str, Any]
+
+
+@dataclass(frozen=True)
+class Pin:
+    """One setting whose default changed after runs were recorded."""
+
+    key: str
+    """Dotted key in the algorithm config (a ``RunSpec`` override, config.json's ``algorithm`` section)."""
+    algos: tuple[str, ...]
+    """The algorithms it applies to."""
+    learners: tuple[str, ...]
+    """The learners it applies to (with another it computes nothing, and is neither pinned nor compared)."""
+    now: Any
+    """The value new grid runs pin."""
+    before: Any
+    """The value every run recorded without it ran with."""
+    era: int
+    """When it was pinned, in order: a spec recorded before era k lacks every pin of era k or later."""
+    pipeline_field: str
+    """The ``PipelineConfig`` setting that holds it for the pipeline's stages."""
+
+    def applies(self, algo: str, learner: str) -> bool:
+        return algo in self.algos and learner in self.learners
+
+
+PINS: tuple[Pin, ...] = (
+    Pin("absorbing_action", ("dac", "airl", "mixed"), OFF_POLICY_LEARNERS, "zero", "policy", 1, "absorbing_action"),
+    Pin("absorbing_in_actor_loss", ("dac", "airl", "mixed"), OFF_POLICY_LEARNERS, False, True, 2,
+        "absorbing_in_actor_loss"),
+    Pin("disc.bce_weight", ("dac",), OFF_POLICY_LEARNERS, 1.0, 0.5, 2, "dac_bce_weight"),
+    Pin("dac_disc.bce_weight", ("mixed",), OFF_POLICY_LEARNERS, 1.0, 0.5, 2, "dac_bce_weight"),
+)
+#: ``absorbing_action`` of every run recorded without it: the actor's action in the absorbing state.
+ABSORBING_ACTION_BEFORE = PINS[0].before
+#: The algorithm each arm of a DAC-AIRL pipeline record trained (its ``algo`` is the arm's name).
+STAGE_ALGOS: dict[str, str] = {"dac-airl": "airl", "airl-only": "airl"}
+#: ``PipelineConfig`` settings that hold pins, and the value a pipeline recorded without one ran with.
+PIPELINE_BEFORE: dict[str, Any] = {p.pipeline_field: p.before for p in PINS}
+
+
+def pins_for(algo: str, learner: str) -> tuple[Pin, ...]:
+    """The pins that apply to runs of ``algo`` with ``learner``."""
+    return tuple(p for p in PINS if p.applies(algo, learner))
+
+
+def pin(algo: str, learner: str, overrides: tuple[Override, ...]) -> tuple[Override, ...]:
+    """``overrides`` of a new grid run with every pin that applies and that it does not set added, at its
+    value now."""
+    given = dict(overrides)
+    return overrides + tuple((p.key, p.now) for p in pins_for(algo, learner) if p.key not in given)
+
+
+def with_before(config: Any, algo: str, learner: str, overrides: Iterable[Override]) -> Any:
+    """``config`` of a spec with ``overrides`` where every pin that applies and that the overrides lack is set
+    to its value before: what a spec recorded before the pin ran with."""
+    given = dict(overrides)
+    for p in pins_for(algo, learner):
+        if p.key not in given:
+            config = set_setting(config, p.key, p.before)
+    return config
+
+
+def unpinned(algo: str, learner: str, overrides: tuple[Override, ...]) -> list[tuple[Override, ...]]:
+    """The overrides a spec with ``overrides`` had when recorded before each era of its pins, latest era
+    first: the pins of that era and later left out (where they hold their value now)."""
+    pins = pins_for(algo, learner)
+    out = []
+    for era in sorted({p.era for p in pins}, reverse=True):
+        dropped = {(p.key, p.now) for p in pins if p.era >= era}
+        before = tuple(o for o in overrides if o not in dropped)
+        if before != overrides and before not in out:
+            out.append(before)
+    return out
+
+
+def unpinned_pipeline(settings: dict[str, Any]) -> list[dict[str, Any]]:
+    """The ``PipelineConfig`` settings a pipeline with ``settings`` had when recorded before each era of the
+    pins, latest era first: the settings of that era and later at their value before."""
+    out = []
+    for era in sorted({p.era for p in PINS}, reverse=True):
+        before = {**settings, **{p.pipeline_field: p.before for p in PINS if p.era >= era}}
+        if before != settings and before not in out:
+            out.append(before)
+    return out
+
+
+def fill_before(algorithm: dict[str, Any]) -> dict[str, Any]:
+    """config.json's ``algorithm`` section (name, learner and the config) as it reads now: each pin that
+    applies and that it lacks set to its value before, and each pin that does not apply left out (two runs
+    that differ only there compute the same)."""
+    out = _copy(algorithm)
+    algo, learner = out.get("name"), out.get("learner")
+    for p in PINS:
+        path = p.key.split(".")
+        if algo not in p.algos:
+            continue
+        parent = out
+        for name in path[:-1]:
+            parent = parent.get(name)
+            if not isinstance(parent, dict):
+                break
+        else:
+            if not p.applies(algo, learner):
+                parent.pop(path[-1], None)
+            else:
+                parent.setdefault(path[-1], p.before)
+    return out
+
+
+def rules_of(algo: str, learner: str, config: Any) -> tuple[tuple[str, Any], ...]:
+    """(key, value) of every pin that applies to ``config`` (an algorithm config)."""
+    return tuple((p.key, get_setting(config, p.key)) for p in pins_for(algo, learner))
+
+
+def record_rules(record: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
+    """(key, value) of every pin that applies to a published record's run: from its ``algorithm`` section,
+    else its spec's overrides or pipeline settings, else the value before."""
+    algo, learner = STAGE_ALGOS.get(record.get("algo"), record.get("algo")), record.get("learner")
+    algorithm, spec = record.get("algorithm") or {}, record.get("spec") or {}
+    overrides, pipeline = dict(map(tuple, spec.get("overrides") or ())), spec.get("pipeline")
+    out = []
+    for p in pins_for(algo, learner):
+        found, value = _lookup(algorithm, p.key)
+        if not found:
+            value = (overrides.get(p.key, p.before) if pipeline is None
+                     else pipeline.get(p.pipeline_field, p.before))
+        out.append((p.key, value))
+    return tuple(out)
+
+
+def _lookup(d: dict[str, Any], key: str) -> tuple[bool, Any]:
+    """(True, the value at dotted ``key`` of nested dict ``d``), or (False, None) where there is none."""
+    for name in key.split("."):
+        if not isinstance(d, dict) or name not in d:
+            return False, None
+        d = d[name]
+    return True, d
+
+
+def _copy(d: Any) -> Any:
+    return {k: _copy(v) for k, v in d.items()} if isinstance(d, dict) else d
+
+
+__all__ = ["ABSORBING_ACTION_BEFORE", "PINS", "PIPELINE_BEFORE", "Pin", "fill_before", "pin", "pins_for",
+           "STAGE_ALGOS", "record_rules", "rules_of", "unpinned", "unpinned_pipeline", "with_before"]

@@ -1,0 +1,422 @@
+"""The sweep runner: an experiment grid (``dacairl.lab.experiments``) run on a local process pool or Ray.
+
+The sweep (``sweep(name, size, out_dir)``)::
+
+    out_dir/
+      data/<env>-<size>-seed<s>.npz   expert datasets, collected once from assets/experts/ and reused
+      runs/<run_id>/                  one run folder each (config.json, metrics.csv, checkpoint.pt, ...);
+                                      a pipeline run's is a pipeline folder (pipeline.json, dac/, dac-airl/, ...)
+      records.jsonl                   one JSON line per finished run, append-only, keyed by run_id; a
+                                      pipeline run has one per arm: <run_id>/dac, <run_id>/dac-airl,
+                                      <run_id>/airl-only
+
+1. Check the grid (a shipped expert for every environment in it) before anything runs.
+2. Collect each expert dataset the grid's training runs need, once (in this process); a pipeline
+   collects its own in its expert stage.
+3. Run every spec whose records are not all in ``records.jsonl`` on a local process pool
+   (``concurrent.futures.ProcessPoolExecutor``, ``spawn`` context, one torch thread per worker).
+   A run always trains with ``resume=True``, so an interrupted run continues from its checkpoint;
+   a pipeline resumes at its first unfinished stage (its own markers).
+4. As each run finishes, the parent process (only it) appends its records to ``records.jsonl``,
+   flushed and fsynced. A crash can at worst leave a truncated last line, which ``read_records``
+   ignores; rerunning the same sweep skips what is recorded and resumes what is not.
+
+Beyond one machine: ``run_one(spec, out_dir)`` is the whole unit of work (it collects the expert
+dataset itself when it is missing, trains, and returns the run's records), and ``backend='ray'``
+(``sweep --backend ray [--ray-address ADDR]``) runs each as a Ray task of one CPU instead of a pool
+worker, on a local Ray or a cluster whose nodes share ``out_dir``; the driver still appends every
+record and holds the lock, so resuming and skipping work as with the pool. Ray is optional: only that
+backend imports it.
+
+Example::
+
+    from dacairl.lab.sweep import sweep
+
+    records = sweep("sanity", "quick", "runs/sweeps", only_env="InvertedPendulum-v5")
+    for r in records:
+        print(r["algo"], r["final_eval"]["mean"], r["curve"]["eval/return_mean"])
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import sys
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Any, Callable, Iterable, TextIO
+
+import torch
+
+from dacairl.data import collect_expert_dataset, load_dataset
+from dacairl.expert import expert_path
+from dacairl.lab.experiments import ALGO_NAMES, PipelineSpec, RunSpec, Spec, get_experiment, size_label
+from dacairl.lab.pipeline import FigureWriter, run_pipeline
+from dacairl.lab.records import RECORDS_FILE, append_record, make_pipeline_records, make_record, read_records
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: sweeps run without the lock
+    fcntl = None
+
+#: Where a sweep's runs execute: a local process pool, or Ray tasks (``run_sweep(backend=...)``).
+BACKENDS: tuple[str, ...] = ("local", "ray")
+
+
+def dataset_path(out_dir: str | os.PathLike, env_id: str, size: int, seed: int = 0) -> Path:
+    """Where a sweep keeps the expert dataset of ``(env_id, size, seed)``: ``out_dir/data/``."""
+    return Path(out_dir) / "data" / f"{env_id}-{size_label(size)}-seed{seed}.npz"
+
+
+def missing_experts(env_ids: Iterable[str]) -> list[str]:
+    """The environments among ``env_ids`` without a shipped expert in ``assets/experts/``."""
+    return [env for env in dict.fromkeys(env_ids) if not expert_path(env).exists()]
+
+
+def ensure_dataset(out_dir: str | os.PathLike, env_id: str, size: int, seed: int = 0,
+                   progress: bool = False) -> Path:
+    """The cached expert dataset file, collected from the shipped expert first if it is not there yet."""
+    path = dataset_path(out_dir, env_id, size, seed)
+    if path.exists():
+        ds = load_dataset(path, env_id=env_id)
+        if len(ds) != size:
+            raise ValueError(f"{path} holds {len(ds)} transitions, not {size}; delete it to collect it again")
+        return path
+    missing = missing_experts([env_id])
+    if missing:
+        raise FileNotFoundError(missing_message(missing))
+    collect_expert_dataset(env_id, size, seed=seed, progress=progress).save(path)
+    return path
+
+
+def _finished(spec: RunSpec, run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds this run, trained to the end (result.json with all the steps)."""
+    try:
+        result = json.loads((run_dir / "result.json").read_text())
+        config = json.loads((run_dir / "config.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return config.get("run", {}).get("total_steps") == spec.steps and result.get("steps", 0) >= spec.steps
+
+
+def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
+            reuse_from: Iterable[str | os.PathLike] = (), figure: FigureWriter | None = None) -> list[dict[str, Any]]:
+    """Train ``spec`` in ``out_dir/runs/<run_id>/`` (resuming) and return its records, in ``record_ids`` order.
+
+    The unit of work of a sweep: a process-pool worker calls it, and so would a Ray task. A
+    ``RunSpec`` collects its expert dataset into ``out_dir/data/`` if it is not there, trains from its
+    checkpoint and yields one record; a ``PipelineSpec`` runs (or resumes at its first unfinished stage)
+    the DAC-AIRL pipeline in that folder, whose expert stage collects its own data, and yields one
+    record per arm; a stage that another pipeline folder of the sweep finished with the same inputs
+    (``dacairl.lab.pipeline.same_stage_inputs``), or that a run folder of one of the sweep folders
+    ``reuse_from`` trained with the same record (``dacairl.lab.pipeline.same_run``), is copied from there
+    instead of trained again. It does not write ``records.jsonl`` (the caller appends the returned records). A
+    finished folder is not trained again. On an error, the traceback is also written to
+    ``run_dir/error.txt``. ``figure`` draws a pipeline's comparison figure (``run_pipeline``).
+    """
+    torch.set_num_threads(1)
+    out_dir = Path(out_dir)
+    run_dir = out_dir / "runs" / spec.run_id
+    try:
+        if isinstance(spec, PipelineSpec):
+            # a pipeline folder must hold only what the pipeline writes: drop a failed try's traceback first
+            (run_dir / "error.txt").unlink(missing_ok=True)
+            # the sweep's other pipelines: 30k->150k copies 30k->300k's expert set, DAC and AIRL-only runs
+            others = sorted(p.parent for p in (out_dir / "runs").glob("*/pipeline.json") if p.parent != run_dir)
+            others += sorted(p.parent for sweep_dir in reuse_from for p in Path(sweep_dir).glob("runs/*/config.json"))
+            others += sorted(p.parent for sweep_dir in reuse_from for p in Path(sweep_dir).glob("runs/*/pipeline.json"))
+            run_pipeline(spec.config, run_dir, progress=progress, reuse_from=others, figure=figure)
+            return make_pipeline_records(spec, run_dir, out_dir)
+        data = ensure_dataset(out_dir, spec.env_id, spec.expert_size, spec.data_seed)
+        if not _finished(spec, run_dir):
+            run_dir.mkdir(parents=True, exist_ok=True)
+            trainer = spec.trainer(load_dataset(data, env_id=spec.env_id))
+            trainer.train(spec.run_config(), run_dir=run_dir, resume=True, progress=progress)
+        (run_dir / "error.txt").unlink(missing_ok=True)
+        return [make_record(spec, run_dir, out_dir, data)]
+    except Exception:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "error.txt").write_text(traceback.format_exc())
+        raise
+
+
+def _init_worker() -> None:
+    """Process-pool initializer: one torch (and BLAS) thread per worker."""
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[var] = "1"
+    torch.set_num_threads(1)
+
+
+class SweepError(RuntimeError):
+    """Some runs of a sweep failed (the others were recorded), or another sweep holds the folder."""
+
+
+@dataclass
+class SweepReport:
+    """What ``run_sweep`` did: the grid's records (grid order), and which runs ran, were skipped or failed."""
+
+    records: list[dict[str, Any]]
+    """Records of the selected runs found in records.jsonl after the sweep, in grid order (a pipeline run's
+    arms in ``record_ids`` order)."""
+    ran: list[str]
+    """run_ids trained (or finished) and recorded by this call."""
+    skipped: list[str]
+    """run_ids whose records were all in records.jsonl before this call."""
+    failed: dict[str, str]
+    """run_id -> error of runs that raised (see their ``error.txt``)."""
+    records_path: str
+    """The records file."""
+
+
+def missing_message(envs: list[str]) -> str:
+    cmds = "; ".join(f"`python -m dacairl expert train --env {e} --out runs/expert-{e}` then "
+                     f"`python -m dacairl expert card --env {e} --run runs/expert-{e}`" for e in envs)
+    return (f"no shipped expert in assets/experts/ for {', '.join(envs)}; train and install one with {cmds}, "
+            f"or leave {'it' if len(envs) == 1 else 'them'} out of the sweep (only_env= / --env)")
+
+
+def select_runs(name: str, size: str, only_env: str | Iterable[str] | None = None,
+                select: Callable[[Spec], bool] | None = None) -> list[Spec]:
+    """The runs of ``grid(name, size)`` on the environments ``only_env`` (all if None) that ``select`` keeps."""
+    experiment = get_experiment(name)
+    specs = experiment.grid(size)
+    if only_env is not None:
+        wanted = [only_env] if isinstance(only_env, str) else list(only_env)
+        unknown = [e for e in wanted if e not in experiment.envs]
+        if unknown:
+            raise ValueError(f"experiment {name!r} has no environment {', '.join(unknown)}; "
+                             f"its environments: {', '.join(experiment.envs)}")
+        specs = [s for s in specs if s.env_id in wanted]
+    if select is not None:
+        specs = [s for s in specs if select(s)]
+    if not specs:
+        raise ValueError(f"the selection leaves no run of {name!r} ({size})")
+    return specs
+
+
+def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
+              only_env: str | Iterable[str] | None = None, select: Callable[[Spec], bool] | None = None,
+              file: TextIO | None = None, reuse_from: Iterable[str | os.PathLike] = (),
+              backend: str = "local", ray_address: str | None = None,
+              figure: FigureWriter | None = None) -> SweepReport:
+    """``sweep``, returning a ``SweepReport`` (records, and which runs ran, were skipped or failed).
+    ``reuse_from``: other sweep folders whose finished runs a pipeline may copy (``run_one``); ``figure``: what
+    draws each pipeline's comparison figure (a module-level function: it goes to the workers).
+
+    Raises ``SweepError`` after recording the others if some runs failed.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if ray_address is not None and backend != "ray":
+        raise ValueError("ray_address is for backend='ray'")
+    specs = select_runs(name, size, only_env, select)
+    missing = missing_experts(s.env_id for s in specs)
+    if missing:
+        raise FileNotFoundError(missing_message(missing))
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ValueError(f"out_dir {out_dir} is a file, not a folder")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stream = file if file is not None else sys.stdout
+
+    def say(text: str) -> None:
+        if progress:
+            print(text, file=stream, flush=True)
+
+    records_path = out_dir / RECORDS_FILE
+    with _SweepLock(out_dir):
+        done = {r["run_id"] for r in read_records(records_path)}
+        todo = [s for s in specs if not done.issuperset(s.record_ids)]
+        skipped = [s.run_id for s in specs if done.issuperset(s.record_ids)]
+        n_workers = min(workers, len(todo)) if todo else 0
+        where = (f"{n_workers} worker(s)" if backend == "local" else
+                 f"Ray ({ray_address or f'a local cluster of {n_workers} CPU(s)'})")
+        say(f"sweep {name} ({size}): {len(specs)} runs, {len(skipped)} already recorded in {records_path}, "
+            f"{len(todo)} to run on {where}")
+        failed: dict[str, str] = {}
+        ran: list[str] = []
+        if todo:
+            threads = torch.get_num_threads()
+            torch.set_num_threads(1)  # collection runs here, beside the workers: one thread, restored after
+            try:
+                for key in dict.fromkeys((s.env_id, s.expert_size, s.data_seed) for s in todo
+                                         if isinstance(s, RunSpec)):
+                    path = dataset_path(out_dir, *key)
+                    if not path.exists():
+                        say(f"collecting {key[1]} expert transitions on {key[0]} -> {path}")
+                    ensure_dataset(out_dir, *key, progress=progress)
+            finally:
+                torch.set_num_threads(threads)
+            run = _run_pool if backend == "local" else partial(_run_ray, address=ray_address)
+            ran, failed = run(todo, out_dir, n_workers, records_path, done, say, [str(p) for p in reuse_from], figure)
+    by_id = {r["run_id"]: r for r in read_records(records_path)}
+    report = SweepReport([by_id[i] for s in specs for i in s.record_ids if i in by_id], ran, skipped, failed,
+                         str(records_path))
+    if failed:
+        first = next(iter(failed.items()))
+        raise SweepError(f"{len(failed)} of {len(todo)} runs failed (the others are recorded in {records_path}); "
+                         f"first: {first[0]}: {first[1]} (traceback in {out_dir / 'runs' / first[0] / 'error.txt'})")
+    return report
+
+
+def _run_pool(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Path, recorded: set[str],
+              say: Callable[[str], None], reuse_from: list[str], figure: FigureWriter | None
+              ) -> tuple[list[str], dict[str, str]]:
+    collect = _Collector(len(todo), records_path, recorded, say)
+    with ProcessPoolExecutor(max_workers=n_workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_init_worker) as pool:
+        futures = {pool.submit(run_one, spec, str(out_dir), False, reuse_from, figure): spec for spec in todo}
+        for future in as_completed(futures):
+            collect(futures[future], future.result)
+    return collect.ran, collect.failed
+
+
+def _ray_run_one(spec: Spec, out_dir: str, reuse_from: list[str], figure: FigureWriter | None
+                 ) -> list[dict[str, Any]]:
+    """A Ray task: ``run_one`` with one torch thread (as a pool worker has)."""
+    _init_worker()
+    return run_one(spec, out_dir, False, reuse_from, figure)
+
+
+def _run_ray(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Path, recorded: set[str],
+             say: Callable[[str], None], reuse_from: list[str], figure: FigureWriter | None,
+             address: str | None = None) -> tuple[list[str], dict[str, str]]:
+    """The runs as Ray tasks of one CPU each; this process (only it) appends their records, as with the pool.
+
+    ``address`` None starts a local Ray of ``n_workers`` CPUs for the sweep; otherwise this process joins that
+    cluster ('auto': the one ``ray start`` runs here), whose nodes must see ``out_dir`` at the same path and
+    import the same ``dacairl`` (and shipped experts). A Ray this process had already started is used as is.
+    """
+    try:
+        import ray
+    except ImportError:
+        raise SweepError("backend 'ray' needs Ray, which is not installed: pip install 'ray==2.61.0' (the version "
+                         "environment.txt pins)") from None
+    own = not ray.is_initialized()
+    if own:
+        # include_dashboard=False: the dashboard needs ray[default]; log_to_driver=False: runs report here
+        ray.init(address=address, num_cpus=None if address else n_workers, include_dashboard=False,
+                 log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(_ray_run_one)
+        pending = {task.remote(spec, str(out_dir), reuse_from, figure): spec for spec in todo}
+        collect = _Collector(len(todo), records_path, recorded, say)
+        while pending:
+            (ref,), _ = ray.wait(list(pending), num_returns=1)
+            collect(pending.pop(ref), partial(_ray_result, ray, ref))
+    finally:
+        if own:
+            ray.shutdown()
+    return collect.ran, collect.failed
+
+
+def _ray_result(ray, ref) -> list[dict[str, Any]]:
+    """``ray.get(ref)``, raising the task's own exception rather than Ray's wrapper of it."""
+    try:
+        return ray.get(ref)
+    except ray.exceptions.RayTaskError as exc:
+        cause = getattr(exc, "cause", None)
+        raise (cause if isinstance(cause, Exception) else exc) from None
+
+
+class _Collector:
+    """The sweep's bookkeeping as runs finish: append each run's records (once), say what it did, note failures."""
+
+    def __init__(self, total: int, records_path: Path, recorded: set[str], say: Callable[[str], None]):
+        self.total, self.records_path, self.recorded, self.say = total, records_path, recorded, say
+        self.ran: list[str] = []
+        self.failed: dict[str, str] = {}
+        self.t0 = time.perf_counter()
+
+    def __call__(self, spec: Spec, result: Callable[[], list[dict[str, Any]]]) -> None:
+        k = len(self.ran) + len(self.failed) + 1
+        try:
+            records = result()
+        except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others' records
+            self.failed[spec.run_id] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+            self.say(f"[{k}/{self.total}] FAILED {spec.run_id}: {self.failed[spec.run_id]}")
+            return
+        for record in records:
+            if record["run_id"] not in self.recorded:  # a crash may have left some of a pipeline's records
+                append_record(self.records_path, record)
+        self.ran.append(spec.run_id)
+        described = (_describe(records[0]) if len(records) == 1 else
+                     "; ".join(f"{ALGO_NAMES[r['algo']]} {_describe(r)}" for r in records))
+        self.say(f"[{k}/{self.total}] {spec.run_id}: {described} "
+                 f"({time.perf_counter() - self.t0:.0f} s into the sweep)")
+
+
+def _describe(record: dict[str, Any]) -> str:
+    def fmt(ev):
+        return "n/a" if not ev or ev.get("mean") is None else f"{ev['mean']:.1f}"
+
+    text = f"{record['steps']} steps in {record['wall_time_s']:.0f} s, final return {fmt(record['final_eval'])}"
+    if record.get("final_hardcore_eval"):
+        text += f", hardcore {fmt(record['final_hardcore_eval'])}"
+    return text
+
+
+def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
+          only_env: str | Iterable[str] | None = None, select: Callable[[Spec], bool] | None = None,
+          file: TextIO | None = None, reuse_from: Iterable[str | os.PathLike] = (), backend: str = "local",
+          ray_address: str | None = None, figure: FigureWriter | None = None) -> list[dict[str, Any]]:
+    """Run the grid of experiment ``name`` at ``size`` into ``out_dir``; returns the grid's records.
+
+    | argument | meaning |
+    |---|---|
+    | name     | an experiment of ``EXPERIMENTS`` (unknown: ``ValueError`` listing them) |
+    | size     | 'quick', 'lab' or 'paper' |
+    | out_dir  | sweep folder: ``data/``, ``runs/<run_id>/``, ``records.jsonl`` (see the module docstring) |
+    | workers  | processes in the local pool (``spawn``, one torch thread each) |
+    | progress | print one line per finished run (to ``file``, default stdout) |
+    | only_env | only the runs on this environment (or these) |
+    | select   | only the runs for which ``select(spec)`` is true |
+    | reuse_from | other sweep folders: a pipeline stage that one of their runs already trained with the same record is copied (``run_one``) |
+    | backend  | 'local' (a process pool of ``workers``) or 'ray' (one Ray task per run; the optional ``ray`` dependency) |
+    | ray_address | with 'ray': the cluster to join ('auto', 'ray://host:10001'); None starts a local Ray of ``workers`` CPUs |
+    | figure   | draws each pipeline's comparison.png (``dacairl.ui.plots.save_comparison_figure``); None: none |
+
+    Runs already in ``records.jsonl`` are skipped; the others train with ``resume=True`` (a pipeline
+    resumes at its first unfinished stage). The grid's
+    environments must each have a shipped expert, or nothing runs (``FileNotFoundError`` naming the
+    ``expert train`` command). If some runs fail, the rest are recorded and ``SweepError`` is raised.
+    Returns the records of the selected runs (from this call and earlier ones), in grid order.
+    """
+    return run_sweep(name, size, out_dir, workers, progress, only_env=only_env, select=select, file=file,
+                     reuse_from=reuse_from, backend=backend, ray_address=ray_address, figure=figure).records
+
+
+class _SweepLock:
+    """An exclusive lock on ``out_dir/.sweep.lock``: two sweeps must not train the same run folders at once."""
+
+    def __init__(self, out_dir: Path):
+        self.path = out_dir / ".sweep.lock"
+        self.fd: int | None = None
+
+    def __enter__(self) -> _SweepLock:
+        if fcntl is None:  # not POSIX: no lock
+            return self
+        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(self.fd)
+            self.fd = None
+            raise SweepError(f"another sweep is running in {self.path.parent} (it holds {self.path})") from None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.fd is not None:
+            os.close(self.fd)  # closing releases the lock
+            self.fd = None
+
+
+__all__ = ["BACKENDS", "SweepError", "SweepReport", "dataset_path", "ensure_dataset", "missing_experts", "run_one",
+           "run_sweep", "select_runs", "sweep"]

@@ -1,0 +1,732 @@
+"""Checkers of the lab exercises: a student's function against the library's own, with a one-sentence hint.
+
+Each lab asks the student to write one key piece of the paper's algorithms (a function with a
+``# TODO``), and the cell after it calls the matching checker::
+
+    check_dac_discriminator_loss(dac_discriminator_loss)
+
+A checker calls the student's function on seeded random batches and edge cases, compares what it
+returns with the library (``dacairl.algorithms`` and ``dacairl.envs``), and prints either a pass message
+or what is wrong, in a sentence or two, recognising the usual mistakes by name (a missing
+``(1 - terminated)``, the penalty on expert rows only, ranking by the environment's reward, ...). A
+student function that raises gets one sentence with the exception's message, never a traceback. The
+checker returns a ``CheckResult``, truthy on a pass, so tests and graders can inspect it.
+
+| checker | the student writes | compared with |
+|---|---|---|
+| ``check_dac_discriminator_loss`` | DAC's BCE sum + lambda * gradient penalty | ``DACDiscriminator.loss`` |
+| ``check_wrap_absorbing`` | the absorbing-state form of transitions | ``dacairl.envs.wrap_absorbing`` |
+| ``check_airl_discriminator`` | AIRL's f, logit and reward | ``AIRLDiscriminator`` f / logits / reward |
+| ``check_mixed_actor_loss`` | ``alpha L_DAC + (1 - alpha) L_AIRL`` | ``MixedSAC.compute_loss_pi`` |
+| ``check_augmented_set`` | the DAC-augmented expert set of size m | ``rank_episodes`` + ``take_episodes`` |
+
+Every checker is deterministic (its own seeds; the caller's torch random state is left as it was) and
+takes well under a second on a CPU. ``dacairl.ui.labs`` holds the reference solutions and builds the
+student notebooks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from dacairl.algorithms.augment import rank_episodes
+from dacairl.algorithms.discriminators import (AIRLDiscriminator, AIRLDiscriminatorConfig, DACDiscriminator,
+                                               DACDiscriminatorConfig, DiscBatch)
+from dacairl.algorithms.mixed import MixedSAC
+from dacairl.data import TransitionDataset, take_episodes
+from dacairl.envs import env_info, wrap_absorbing
+from dacairl.learners.replay import Batch
+from dacairl.learners.sac import SACConfig
+
+#: Relative and absolute tolerance of every comparison (float32 arithmetic in another order).
+RTOL, ATOL = 1e-4, 1e-5
+
+
+@dataclass
+class CheckResult:
+    """What a checker found: truthy when the student's function passed."""
+
+    exercise: str
+    """The exercise's name (the function the student completes)."""
+    passed: bool
+    """True when the function agreed with the library on every case."""
+    message: str
+    """The sentence the checker printed: the pass message, or what is wrong."""
+
+    def __bool__(self) -> bool:
+        return self.passed
+
+    def __repr__(self) -> str:
+        return f"CheckResult({self.exercise!r}, passed={self.passed})"
+
+    def _ipython_display_(self) -> None:
+        """Show nothing more in a notebook: the checker has printed its message."""
+
+
+class _Hint(Exception):
+    """Raised inside a checker with the sentence to show the student."""
+
+
+def _describe_exception(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    if len(text) > 200:
+        text = text[:197] + "..."
+    if isinstance(exc, NotImplementedError):
+        return "Your function still raises NotImplementedError: complete its TODO first."
+    if not text:
+        return f"Your function raised {type(exc).__name__}."
+    end = "" if text.endswith((".", "!", "?")) else "."
+    return f"Your function raised {type(exc).__name__}: {text}{end}"
+
+
+def _call(fn: Callable, *args: Any, **kwargs: Any) -> Any:
+    """The student's ``fn(*args)``; an exception becomes a one-sentence ``_Hint``."""
+    try:
+        return fn(*args, **kwargs)
+    except Exception as exc:  # noqa: BLE001 - any error of the student's code is reported, not raised
+        raise _Hint(_describe_exception(exc)) from None
+
+
+def _run(exercise: str, problem: Callable[[Callable], None], fn: Callable, success: str) -> CheckResult:
+    """Run ``problem(fn)`` (raises ``_Hint`` on the first problem), print the verdict, return it."""
+    if not callable(fn):
+        result = CheckResult(exercise, False, f"Pass your function itself, e.g. check({exercise}), "
+                                              f"not {type(fn).__name__}.")
+    else:
+        try:
+            with torch.random.fork_rng(devices=[]):
+                problem(fn)
+            result = CheckResult(exercise, True, f"Correct! {success}")
+        except _Hint as hint:
+            result = CheckResult(exercise, False, str(hint))
+        except Exception as exc:  # noqa: BLE001 - what the student returned broke a comparison
+            result = CheckResult(exercise, False, "The checker could not use what your function returned ("
+                                 + _describe_exception(exc).removeprefix("Your function raised ").rstrip(".")
+                                 + "); compare its return value with the docstring.")
+    print(("PASS  " if result.passed else "FAIL  ") + result.message)
+    return result
+
+
+def _close(a: Any, b: Any) -> bool:
+    a, b = torch.as_tensor(a, dtype=torch.float64), torch.as_tensor(b, dtype=torch.float64)
+    return a.shape == b.shape and bool(torch.allclose(a, b, rtol=RTOL, atol=ATOL))
+
+
+def _tensor(value: Any, what: str, shape: tuple[int, ...]) -> torch.Tensor:
+    """``value`` as a tensor of ``shape``, or a hint saying what the student returned instead."""
+    if not isinstance(value, torch.Tensor):
+        wrong_type = _Hint(f"{what} should be a tensor of shape {shape}, got {type(value).__name__}.")
+        if not isinstance(value, (np.ndarray, np.number, int, float, list, tuple)) or isinstance(value, bool):
+            raise wrong_type
+        try:
+            value = torch.as_tensor(np.asarray(value, dtype=np.float64))
+        except (TypeError, ValueError):
+            raise wrong_type from None
+    if tuple(value.shape) != shape:
+        extra = " (a scalar: average over the batch)" if shape == () else ""
+        raise _Hint(f"{what} should have shape {shape}{extra}, got {tuple(value.shape)}.")
+    if not bool(torch.isfinite(value).all()):
+        raise _Hint(f"{what} contains NaN or inf.")
+    return value
+
+
+def _matching(value: torch.Tensor, variants: dict[str, Any]) -> str | None:
+    """The hint of the first variant ``value`` equals, if any."""
+    for hint, candidate in variants.items():
+        if _close(value.detach(), torch.as_tensor(candidate).detach()):
+            return hint
+    return None
+
+
+def _matching_everywhere(values: list[torch.Tensor], variants: list[dict[str, Any]]) -> str | None:
+    """The hint of the first mistake whose variant equals the student's value on every case.
+
+    ``values[i]`` is the student's output on case ``i`` and ``variants[i]`` the mistakes computed on it,
+    with the same hints as keys: one case can make two mistakes agree by chance, all cases do not.
+    """
+    for hint in variants[0]:
+        if all(_close(v.detach(), torch.as_tensor(c[hint]).detach()) for v, c in zip(values, variants)):
+            return hint
+    return None
+
+
+# ---------------------------------------------------------------------------------------------------
+# 1. DAC's discriminator loss
+
+
+def _dac_case(seed: int, batch: int, obs_dim: int, act_dim: int, grad_penalty: float, activation: str):
+    torch.manual_seed(seed)
+    config = DACDiscriminatorConfig(hidden=(16, 16), activation=activation, grad_penalty=grad_penalty,
+                                    bce_weight=1.0)
+    disc = DACDiscriminator(obs_dim, act_dim, config)
+    gen = torch.Generator().manual_seed(1000 + seed)
+    expert = torch.randn(batch, obs_dim + act_dim, generator=gen) + 0.5
+    policy = torch.randn(batch, obs_dim + act_dim, generator=gen) - 0.5
+    return disc, expert, policy
+
+
+def _disc_batch(x: torch.Tensor, obs_dim: int) -> DiscBatch:
+    zeros = torch.zeros(x.shape[0])
+    return DiscBatch(x[:, :obs_dim], x[:, obs_dim:], x[:, :obs_dim], zeros)
+
+
+def _input_gradient(D: Callable, x: torch.Tensor) -> torch.Tensor:
+    x = x.detach().requires_grad_(True)
+    (grad,) = torch.autograd.grad(D(x).sum(), x, create_graph=True)
+    return grad
+
+
+def _dac_reference(disc: DACDiscriminator, expert: torch.Tensor, policy: torch.Tensor,
+                   eps_seed: int) -> torch.Tensor:
+    """The library's loss of DAC's discriminator, BCE(D(expert), 1) + BCE(D(policy), 0) + lambda * GP (the
+    sum of the two means, as google-research ``dac`` ``gail.py`` with tfgan's
+    ``modified_discriminator_loss``)."""
+    o = disc.obs_dim
+    generator = torch.Generator().manual_seed(eps_seed)
+    loss, _ = disc.loss(_disc_batch(expert, o), _disc_batch(policy, o), generator)
+    return loss
+
+
+def _dac_variants(D: Callable, expert: torch.Tensor, policy: torch.Tensor, eps: torch.Tensor,
+                  lam: float) -> dict[str, torch.Tensor]:
+    """The loss as the usual mistakes compute it, keyed by the hint that names each mistake."""
+    logit_e, logit_p = D(expert), D(policy)
+    ones, zeros = torch.ones_like(logit_e), torch.zeros_like(logit_p)
+    bce = (F.binary_cross_entropy_with_logits(logit_e, ones)
+           + F.binary_cross_entropy_with_logits(logit_p, zeros))
+    w = eps[:, None]
+    mixed = w * expert + (1 - w) * policy
+
+    def penalty(x: torch.Tensor) -> torch.Tensor:
+        return (_input_gradient(D, x).norm(dim=1) - 1).pow(2).mean()
+
+    gp = penalty(mixed)
+    grad = _input_gradient(D, mixed)
+    return {
+        "Your BCE terms are weighted 0.5 each: the loss is the SUM of the two means, "
+        "BCE(D(expert), 1) + BCE(D(policy), 0).": 0.5 * bce + lam * gp,
+        "Your penalty uses the expert rows only; it must use points between expert and policy rows, "
+        "x~ = eps * expert + (1 - eps) * policy.": bce + lam * penalty(expert),
+        "Your penalty uses the policy rows only; it must use points between expert and policy rows, "
+        "x~ = eps * expert + (1 - eps) * policy.": bce + lam * penalty(policy),
+        "Your penalty is mean(||grad||^2); it must pull the norm towards 1: mean((||grad|| - 1)^2).":
+            bce + lam * grad.norm(dim=1).pow(2).mean(),
+        "Your penalty takes one norm over the whole batch; take the norm of each row's gradient "
+        "(dim=1), then the mean of (||grad|| - 1)^2.": bce + lam * (grad.norm() - 1).pow(2),
+        "Your labels are swapped: expert rows have label 1, policy rows label 0.":
+            F.binary_cross_entropy_with_logits(logit_e, zeros)
+            + F.binary_cross_entropy_with_logits(logit_p, ones) + lam * gp,
+        "Your penalty is missing its weight: multiply it by lambda (the grad_penalty argument).": bce + gp,
+        "Use the grad_penalty argument as lambda, not a fixed 10.": bce + 10.0 * gp,
+        "Your loss has no gradient penalty: add lambda * mean((||grad D(x~)|| - 1)^2).": bce,
+        "Your interpolation puts eps on the policy rows; use x~ = eps * expert + (1 - eps) * policy.":
+            bce + lam * penalty(w * policy + (1 - w) * expert),
+        "D returns logits: use binary_cross_entropy_with_logits on them as they are "
+        "(you applied a sigmoid first).":
+            F.binary_cross_entropy_with_logits(torch.sigmoid(logit_e), ones)
+            + F.binary_cross_entropy_with_logits(torch.sigmoid(logit_p), zeros) + lam * gp,
+        "Your BCE terms are sums over the batch; each must be a mean.":
+            F.binary_cross_entropy_with_logits(logit_e, ones, reduction="sum")
+            + F.binary_cross_entropy_with_logits(logit_p, zeros, reduction="sum") + lam * gp,
+        "Your penalty is a sum over rows; it must be the mean of (||grad|| - 1)^2.":
+            bce + lam * (grad.norm(dim=1) - 1).pow(2).sum(),
+    }
+
+
+#: (seed, batch, obs_dim, act_dim, lambda, activation, what the case is) of ``check_dac_discriminator_loss``.
+DAC_CASES = (
+    (0, 16, 3, 2, 10.0, "tanh", "a random batch of 16 rows with lambda = 10"),
+    (1, 1, 2, 1, 10.0, "tanh", "a batch of one row"),
+    (2, 8, 4, 2, 3.0, "relu", "lambda = 3 and a ReLU discriminator"),
+    (3, 8, 3, 1, 0.0, "tanh", "lambda = 0 (no penalty)"),
+)
+
+
+def _dac_problem(fn: Callable) -> None:
+    runs = []
+    for seed, batch, obs_dim, act_dim, lam, activation, what in DAC_CASES:
+        disc, expert, policy = _dac_case(seed, batch, obs_dim, act_dim, lam, activation)
+        eps_seed = 2000 + seed
+        eps = torch.rand(batch, generator=torch.Generator().manual_seed(eps_seed))
+        loss = _tensor(_call(fn, disc.score, expert.clone(), policy.clone(), eps.clone(), lam),
+                       "Your loss", ())
+        reference = _dac_reference(disc, expert, policy, eps_seed)
+        runs.append((disc, expert, policy, eps, lam, what, loss, reference))
+    for disc, expert, policy, eps, lam, what, loss, reference in runs:
+        if not _close(loss.detach(), reference.detach()):
+            variants = [_dac_variants(r[0].score, *r[1:5]) for r in runs]
+            hint = _matching_everywhere([r[6] for r in runs], variants)
+            if hint is None:
+                hint = (f"On {what} your loss is {loss.item():.5f}, the reference {reference.item():.5f}; "
+                        "check the two BCE terms and the penalty on x~ = eps * expert + (1 - eps) * policy.")
+            raise _Hint(hint)
+    for disc, expert, policy, eps, lam, what, loss, reference in runs:
+        if lam == 0:
+            continue
+        if not loss.requires_grad:
+            raise _Hint("Your loss has the right value but no gradient: do not detach it or use .item().")
+        params = list(disc.net.parameters())
+        got = torch.autograd.grad(loss, params, allow_unused=True)
+        want = torch.autograd.grad(reference, params)
+        if any(g is None or not _close(g, w) for g, w in zip(got, want)):
+            raise _Hint("Your loss has the right value but the wrong gradient for D's weights: compute grad "
+                        "D(x~) with torch.autograd.grad(..., create_graph=True) so the penalty trains D.")
+
+
+def check_dac_discriminator_loss(fn: Callable) -> CheckResult:
+    """Check ``fn(D, expert_x, policy_x, eps, grad_penalty) -> scalar loss`` against DAC's discriminator."""
+    return _run("dac_discriminator_loss", _dac_problem, fn,
+                "BCE(D(expert), 1) + BCE(D(policy), 0) + lambda * mean((||grad D(x~)|| - 1)^2), "
+                "as DAC trains D.")
+
+
+# ---------------------------------------------------------------------------------------------------
+# 2. Absorbing states
+
+
+def _episodes(seed: int, spec: tuple[tuple[int, str], ...], obs_dim: int = 3, act_dim: int = 2):
+    """Transitions of episodes ``(length, end)`` with end 'terminated', 'truncated' or 'open'."""
+    rng = np.random.default_rng(seed)
+    obs, actions, next_obs, terminated, truncated = [], [], [], [], []
+    for length, end in spec:
+        states = rng.normal(size=(length + 1, obs_dim)).astype(np.float32)
+        obs.append(states[:-1])
+        next_obs.append(states[1:])
+        actions.append(rng.uniform(0.2, 1.0, size=(length, act_dim)).astype(np.float32)
+                       * rng.choice([-1, 1], size=(length, act_dim)))
+        flags = np.zeros(length, bool)
+        terminated.append(flags.copy())
+        truncated.append(flags.copy())
+        if end == "terminated":
+            terminated[-1][-1] = True
+        elif end == "truncated":
+            truncated[-1][-1] = True
+    return tuple(np.concatenate(a) for a in (obs, actions, next_obs, terminated, truncated))
+
+
+#: (seed, episodes as (length, end), what the case is) of ``check_wrap_absorbing``.
+ABSORBING_CASES = (
+    (0, ((4, "terminated"), (3, "truncated"), (5, "terminated"), (2, "open")),
+     "two terminated episodes, a truncated one and an unfinished one"),
+    (1, ((3, "truncated"), (4, "open")), "transitions with no termination at all"),
+    (2, ((1, "terminated"),), "a single transition that terminates"),
+    (3, ((1, "terminated"), (1, "terminated"), (2, "truncated")), "two one-step episodes that terminate"),
+)
+
+
+def _absorbing_problem(fn: Callable) -> None:
+    for seed, spec, what in ABSORBING_CASES:
+        obs, actions, next_obs, terminated, truncated = _episodes(seed, spec)
+        ref = wrap_absorbing(obs, actions, next_obs, terminated)
+        out = _call(fn, obs.copy(), actions.copy(), next_obs.copy(), terminated.copy(), truncated.copy())
+        if not isinstance(out, (tuple, list)) or len(out) != 3:
+            raise _Hint("Return three arrays: (obs, actions, next_obs) in the absorbing representation.")
+        try:
+            w_obs, w_act, w_next = (np.asarray(a, dtype=np.float64) for a in out)
+        except (TypeError, ValueError):
+            raise _Hint("Return three arrays: (obs, actions, next_obs) in the absorbing "
+                        "representation.") from None
+        _absorbing_diagnose(w_obs, w_act, w_next, obs, actions, next_obs, terminated, truncated, ref, what)
+
+
+def _absorbing_diagnose(w_obs, w_act, w_next, obs, actions, next_obs, terminated, truncated, ref,
+                        what) -> None:
+    n, d = obs.shape
+    k = int(terminated.sum())
+    s_a = np.append(np.zeros(d), 1.0)
+    widths = (("obs", w_obs, d + 1), ("next_obs", w_next, d + 1), ("actions", w_act, actions.shape[1]))
+    for name, a, width in widths:
+        if a.ndim != 2 or a.shape[1] != width:
+            if name != "actions" and a.ndim == 2 and a.shape[1] == d:
+                raise _Hint(f"Your {name} has no indicator feature: every observation gets one extra "
+                            "feature, 0 on ordinary states and 1 in the absorbing state.")
+            raise _Hint(f"Your {name} has shape {a.shape}; expected (rows, {width}).")
+    rows = {len(w_obs), len(w_act), len(w_next)}
+    if len(rows) > 1:
+        raise _Hint(f"Your obs, actions and next_obs have different numbers of rows ({sorted(rows)}).")
+    got_rows = rows.pop()
+    if got_rows != n + k:
+        if got_rows == n + k + int(truncated.sum()) and truncated.any():
+            raise _Hint("You also wrapped truncations: only a true termination (terminated=True) leads to "
+                        "the absorbing state; a time-limit truncation keeps its real next state.")
+        if got_rows == n and k:
+            raise _Hint("There are no self-loop rows: append one (s_a, 0, s_a) row per true termination.")
+        raise _Hint(f"On {what}: expected {n} + {k} (one self-loop row per termination) = {n + k} rows, "
+                    f"got {got_rows}.")
+    want = np.concatenate([ref.obs, ref.actions, ref.next_obs], axis=1).astype(np.float64)
+    got = np.concatenate([w_obs, w_act, w_next], axis=1)
+    if np.allclose(got, want, rtol=RTOL, atol=ATOL):
+        return
+    if np.allclose(np.sort(got, axis=0), np.sort(want, axis=0), rtol=RTOL, atol=ATOL) and np.allclose(
+            got[np.lexsort(got.T)], want[np.lexsort(want.T)], rtol=RTOL, atol=ATOL):
+        raise _Hint("Your rows are right but in another order: keep the N transitions first, in order, "
+                    "then append the self-loop rows.")
+    plain = ~terminated
+    if not np.allclose(w_obs[:n, :d], obs, rtol=RTOL, atol=ATOL) or not np.allclose(w_act[:n], actions):
+        raise _Hint("The first N rows must be the original transitions (obs with the indicator, actions "
+                    "unchanged), in order; the self-loop rows come after them.")
+    if truncated.any() and np.allclose(w_next[:n][truncated], s_a, atol=ATOL):
+        raise _Hint("You also wrapped truncations: a time-limit truncation keeps its real next state "
+                    "(with indicator 0); only terminated=True leads to the absorbing state.")
+    if not np.allclose(w_obs[:n, d], 0) or not np.allclose(w_next[:n][plain, d], 0):
+        raise _Hint("The indicator must be 0 on every ordinary state (in obs and next_obs); it is 1 only "
+                    "in the absorbing state.")
+    if not np.allclose(w_next[:n][plain, :d], next_obs[plain], rtol=RTOL, atol=ATOL):
+        if truncated.any() and not np.allclose(w_next[:n][truncated, :d], next_obs[truncated]):
+            raise _Hint("You also wrapped truncations: a time-limit truncation keeps its real next state "
+                        "(with indicator 0); only terminated=True leads to the absorbing state.")
+        raise _Hint("A transition that does not terminate must keep its real next state (with indicator 0).")
+    absorbing_targets = np.concatenate([w_next[:n][terminated], w_obs[n:], w_next[n:]])
+    if not np.allclose(absorbing_targets, s_a, atol=ATOL):
+        if np.allclose(w_next[:n][terminated, :d], next_obs[terminated]):
+            raise _Hint("The absorbing state is zeros with the indicator 1, [0, ..., 0, 1]; not the last "
+                        "observation with its indicator set.")
+        if not np.allclose(w_next[:n][terminated], s_a, atol=ATOL):
+            raise _Hint("A true termination's next state must be the absorbing state [0, ..., 0, 1].")
+        if not np.allclose(w_obs[n:], s_a, atol=ATOL):
+            raise _Hint("Each self-loop row starts in the absorbing state [0, ..., 0, 1].")
+        raise _Hint("The self-loop must return to the absorbing state: (s_a, 0, s_a).")
+    if not np.allclose(w_act[n:], 0):
+        raise _Hint("The absorbing state's action must be the zero action (the policy has no choice there).")
+    raise _Hint(f"On {what} your transitions differ from the reference; compare them with "
+                "dacairl.envs.wrap_absorbing.")
+
+
+def check_wrap_absorbing(fn: Callable) -> CheckResult:
+    """Check ``fn(obs, actions, next_obs, terminated, truncated) -> (obs, actions, next_obs)``."""
+    return _run("wrap_absorbing", _absorbing_problem, fn,
+                "Only true terminations lead to s_a = [0, ..., 0, 1], which loops to itself with the zero "
+                "action.")
+
+
+# ---------------------------------------------------------------------------------------------------
+# 3. AIRL's discriminator
+
+
+#: (seed, batch, gamma, log pi scale, what the case is) of ``check_airl_discriminator``.
+AIRL_CASES = (
+    (0, 12, 0.99, 1.0, "a random batch of 12 with gamma = 0.99"),
+    (1, 6, 0.9, 1.0, "gamma = 0.9"),
+    (2, 1, 0.99, 1.0, "a batch of one terminated transition"),
+    (3, 4, 0.99, 60.0, "a very confident discriminator (|logit| about 60)"),
+)
+
+
+def _airl_case(seed: int, batch: int, gamma: float, logp_scale: float, obs_dim: int = 3):
+    torch.manual_seed(seed)
+    config = AIRLDiscriminatorConfig(reward_hidden=(16,), potential_hidden=(16,))
+    disc = AIRLDiscriminator(obs_dim, 2, gamma, config)
+    gen = torch.Generator().manual_seed(3000 + seed)
+    obs, next_obs = torch.randn(batch, obs_dim, generator=gen), torch.randn(batch, obs_dim, generator=gen)
+    terminated = (torch.arange(batch) % 3 == 0).float() if batch > 1 else torch.ones(1)
+    if logp_scale > 1:
+        log_prob = logp_scale * torch.where(torch.arange(batch) % 2 == 0, 1.0, -1.0)
+    else:
+        log_prob = -torch.rand(batch, generator=gen) * 4.0
+    return disc, DiscBatch(obs, torch.zeros(batch, 2), next_obs, terminated, log_prob)
+
+
+def _airl_problem(fn: Callable) -> None:
+    for seed, batch_size, gamma, logp_scale, what in AIRL_CASES:
+        disc, batch = _airl_case(seed, batch_size, gamma, logp_scale)
+        with torch.no_grad():
+            f_ref, logit_ref, reward_ref = disc.f(batch), disc.logits(batch), disc.reward(batch)
+            g, h = disc.g(batch.obs).squeeze(-1), disc.h(batch.obs).squeeze(-1)
+            h_next = disc.h(batch.next_obs).squeeze(-1)
+
+        def g_fn(x: torch.Tensor) -> torch.Tensor:
+            return disc.g(x).squeeze(-1)
+
+        def h_fn(x: torch.Tensor) -> torch.Tensor:
+            return disc.h(x).squeeze(-1)
+
+        out = _call(fn, g_fn, h_fn, batch.obs.clone(), batch.next_obs.clone(), batch.terminated.clone(),
+                    batch.log_prob.clone(), gamma)
+        if not isinstance(out, (tuple, list)) or len(out) != 3:
+            raise _Hint("Return three tensors: (f, logit, reward), each of shape (B,).")
+        shape = (batch_size,)
+        f = _tensor(out[0], "Your f", shape).detach()
+        t, logp = batch.terminated, batch.log_prob
+        if not _close(f, f_ref):
+            hint = _matching(f, {
+                "Your f keeps h(s') after a true termination: multiply gamma * h(s') by (1 - terminated).":
+                    g + gamma * h_next - h,
+                "Your f is missing gamma: the shaping term is gamma * (1 - terminated) * h(s').":
+                    g + (1 - t) * h_next - h,
+                "Your f adds h(s); the shaping is gamma * (1 - terminated) * h(s') - h(s).":
+                    g + gamma * (1 - t) * h_next + h,
+                "Your f swaps s and s' in the shaping term: gamma * (1 - terminated) * h(s') - h(s).":
+                    g + gamma * (1 - t) * h - h_next,
+                "Use the gamma argument, not a fixed 0.99.": g + 0.99 * (1 - t) * h_next - h,
+                "Your f is missing g(s): f = g(s) + gamma * (1 - terminated) * h(s') - h(s).":
+                    gamma * (1 - t) * h_next - h,
+            })
+            raise _Hint(hint or f"On {what} your f differs from g(s) + gamma (1 - terminated) h(s') - h(s).")
+        logit = _tensor(out[1], "Your logit", shape).detach()
+        if not _close(logit, logit_ref):
+            hint = _matching(logit, {
+                "Your logit adds log pi; it is f - log pi(a|s).": f_ref + logp,
+                "Your logit is missing log pi: it is f - log pi(a|s).": f_ref,
+                "Return the logit f - log pi, not D = sigmoid(f - log pi).": torch.sigmoid(logit_ref),
+            })
+            raise _Hint(hint or f"On {what} your logit differs from f - log pi(a|s).")
+        try:
+            reward = _tensor(out[2], "Your reward", shape).detach()
+        except _Hint as hint:
+            if "NaN or inf" in str(hint):
+                raise _Hint("Your reward is inf or NaN for a confident discriminator: log D - log(1 - D) "
+                            "simplifies to the logit itself, with no sigmoid or log to overflow.") from None
+            raise
+        if not _close(reward, reward_ref):
+            hint = _matching(reward, {
+                "Your reward has the wrong sign: log D - log(1 - D) = f - log pi is high where D says "
+                "expert.":
+                    -reward_ref,
+                "Your reward is f; the learner's reward is log D - log(1 - D) = f - log pi.": f_ref,
+                "Your reward is log D; it is log D - log(1 - D), which equals the logit.":
+                    F.logsigmoid(logit_ref),
+            })
+            raise _Hint(hint or f"On {what} your reward differs from log D - log(1 - D) = f - log pi.")
+
+
+def check_airl_discriminator(fn: Callable) -> CheckResult:
+    """Check ``fn(g, h, obs, next_obs, terminated, log_prob, gamma) -> (f, logit, reward)``."""
+    return _run("airl_discriminator", _airl_problem, fn,
+                "f = g(s) + gamma (1 - terminated) h(s') - h(s), logit and reward f - log pi(a|s).")
+
+
+# ---------------------------------------------------------------------------------------------------
+# 4. The mixed actor loss of DAC-regulated AIRL
+
+
+#: (seed, alpha, DAC temperature, AIRL temperature) of ``check_mixed_actor_loss``.
+MIXED_CASES = ((0, 1.0, 0.2, 1.0), (1, 0.0, 0.2, 1.0), (2, 0.5, 0.2, 1.0), (3, 0.25, 0.05, 0.7),
+               (4, 0.8, 0.3, 1.0))
+
+
+def _mixed_agent(seed: int, alpha: float, temp_dac: float, temp_airl: float) -> MixedSAC:
+    torch.manual_seed(seed)
+    config = SACConfig(hidden=(16, 16), init_temperature=temp_dac)
+    return MixedSAC(3, 2, [-1.0, -1.0], [1.0, 1.0], config, alpha, reward_fn=lambda batch: None,
+                    airl_temperature=temp_airl)
+
+
+def _mixed_problem(fn: Callable) -> None:
+    runs = []
+    for seed, alpha, temp_dac, temp_airl in MIXED_CASES:
+        agent = _mixed_agent(seed, alpha, temp_dac, temp_airl)
+        obs = torch.randn(10, 3, generator=torch.Generator().manual_seed(4000 + seed))
+        batch = Batch(obs, torch.zeros(10, 2), torch.zeros(10), obs, torch.zeros(10))
+        torch.manual_seed(5000 + seed)
+        reference, _ = agent.compute_loss_pi(batch)
+        torch.manual_seed(5000 + seed)  # the same sample a~ as the library's
+        action, logp = agent.actor(obs)
+        q_dac, q_airl = agent.critic(obs, action), agent.critic_airl(obs, action)
+        loss = _tensor(_call(fn, logp, q_dac, q_airl, alpha, temp_dac, temp_airl), "Your loss", ())
+        runs.append((agent, loss, reference, (logp, q_dac, q_airl, alpha, temp_dac, temp_airl)))
+    for agent, loss, reference, inputs in runs:
+        if not _close(loss.detach(), reference.detach()):
+            hint = _matching_everywhere([r[1] for r in runs], [_mixed_variants(*r[3]) for r in runs])
+            alpha = inputs[3]
+            raise _Hint(hint or f"At alpha = {alpha} your loss is {loss.item():.5f}, the reference "
+                                f"{reference.item():.5f}; L_X = mean(temp_X * log pi - min over the twin "
+                                "critics of Q_X).")
+    for agent, loss, reference, _ in runs:
+        if not loss.requires_grad:
+            raise _Hint("Your loss has the right value but no gradient: do not detach it or use .item().")
+        params = list(agent.actor.parameters())
+        got = torch.autograd.grad(loss, params, allow_unused=True)
+        want = torch.autograd.grad(reference, params)
+        if any(g is None or not _close(g, w) for g, w in zip(got, want)):
+            raise _Hint("Your loss has the right value but the wrong gradient for the actor: keep log pi and "
+                        "the critics' values in the graph (no .detach()).")
+
+
+def _mixed_variants(logp, q_dac, q_airl, alpha, temp_dac, temp_airl) -> dict[str, torch.Tensor]:
+    """The mixed loss as the usual mistakes compute it, keyed by the hint that names each mistake."""
+    logp, q_dac, q_airl = logp.detach(), q_dac.detach(), q_airl.detach()
+
+    def actor_loss(temp: float, q: torch.Tensor) -> torch.Tensor:
+        return (temp * logp - q.min(0).values).mean()
+
+    l_dac, l_airl = actor_loss(temp_dac, q_dac), actor_loss(temp_airl, q_airl)
+    return {
+        "Your alpha weighs the wrong term: alpha goes with L_DAC and (1 - alpha) with L_AIRL.":
+            alpha * l_airl + (1 - alpha) * l_dac,
+        "Take the minimum of the two critics (clipped double Q), not their mean.":
+            alpha * (temp_dac * logp - q_dac.mean(0)).mean()
+            + (1 - alpha) * (temp_airl * logp - q_airl.mean(0)).mean(),
+        "Use both twin critics' minimum, not the first critic alone.":
+            alpha * (temp_dac * logp - q_dac[0]).mean() + (1 - alpha) * (temp_airl * logp - q_airl[0]).mean(),
+        "Your signs are flipped: each actor loss is temperature * log pi - Q (the actor minimises it).":
+            -(alpha * l_dac + (1 - alpha) * l_airl),
+        "Each term needs its own entropy temperature: L_X = mean(temp_X * log pi - min Q_X).":
+            alpha * actor_loss(1.0, q_dac) + (1 - alpha) * actor_loss(1.0, q_airl),
+        "The temperatures are swapped: temp_dac goes with L_DAC, temp_airl with L_AIRL.":
+            alpha * actor_loss(temp_airl, q_dac) + (1 - alpha) * actor_loss(temp_dac, q_airl),
+        "Your loss is missing the (1 - alpha) weight on L_AIRL.": alpha * l_dac + l_airl,
+    }
+
+
+def check_mixed_actor_loss(fn: Callable) -> CheckResult:
+    """Check ``fn(log_prob, q_dac, q_airl, alpha, temp_dac, temp_airl) -> scalar loss`` (``MixedSAC``'s)."""
+    return _run("mixed_actor_loss", _mixed_problem, fn,
+                "alpha L_DAC + (1 - alpha) L_AIRL: alpha = 1 is DAC's actor loss, alpha = 0 AIRL's.")
+
+
+# ---------------------------------------------------------------------------------------------------
+# 5. The DAC-augmented expert set
+
+#: The environment whose shapes the augmentation checker's synthetic data has.
+AUGMENT_ENV = "InvertedPendulum-v5"
+
+
+def _dataset(seed: int, lengths: tuple[int, ...], episode_rewards: tuple[float, ...]) -> TransitionDataset:
+    """Whole episodes of the given lengths; each reward is its episode's value plus noise of 0.01."""
+    info = env_info(AUGMENT_ENV)
+    rng = np.random.default_rng(seed)
+    n = sum(lengths)
+    ids = np.repeat(np.arange(len(lengths)), lengths)
+    rewards = np.repeat(np.asarray(episode_rewards), lengths) + 0.01 * rng.normal(size=n)
+    last = np.append(ids[1:] != ids[:-1], True)
+    return TransitionDataset(
+        obs=rng.normal(size=(n, info.obs_dim)).astype(np.float32),
+        actions=rng.uniform(-3, 3, size=(n, info.act_dim)).astype(np.float32),
+        next_obs=rng.normal(size=(n, info.obs_dim)).astype(np.float32),
+        rewards=rewards.astype(np.float32), terminated=np.zeros(n, bool), truncated=last,
+        episode_ids=ids.astype(np.int64), meta={"env_id": AUGMENT_ENV})
+
+
+def _first_feature(obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """The synthetic discriminator score of ``check_augmented_set``: the first observation feature."""
+    return np.asarray(obs)[:, 0].astype(np.float64)
+
+
+#: (m - n, with a score?, what the case is) of ``check_augmented_set``; the pool has 23 transitions.
+AUGMENT_CASES = ((10, False, "no filter, m = n + 10"), (10, True, "ranking by score, m = n + 10"),
+                 (1, True, "m = n + 1"), (6, True, "m where the two best episodes fit exactly"))
+
+
+def _augment_data() -> tuple[TransitionDataset, TransitionDataset]:
+    """The expert set (12 transitions) and the pool of DAC rollouts (23) of ``check_augmented_set``: ranking
+    the pool by mean reward, by return, by mean score, by total score, or worst first all keep other rows."""
+    return (_dataset(6000, (4, 3, 5), (1.0, 1.0, 1.0)),
+            _dataset(6046, (3, 5, 2, 4, 6, 3), (0.9, 0.2, 1.0, -0.5, 0.5, 0.1)))
+
+
+def _plain(ds: TransitionDataset) -> dict[str, np.ndarray]:
+    return {"obs": ds.obs.copy(), "actions": ds.actions.copy(), "rewards": ds.rewards.copy(),
+            "episode_ids": ds.episode_ids.copy()}
+
+
+def _augment_reference(expert: TransitionDataset, pool: TransitionDataset, need: int, score) -> np.ndarray:
+    if score is None:
+        order = np.unique(pool.episode_ids)
+    else:
+        order, _ = rank_episodes(pool, score)
+    return np.concatenate([expert.obs, take_episodes(pool, order, need).obs])
+
+
+def _augment_problem(fn: Callable) -> None:
+    expert, pool = _augment_data()
+    n = len(expert)
+    for extra, with_score, what in AUGMENT_CASES:
+        m, score = n + extra, (_first_feature if with_score else None)
+        ref_obs = _augment_reference(expert, pool, extra, score)
+        out = _call(fn, _plain(expert), _plain(pool), m, score)
+        if not isinstance(out, dict) or "obs" not in out:
+            raise _Hint("Return a dict of arrays with the same keys as the expert set ('obs', 'actions', "
+                        "...).")
+        got = np.asarray(out["obs"], dtype=np.float32)
+        if got.ndim != 2 or got.shape[1] != expert.obs.shape[1]:
+            raise _Hint(f"Your 'obs' has shape {got.shape}; expected ({m}, {expert.obs.shape[1]}).")
+        for key in ("actions", "rewards"):
+            if key in out and len(out[key]) != len(got):
+                raise _Hint(f"Your '{key}' has {len(out[key])} rows but 'obs' has {len(got)}: take the same "
+                            "rows of every array.")
+        _augment_diagnose(got, expert, pool, m, score, ref_obs, what)
+
+
+def _rows_in(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """Which of ``rows`` occur in ``table`` (exactly; the data is continuous, so rows are unique)."""
+    return np.array([bool(np.all(table == r, axis=1).any()) for r in rows], dtype=bool)
+
+
+def _augment_diagnose(got, expert, pool, m, score, ref_obs, what) -> None:
+    n = len(expert)
+    in_expert = _rows_in(expert.obs, got)
+    if not in_expert.all():
+        raise _Hint(f"Your set lacks {int((~in_expert).sum())} of the {n} expert transitions: keep the "
+                    "expert set whole and only add DAC rollouts.")
+    if not np.array_equal(got[:n], expert.obs):
+        raise _Hint("Put the expert transitions first, in their order, then the DAC rollouts.")
+    if len(got) > m:
+        raise _Hint(f"Your set has {len(got)} transitions, more than m = {m}: cut the last episode you add "
+                    "to fit exactly.")
+    if len(got) < m:
+        raise _Hint(f"Your set has {len(got)} transitions, fewer than m = {m}: add DAC rollouts until it "
+                    "has m.")
+    if not np.all(_rows_in(got[n:], pool.obs)):
+        raise _Hint("The rows after the expert set must be transitions of the DAC rollouts (the pool).")
+    added, want = got[n:], ref_obs[n:]
+    if np.array_equal(np.sort(added, axis=0), np.sort(want, axis=0)):
+        return
+    need = m - n
+    ids, starts, lengths = np.unique(pool.episode_ids, return_index=True, return_counts=True)
+    mean_reward = np.add.reduceat(pool.rewards.astype(np.float64), starts) / lengths
+
+    def by(values: np.ndarray) -> np.ndarray:
+        """The first ``need`` pool rows of the episodes from the highest ``values`` down."""
+        return take_episodes(pool, ids[np.argsort(-values, kind="stable")], need).obs
+
+    scores = _first_feature(pool.obs, pool.actions)
+    variants = {
+        "You ranked episodes by the environment's reward; an imitation learner has no reward: rank them by "
+        "the discriminator's score.": by(mean_reward),
+        "You ranked episodes by the environment's return; an imitation learner has no reward: rank them by "
+        "the discriminator's mean score.": by(mean_reward * lengths),
+        "You kept the lowest-scored episodes: rank from the best (highest) mean score down.":
+            by(-np.add.reduceat(scores, starts) / lengths),
+        "You ranked episodes by their total score, which favours long episodes; rank by the mean score.":
+            by(np.add.reduceat(scores, starts)),
+        "You ranked single transitions; rank whole episodes by their mean score, then take them in that "
+        "order.":
+            pool.obs[np.argsort(-scores, kind="stable")[:need]],
+        "Without a score, take the rollouts' episodes in order (their ids), from the first.":
+            pool.obs[:need],
+    }
+    if score is None:
+        variants = {k: v for k, v in variants.items() if "(their ids)" not in k}
+    for hint, rows in variants.items():
+        if len(rows) == need and np.array_equal(np.sort(added, axis=0), np.sort(rows, axis=0)):
+            raise _Hint(hint)
+    if score is None:
+        raise _Hint(f"On {what}: without a score, add the rollouts' episodes in id order until the set has "
+                    "m rows.")
+    raise _Hint(f"On {what}: add whole episodes from the best mean score(obs, actions) down (ties: lower id "
+                "first), and cut the last one to fit.")
+
+
+def check_augmented_set(fn: Callable) -> CheckResult:
+    """Check ``fn(expert, pool, m, score=None) -> augmented set`` (dicts of arrays), as ``augment`` does."""
+    return _run("augmented_set", _augment_problem, fn,
+                "The expert set is kept whole and DAC rollouts fill it to exactly m, ranked by score, never "
+                "by reward.")
+
+
+#: Every checker by the name of the exercise it checks (the function the student completes).
+CHECKERS: dict[str, Callable[[Callable], CheckResult]] = {
+    "dac_discriminator_loss": check_dac_discriminator_loss,
+    "wrap_absorbing": check_wrap_absorbing,
+    "airl_discriminator": check_airl_discriminator,
+    "mixed_actor_loss": check_mixed_actor_loss,
+    "augmented_set": check_augmented_set,
+}
+
+__all__ = ["CHECKERS", "CheckResult", "check_airl_discriminator", "check_augmented_set",
+           "check_dac_discriminator_loss", "check_mixed_actor_loss", "check_wrap_absorbing"]

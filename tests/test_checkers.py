@@ -1,0 +1,267 @@
+"""The lab checkers accept the reference solutions and reject plausible wrong answers with their own hint."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+import torch
+from torch.nn import functional as F
+
+from dacairl.envs import wrap_absorbing
+from dacairl.ui.checkers import (CHECKERS, CheckResult, DAC_CASES, _dac_case, check_airl_discriminator,
+                                 check_dac_discriminator_loss, check_wrap_absorbing)
+from dacairl.ui.labs import SOLUTIONS, solution_function
+
+
+def variant(name: str, *replacements: tuple[str, str]):
+    """The solution of ``name`` with each ``(old, new)`` replaced once (each ``old`` must occur)."""
+    source = SOLUTIONS[name]
+    for old, new in replacements:
+        assert source.count(old) == 1, f"{old!r} is not once in the solution of {name}"
+        source = source.replace(old, new)
+    namespace: dict = {"np": np, "torch": torch, "F": F}  # what a lab notebook's first cell imports
+    exec(compile(source, f"<variant of {name}>", "exec"), namespace)
+    return namespace[name]
+
+
+#: (exercise, id, replacements, words the hint must contain).
+WRONG_ANSWERS = [
+    # 1. DAC's discriminator loss
+    ("dac_discriminator_loss", "half-weighted BCE", [("bce = (F.", "bce = 0.5 * (F.")], "weighted 0.5"),
+    ("dac_discriminator_loss", "penalty on expert rows",
+     [("x_mix = (w * expert_x + (1 - w) * policy_x)", "x_mix = (expert_x)")], "expert rows only"),
+    ("dac_discriminator_loss", "penalty on policy rows",
+     [("x_mix = (w * expert_x + (1 - w) * policy_x)", "x_mix = (policy_x)")], "policy rows only"),
+    ("dac_discriminator_loss", "squared norm",
+     [("((grad.norm(dim=1) - 1) ** 2)", "(grad.norm(dim=1) ** 2)")], "mean(||grad||^2)"),
+    ("dac_discriminator_loss", "swapped labels",
+     [("(logit_e, torch.ones_like(logit_e))", "(logit_e, torch.zeros_like(logit_e))"),
+      ("(logit_p, torch.zeros_like(logit_p))", "(logit_p, torch.ones_like(logit_p))")], "labels are swapped"),
+    ("dac_discriminator_loss", "missing lambda", [("bce + grad_penalty * penalty", "bce + penalty")],
+     "missing its weight"),
+    ("dac_discriminator_loss", "eps on the policy rows",
+     [("w * expert_x + (1 - w) * policy_x", "w * policy_x + (1 - w) * expert_x")], "eps on the policy rows"),
+    ("dac_discriminator_loss", "no create_graph", [("create_graph=True", "create_graph=False")],
+     "create_graph=True"),
+    ("dac_discriminator_loss", "norm of the whole batch", [("grad.norm(dim=1)", "grad.norm()")],
+     "one norm over the whole batch"),
+    ("dac_discriminator_loss", "lambda hard-coded",
+     [("bce + grad_penalty * penalty", "bce + 10.0 * penalty")], "not a fixed 10"),
+    # 2. Absorbing states
+    ("wrap_absorbing", "wraps truncations",
+     [("new_next[terminated] = s_a", "new_next[terminated | truncated] = s_a"),
+      ("k = int(terminated.sum())", "k = int((terminated | truncated).sum())")], "wrapped truncations"),
+    ("wrap_absorbing", "absorbs truncations without a self-loop",
+     [("new_next[terminated] = s_a", "new_next[terminated | truncated] = s_a")], "wrapped truncations"),
+    ("wrap_absorbing", "no self-loop", [("k = int(terminated.sum())", "k = 0")], "no self-loop rows"),
+    ("wrap_absorbing", "non-zero action",
+     [("np.zeros((k, actions.shape[1]), dtype=actions.dtype)", "actions[terminated]")], "zero action"),
+    ("wrap_absorbing", "indicator 1 on ordinary states",
+     [("zeros = np.zeros((len(obs), 1)", "zeros = np.ones((len(obs), 1)")],
+     "indicator must be 0"),
+    ("wrap_absorbing", "terminal observation kept",
+     [("new_next[terminated] = s_a", "new_next[terminated, -1] = 1.0")], "zeros with the indicator 1"),
+    ("wrap_absorbing", "no indicator",
+     [("zeros = np.zeros((len(obs), 1)", "zeros = np.zeros((len(obs), 0)"),
+      ("s_a = np.zeros(d + 1,", "s_a = np.zeros(d,")], "no indicator feature"),
+    ("wrap_absorbing", "self-loop that does not loop",
+     [("np.concatenate([new_next, loops]))", "np.concatenate([new_next, 0 * loops]))")], "loop"),
+    # 3. AIRL
+    ("airl_discriminator", "missing (1 - terminated)",
+     [("gamma * (1 - terminated) * h(next_obs)", "gamma * h(next_obs)")], "(1 - terminated)"),
+    ("airl_discriminator", "+ log pi", [("logit = f - log_prob", "logit = f + log_prob")], "adds log pi"),
+    ("airl_discriminator", "h(s') without gamma",
+     [("gamma * (1 - terminated) * h(next_obs)", "(1 - terminated) * h(next_obs)")], "missing gamma"),
+    ("airl_discriminator", "+ h(s)", [("h(next_obs) - h(obs)", "h(next_obs) + h(obs)")], "adds h(s)"),
+    ("airl_discriminator", "gamma hard-coded",
+     [("f = g(obs) + gamma *", "f = g(obs) + 0.99 *")], "gamma argument"),
+    ("airl_discriminator", "reward f", [("reward = logit ", "reward = f ")], "Your reward is f"),
+    ("airl_discriminator", "unstable reward",
+     [("reward = logit ", "reward = torch.log(torch.sigmoid(logit)) - torch.log(1 - torch.sigmoid(logit)) ")],
+     "confident discriminator"),
+    ("airl_discriminator", "D instead of the logit",
+     [("logit = f - log_prob", "logit = torch.sigmoid(f - log_prob)"),
+      ("reward = logit ", "reward = f - log_prob ")], "not D"),
+    # 4. The mixed actor loss
+    ("mixed_actor_loss", "alpha on the wrong term",
+     [("alpha * loss_dac + (1 - alpha) * loss_airl", "alpha * loss_airl + (1 - alpha) * loss_dac")],
+     "alpha weighs the wrong term"),
+    ("mixed_actor_loss", "mean of the twins",
+     [("q_dac.min(dim=0).values", "q_dac.mean(dim=0)"), ("q_airl.min(dim=0).values", "q_airl.mean(dim=0)")],
+     "minimum"),
+    ("mixed_actor_loss", "first critic only",
+     [("q_dac.min(dim=0).values", "q_dac[0]"), ("q_airl.min(dim=0).values", "q_airl[0]")], "first critic"),
+    ("mixed_actor_loss", "no temperatures",
+     [("(temp_dac * log_prob", "(log_prob"), ("(temp_airl * log_prob", "(log_prob")],
+     "own entropy temperature"),
+    ("mixed_actor_loss", "temperatures swapped",
+     [("(temp_dac * log_prob", "(temp_airl_ * log_prob"), ("(temp_airl * log_prob", "(temp_dac * log_prob"),
+      ("(temp_airl_ * log_prob", "(temp_airl * log_prob")], "swapped"),
+    ("mixed_actor_loss", "detached",
+     [("return alpha * loss_dac + (1 - alpha) * loss_airl",
+       "return (alpha * loss_dac + (1 - alpha) * loss_airl).detach()")], "no gradient"),
+    ("mixed_actor_loss", "maximises",
+     [("return alpha * loss_dac", "return -alpha * loss_dac"),
+      ("+ (1 - alpha) * loss_airl", "- (1 - alpha) * loss_airl")], "signs are flipped"),
+    # 5. The augmented set
+    ("augmented_set", "drops expert rows",
+     [("[expert[key], pool[key][rows]]", "[expert[key][1:], pool[key][rows]]")],
+     "lacks 1 of the 12 expert"),
+    ("augmented_set", "replaces the expert set",
+     [("rows, need = [], m - len(expert[\"obs\"])", "rows, need = [], m"),
+      ("np.concatenate([expert[key], pool[key][rows]])", "pool[key][rows]")], "keep the expert set whole"),
+    ("augmented_set", "overshoots m",
+     [("take = min(lengths[e], need - len(rows))", "take = lengths[e]"),
+      ("if len(rows) == need:", "if len(rows) >= need:")], "more than m"),
+    ("augmented_set", "ranks by env reward",
+     [("score(pool[\"obs\"], pool[\"actions\"])", "pool[\"rewards\"]")], "environment's reward"),
+    ("augmented_set", "ranks by env return",
+     [("np.add.reduceat(score(pool[\"obs\"], pool[\"actions\"]), starts) / lengths",
+       "np.add.reduceat(pool[\"rewards\"], starts)")], "environment's return"),
+    ("augmented_set", "worst first", [("np.argsort(-mean_score", "np.argsort(mean_score")], "lowest-scored"),
+    ("augmented_set", "total score", [("starts) / lengths", "starts)")], "total score"),
+]
+
+
+@pytest.mark.parametrize("name", list(CHECKERS))
+def test_solution_passes_fast(name, capsys):
+    fn = solution_function(name)
+    CHECKERS[name](fn)  # the first call pays torch's one-time set-up
+    capsys.readouterr()
+    start = time.perf_counter()
+    result = CHECKERS[name](fn)
+    elapsed = time.perf_counter() - start
+    assert isinstance(result, CheckResult) and result and result.passed
+    out = capsys.readouterr().out
+    assert out.startswith("PASS  Correct!") and out.count("\n") == 1
+    assert elapsed < 0.5
+
+
+@pytest.mark.parametrize("name, label, replacements, hint", WRONG_ANSWERS,
+                         ids=[f"{w[0]}-{w[1]}" for w in WRONG_ANSWERS])
+def test_wrong_answer_is_rejected_with_its_hint(name, label, replacements, hint, capsys):
+    result = CHECKERS[name](variant(name, *replacements))
+    assert not result and result.passed is False
+    assert hint in result.message, result.message
+    out = capsys.readouterr().out
+    assert out.startswith("FAIL  ") and hint in out and "Traceback" not in out
+
+
+def test_every_checker_has_at_least_two_wrong_answers():
+    counts = {name: sum(w[0] == name for w in WRONG_ANSWERS) for name in CHECKERS}
+    assert min(counts.values()) >= 2, counts
+
+
+@pytest.mark.parametrize("name", list(CHECKERS))
+def test_a_raising_function_gets_one_sentence(name, capsys):
+    def broken(*args, **kwargs):
+        raise ValueError("obs has the wrong shape\nsecond line")
+
+    result = CHECKERS[name](broken)
+    assert not result
+    assert result.message == "Your function raised ValueError: obs has the wrong shape."  # its first line
+    assert "Traceback" not in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("name", list(CHECKERS))
+def test_the_untouched_exercise_says_complete_the_todo(name):
+    def todo(*args, **kwargs):
+        raise NotImplementedError("complete this part")
+
+    result = CHECKERS[name](todo)
+    assert not result
+    assert result.message == "Your function still raises NotImplementedError: complete its TODO first."
+
+
+def test_a_return_value_the_checker_cannot_use_gets_one_sentence():
+    result = check_wrap_absorbing(lambda *args: (np.zeros((3, 4)), {"not": "an array"}, np.zeros((3, 4))))
+    assert not result and "Return three arrays" in result.message
+    result = CHECKERS["mixed_actor_loss"](lambda logp, *rest: "0.5")
+    assert not result and result.message == "Your loss should be a tensor of shape (), got str."
+    result = CHECKERS["augmented_set"](lambda expert, pool, m, score: {"obs": np.zeros((m, 4)), "actions": 5})
+    assert not result and result.message.startswith("The checker could not use what your function returned "
+                                                    "(TypeError: object of type 'int' has no len()")
+
+
+def test_not_a_function():
+    result = check_wrap_absorbing(None)
+    assert not result and "Pass your function itself" in result.message
+
+
+def test_checkers_leave_the_caller_random_state_alone():
+    torch.manual_seed(123)
+    expected = torch.rand(3)
+    torch.manual_seed(123)
+    for name in CHECKERS:
+        CHECKERS[name](solution_function(name))
+    assert torch.equal(torch.rand(3), expected)
+
+
+def test_checkers_are_deterministic():
+    wrong = variant("dac_discriminator_loss",
+                    ("bce + grad_penalty * penalty", "bce + 0.9 * grad_penalty * penalty"))
+    first, second = check_dac_discriminator_loss(wrong), check_dac_discriminator_loss(wrong)
+    assert first.message == second.message and "the reference" in first.message
+
+
+def test_dac_reference_is_the_hand_formula():
+    """The checker's reference on each case equals BCE sum + lambda * mean((||grad|| - 1)^2), by hand.
+
+    The hand version differentiates the tanh MLP explicitly (a linear layer w.x + b under tanh has the
+    input gradient W^T diag(1 - tanh^2) ...), so it checks the library's penalty, not autograd against itself.
+    """
+    from dacairl.ui.checkers import _dac_reference
+
+    for seed, batch, obs_dim, act_dim, lam, activation, _ in DAC_CASES:
+        if activation != "tanh":
+            continue
+        disc, expert, policy = _dac_case(seed, batch, obs_dim, act_dim, lam, activation)
+        eps = torch.rand(batch, generator=torch.Generator().manual_seed(2000 + seed))
+        l1, _, l2, _, l3 = disc.net
+        with torch.no_grad():
+            def logit(x):
+                return l3(torch.tanh(l2(torch.tanh(l1(x))))).squeeze(-1)
+
+            def grad(x):
+                h1 = torch.tanh(l1(x))
+                h2 = torch.tanh(l2(h1))
+                d2 = (1 - h2 ** 2) * l3.weight  # (B, H2)
+                d1 = (d2 @ l2.weight) * (1 - h1 ** 2)
+                return d1 @ l1.weight
+
+            bce = (-F.logsigmoid(logit(expert)).mean()) + (-F.logsigmoid(-logit(policy)).mean())
+            x_mix = eps[:, None] * expert + (1 - eps[:, None]) * policy
+            penalty = ((grad(x_mix).norm(dim=1) - 1) ** 2).mean()
+            hand = bce + lam * penalty
+        assert torch.allclose(_dac_reference(disc, expert, policy, 2000 + seed), hand, rtol=1e-5, atol=1e-6)
+
+
+def test_absorbing_reference_agrees_with_the_library_on_the_checker_cases():
+    """The solution and dacairl.envs.wrap_absorbing agree row for row (they are what the checker compares)."""
+    from dacairl.ui.checkers import ABSORBING_CASES, _episodes
+
+    solve = solution_function("wrap_absorbing")
+    for seed, spec, _ in ABSORBING_CASES:
+        obs, actions, next_obs, terminated, truncated = _episodes(seed, spec)
+        mine = solve(obs, actions, next_obs, terminated, truncated)
+        ref = wrap_absorbing(obs, actions, next_obs, terminated)
+        for a, b in zip(mine, (ref.obs, ref.actions, ref.next_obs)):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_airl_large_logit_case_needs_a_stable_reward():
+    """A naive log(sigmoid) reward is right on ordinary batches and only the confident case rejects it."""
+    naive_reward = "reward = torch.log(torch.sigmoid(logit)) - torch.log(1 - torch.sigmoid(logit)) "
+    naive = variant("airl_discriminator", ("reward = logit ", naive_reward))
+    stable = variant("airl_discriminator",
+                     ("reward = logit ", "reward = F.logsigmoid(logit) - F.logsigmoid(-logit) "))
+    assert not check_airl_discriminator(naive)
+    assert check_airl_discriminator(stable)
+
+
+def test_result_repr_and_notebook_display():
+    result = CheckResult("x", True, "Correct!")
+    assert repr(result) == "CheckResult('x', passed=True)"
+    assert result._ipython_display_() is None

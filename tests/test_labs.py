@@ -1,0 +1,182 @@
+"""The student notebooks are the teacher notebooks with every solution replaced by a TODO."""
+
+from __future__ import annotations
+
+import ast
+import contextlib
+import io
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from dacairl.ui.checkers import CHECKERS
+from dacairl.ui.labs import (SOLUTIONS, build_student_notebooks, exercise_cells, solution_function,
+                             strip_solution, student_version)
+
+NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
+
+SOLVED = '''\
+import numpy as np
+
+
+def double(x):
+    """Twice x."""
+    y = np.asarray(x)
+    # BEGIN SOLUTION (multiply by two)
+    y = 2 * y
+    # END SOLUTION
+    return y
+
+
+def half(x):
+    # BEGIN SOLUTION
+    return x / 2
+    # END SOLUTION
+'''
+
+
+def output(text: str) -> nbformat.NotebookNode:
+    return nbformat.v4.new_output("stream", name="stdout", text=text)
+
+
+def teacher_notebook() -> nbformat.NotebookNode:
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [
+        nbformat.v4.new_markdown_cell("# A lab\n\nWrite `double`."),
+        nbformat.v4.new_code_cell("SEED = 0", execution_count=1, outputs=[output("seeded\n")]),
+        nbformat.v4.new_code_cell(SOLVED, metadata={"tags": ["solution"]}, execution_count=2,
+                                  outputs=[output("solved\n")]),
+        nbformat.v4.new_code_cell("assert double(2) == 4\nprint('PASS')", metadata={"tags": ["check"]},
+                                  execution_count=3, outputs=[output("PASS\n")]),
+        nbformat.v4.new_code_cell("double(21)", execution_count=4,
+                                  outputs=[nbformat.v4.new_output("execute_result", data={"text/plain": "42"},
+                                                                  execution_count=4)]),
+    ]
+    return nb
+
+
+def test_student_version_replaces_each_region_with_a_todo():
+    teacher = teacher_notebook()
+    student = student_version(teacher)
+    source = student.cells[2].source
+    assert source == SOLVED.replace(
+        "    # BEGIN SOLUTION (multiply by two)\n    y = 2 * y\n    # END SOLUTION\n",
+        "    # TODO: multiply by two\n    raise NotImplementedError('multiply by two')\n",
+    ).replace(
+        "    # BEGIN SOLUTION\n    return x / 2\n    # END SOLUTION\n",
+        "    # TODO: complete this part\n    raise NotImplementedError('complete this part')\n",
+    )
+    namespace: dict = {}
+    exec(compile(ast.parse(source), "<student>", "exec"), namespace)
+    with pytest.raises(NotImplementedError, match="multiply by two"):
+        namespace["double"](1)
+    assert teacher.cells[2].source == SOLVED, "the teacher notebook is left as it was"
+
+
+def test_student_version_strips_outputs_of_solution_and_check_cells_only():
+    teacher = teacher_notebook()
+    student = student_version(teacher)
+    for index in (2, 3):
+        assert student.cells[index].outputs == [] and student.cells[index].execution_count is None
+    for index in (1, 4):
+        assert student.cells[index] == teacher.cells[index]
+    assert student.cells[0] == teacher.cells[0]
+    assert student.cells[3].source == teacher.cells[3].source
+    assert student.cells[2].metadata == teacher.cells[2].metadata
+    nbformat.validate(student)
+
+
+@pytest.mark.parametrize("source, error", [
+    ("x = 1\n# BEGIN SOLUTION\nx = 2\n", "without an '# END SOLUTION'"),
+    ("x = 1\n# END SOLUTION\n", "without a '# BEGIN SOLUTION'"),
+    ("# BEGIN SOLUTION\n# BEGIN SOLUTION\nx\n# END SOLUTION\n# END SOLUTION\n", "inside another"),
+    ("x = 2  # BEGIN SOLUTION\n# END SOLUTION\n", "a line of its own"),
+])
+def test_bad_markers_are_refused(source, error):
+    with pytest.raises(ValueError, match=error):
+        strip_solution(source)
+
+
+def test_markers_outside_a_solution_cell_are_refused():
+    nb = teacher_notebook()
+    nb.cells[2].metadata["tags"] = []
+    with pytest.raises(ValueError, match="cell 2 has solution markers but is not tagged 'solution'"):
+        student_version(nb)
+
+
+def test_a_solution_cell_without_markers_is_refused():
+    nb = teacher_notebook()
+    nb.cells[1].metadata["tags"] = ["solution"]
+    with pytest.raises(ValueError, match="cell 1 is tagged 'solution' but has no"):
+        student_version(nb)
+
+
+def test_build_student_notebooks(tmp_path):
+    src, out = tmp_path / "teacher", tmp_path / "student"
+    src.mkdir()
+    nbformat.write(teacher_notebook(), src / "00_lab.ipynb")
+    plain = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("1 + 1", execution_count=1,
+                                                                     outputs=[output("2\n")])])
+    nbformat.write(plain, src / "01_plain.ipynb")
+    written = build_student_notebooks(src, out)
+    assert written == [out / "00_lab.ipynb", out / "01_plain.ipynb"]
+    lab = nbformat.read(out / "00_lab.ipynb", as_version=4)
+    assert "raise NotImplementedError('multiply by two')" in lab.cells[2].source
+    assert "2 * y" not in lab.cells[2].source
+    assert nbformat.read(out / "01_plain.ipynb", as_version=4).cells == plain.cells
+    assert "2 * y" in nbformat.read(src / "00_lab.ipynb", as_version=4).cells[2].source
+
+
+def test_build_refuses_bad_folders_and_writes_nothing_on_a_marker_problem(tmp_path):
+    src = tmp_path / "teacher"
+    with pytest.raises(FileNotFoundError, match="not a folder"):
+        build_student_notebooks(src, tmp_path / "out")
+    src.mkdir()
+    with pytest.raises(FileNotFoundError, match="no notebooks"):
+        build_student_notebooks(src, tmp_path / "out")
+    nbformat.write(teacher_notebook(), src / "00_lab.ipynb")
+    with pytest.raises(ValueError, match="overwrite the teacher versions"):
+        build_student_notebooks(src, src)
+    bad = teacher_notebook()
+    bad.cells[2].metadata["tags"] = []
+    nbformat.write(bad, src / "01_bad.ipynb")
+    with pytest.raises(ValueError, match="01_bad.ipynb: cell 2 has solution markers"):
+        build_student_notebooks(src, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_repository_notebooks_build(tmp_path):
+    written = build_student_notebooks(NOTEBOOKS, tmp_path)
+    assert [p.name for p in written] == sorted(p.name for p in NOTEBOOKS.glob("*.ipynb"))
+    for path in written:
+        assert "# BEGIN SOLUTION" not in path.read_text()
+
+
+@pytest.mark.parametrize("name", list(SOLUTIONS))
+def test_exercise_cells_run_the_checker_on_the_solution(name):
+    solution, check = exercise_cells(name)
+    assert solution.metadata["tags"] == ["solution"] and check.metadata["tags"] == ["check"]
+    assert solution.source.count("# BEGIN SOLUTION") == 1 and solution.source.count("# END SOLUTION") == 1
+    namespace: dict = {}
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        exec(solution.source, namespace)
+        exec(check.source, namespace)
+    assert printed.getvalue().startswith("PASS  Correct!")
+
+
+@pytest.mark.parametrize("name", list(SOLUTIONS))
+def test_the_students_starting_point_is_told_to_complete_the_todo(name):
+    namespace: dict = {}
+    exec(strip_solution(SOLUTIONS[name]), namespace)
+    result = CHECKERS[name](namespace[name])
+    assert not result and "NotImplementedError: complete its TODO first" in result.message
+
+
+def test_every_exercise_has_a_solution_and_a_checker():
+    assert set(SOLUTIONS) == set(CHECKERS)
+    with pytest.raises(KeyError, match="no exercise 'nope'"):
+        solution_function("nope")
+    with pytest.raises(KeyError, match="no exercise 'nope'"):
+        exercise_cells("nope")
