@@ -44,7 +44,7 @@ ENV = "BipedalWalker-v3"
 _PRELUDE = """
 import json, time, torch
 from dacairl.data import collect_expert_dataset
-from dacairl.learners.offpolicy import RunConfig
+from dacairl.learners.run import RunConfig
 expert = collect_expert_dataset("BipedalWalker-v3", 5000, seed=0, progress=False)
 marks = {{}}
 def cb(step, row):
@@ -66,7 +66,8 @@ print(json.dumps({{"env_steps_per_s": (end - warmup) / wall, "timed_env_steps": 
 
 _TD3 = _PRELUDE + """
 from dacairl.envs import env_info, make_env
-from dacairl.learners.offpolicy import seed_everything, train_off_policy
+from dacairl.learners.offpolicy import train_off_policy
+from dacairl.learners.run import seed_everything
 from dacairl.learners.replay import ReplayBuffer
 from dacairl.learners.td3 import TD3, TD3Config
 seed_everything({seed})

@@ -35,7 +35,8 @@ def measure_ours(steps: int, threads: int, compile: bool, seed: int) -> dict:
     code = f"""
 import json, time, torch
 from dacairl.envs import env_info, make_env
-from dacairl.learners.offpolicy import RunConfig, seed_everything, train_off_policy
+from dacairl.learners.offpolicy import train_off_policy
+from dacairl.learners.run import RunConfig, seed_everything
 from dacairl.learners.replay import ReplayBuffer
 from dacairl.learners.sac import SAC, SACConfig
 seed_everything({seed})
@@ -60,7 +61,7 @@ _PROFILE = """
 import json, time, torch
 from torch.profiler import profile
 from dacairl.envs import env_info, make_env
-from dacairl.learners.offpolicy import seed_everything
+from dacairl.learners.run import seed_everything
 from dacairl.learners.replay import ReplayBuffer
 from dacairl.learners.sac import SAC, SACConfig
 torch.set_num_threads({threads})

@@ -51,17 +51,29 @@ class EvalResult:
     lengths: list[int]
     #: Reward of each episode's last step (BipedalWalker: exactly -100 when the episode ended in a fall).
     final_rewards: list[float] = field(default_factory=list)
+    #: How far each episode got: the body's final x position minus its first (BipedalWalker: the hull;
+    #: MuJoCo: the root joint), in the simulator's length units. On hardcore terrain the return alone cannot
+    #: tell a walker that stands still (about -15 to -40) from one that falls at the first obstacle.
+    distances: list[float] = field(default_factory=list)
+    #: Whether each episode ended in a fall (a true termination that is not the end of the course).
+    fell: list[bool] = field(default_factory=list)
+    #: Share of the course reached, in [0, 1] (BipedalWalker only; empty for other envs).
+    course_shares: list[float] = field(default_factory=list)
     mean: float = field(init=False)
     std: float = field(init=False)
     min: float = field(init=False)
     max: float = field(init=False)
     mean_length: float = field(init=False)
+    fall_rate: float | None = field(init=False)
+    mean_distance: float | None = field(init=False)
 
     def __post_init__(self) -> None:
         r = np.asarray(self.returns, dtype=np.float64)
         self.mean, self.std = float(r.mean()), float(r.std())
         self.min, self.max = float(r.min()), float(r.max())
         self.mean_length = float(np.mean(self.lengths))
+        self.fall_rate = float(np.mean(self.fell)) if self.fell else None
+        self.mean_distance = float(np.mean(self.distances)) if self.distances else None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -72,6 +84,7 @@ class EvalResult:
             f"{self.env_id} ({terrain}, {len(self.returns)} episodes): "
             f"return {self.mean:.1f} +- {self.std:.1f} [min {self.min:.1f}, max {self.max:.1f}], "
             f"length {self.mean_length:.0f}"
+            + ("" if self.fall_rate is None else f", fell {self.fall_rate:.0%}, distance {self.mean_distance:.1f}")
         )
 
 
@@ -105,9 +118,12 @@ def evaluate(
         raise ValueError("evaluate: seeds is empty; give at least one episode seed")
     envs = [make_env(env_id, hardcore=hardcore) for _ in seeds]
     obs = np.stack([env.reset(seed=s)[0] for env, s in zip(envs, seeds)]).astype(np.float32)
+    start_x = np.array([body_x(env) for env in envs])
     returns = np.zeros(len(envs))
     final_rewards = np.zeros(len(envs))
     lengths = np.zeros(len(envs), dtype=int)
+    end_x = start_x.copy()
+    fell = np.zeros(len(envs), dtype=bool)
     active = np.ones(len(envs), dtype=bool)
     while active.any():
         actions = np.asarray(_call(policy, obs, deterministic))
@@ -119,9 +135,46 @@ def evaluate(
             lengths[i] += 1
             if terminated or truncated:
                 active[i] = False
+                end_x[i] = body_x(envs[i])
+                fell[i] = terminated and not reached_finish(envs[i])
+    shares = [course_share(env, x) for env, x in zip(envs, end_x)] if _is_walker(envs[0]) else []
     for env in envs:
         env.close()
-    return EvalResult(env_id, hardcore, seeds, returns.tolist(), lengths.tolist(), final_rewards.tolist())
+    return EvalResult(env_id, hardcore, seeds, returns.tolist(), lengths.tolist(), final_rewards.tolist(),
+                      (end_x - start_x).tolist(), fell.tolist(), shares)
+
+
+def _is_walker(env) -> bool:
+    return hasattr(env.unwrapped, "hull")
+
+
+def body_x(env) -> float:
+    """x position of the body: BipedalWalker's hull, a MuJoCo model's root joint (nan if neither)."""
+    inner = env.unwrapped
+    if _is_walker(env):
+        return float(inner.hull.position[0])
+    data = getattr(inner, "data", None)
+    return float(data.qpos[0]) if data is not None else float("nan")
+
+
+def _finish_x(env) -> float:
+    """BipedalWalker's finish line: the episode terminates (without a fall) once the hull passes it."""
+    from gymnasium.envs.box2d import bipedal_walker as bw
+
+    return (bw.TERRAIN_LENGTH - bw.TERRAIN_GRASS) * bw.TERRAIN_STEP
+
+
+def reached_finish(env) -> bool:
+    """Whether a BipedalWalker episode ended past the finish line (always False for other envs)."""
+    return _is_walker(env) and body_x(env) > _finish_x(env)
+
+
+def course_share(env, x: float) -> float:
+    """Share of BipedalWalker's course from the start pad to the finish line that ``x`` reaches, in [0, 1]."""
+    from gymnasium.envs.box2d import bipedal_walker as bw
+
+    start = bw.TERRAIN_STEP * bw.TERRAIN_STARTPAD / 2
+    return float(np.clip((x - start) / (_finish_x(env) - start), 0.0, 1.0))
 
 
 def _call(policy, obs: np.ndarray, deterministic: bool) -> np.ndarray:

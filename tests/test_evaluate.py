@@ -115,3 +115,23 @@ def test_evaluate_hardcore_seeds():
     assert "hardcore" in str(r)
     # standing still, the walker's hull falls onto the ground: -100 for the fall, long before the limit
     assert all(ret < -50 for ret in r.returns) and all(n < 1600 for n in r.lengths)
+
+
+def test_each_episode_records_how_far_it_got_and_whether_it_fell():
+    """Distance, fall and course share tell standing, falling and walking apart where returns alone cannot."""
+    from dacairl.expert import load_expert
+
+    walker = evaluate(load_expert("BipedalWalker-v3"), "BipedalWalker-v3", episodes=1)
+    assert walker.fell == [False] and walker.course_shares == [1.0] and walker.distances[0] > 80
+    assert walker.fall_rate == 0.0
+    limp = evaluate(lambda o: np.zeros((len(o), 4)), "BipedalWalker-v3", episodes=2)
+    assert limp.fell == [True, True] and limp.fall_rate == 1.0
+    assert all(0.0 <= s < 0.1 for s in limp.course_shares) and all(d < 10 for d in limp.distances)
+    hopper = evaluate(lambda o: np.zeros((len(o), 3)), "Hopper-v5", episodes=1)
+    assert hopper.course_shares == [] and len(hopper.distances) == 1 and hopper.fell == [True]
+
+
+def test_an_eval_result_without_the_newer_fields_still_reads():
+    """Records written before distances and falls were recorded load with them unknown (None)."""
+    old = EvalResult("BipedalWalker-v3", False, [1], [10.0], [100], [0.0])
+    assert old.fall_rate is None and old.mean_distance is None and "fell" not in str(old)

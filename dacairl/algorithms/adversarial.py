@@ -51,7 +51,8 @@ import torch
 from dacairl.data import TransitionDataset, load_dataset, subsample, to_absorbing
 from dacairl.algorithms.discriminators import DiscBatch, Discriminator
 from dacairl.envs import env_info, make_env
-from dacairl.learners.offpolicy import RunConfig, TrainResult, seed_everything, train_off_policy
+from dacairl.learners.offpolicy import train_off_policy
+from dacairl.learners.run import RunConfig, TrainResult, seed_everything
 from dacairl.learners.ppo import PPO, Rollout, train_ppo
 from dacairl.learners.replay import Batch, ReplayBuffer
 from dacairl.learners.sac import SAC
@@ -92,6 +93,10 @@ class AdversarialConfig:
     mean is over the other rows, and a minibatch of s_a rows only skips the actor step, as the reference
     does (``ddpg_td3.py``, ``_update_actor``); True: every row counts, what this project's runs before did.
     No effect with PPO or without absorbing states."""
+
+    def __post_init__(self) -> None:
+        if self.absorbing_action not in ("policy", "zero"):
+            raise ValueError(f"absorbing_action must be 'policy' or 'zero', got {self.absorbing_action!r}")
 
 
 def rollout_batch(rollout: Rollout) -> DiscBatch:
@@ -138,8 +143,6 @@ class AdversarialTrainer:
     def __init__(self, expert: TransitionDataset | str | os.PathLike, config: AdversarialConfig):
         if config.learner not in self.learners:
             raise ValueError(f"{self.algo} learner must be one of {self.learners}, got {config.learner!r}")
-        if config.absorbing_action not in ("policy", "zero"):
-            raise ValueError(f"absorbing_action must be 'policy' or 'zero', got {config.absorbing_action!r}")
         if config.disc_batch_size < 1 or config.disc_updates_per_round < 1:
             raise ValueError(f"disc_batch_size and disc_updates_per_round must be >= 1, got "
                              f"{config.disc_batch_size} and {config.disc_updates_per_round}")

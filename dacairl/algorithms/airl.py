@@ -102,6 +102,7 @@ class AIRLConfig(AdversarialConfig):
     keeps, with PPO and SAC alike; False: h(s') is dropped and nothing follows (Fu et al.). None: True."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.disc_updates_per_round is None:
             self.disc_updates_per_round = 16 if self.learner == "ppo" else 1
         if self.absorbing is None:

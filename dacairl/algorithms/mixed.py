@@ -80,7 +80,7 @@ from dacairl.data import TransitionDataset
 from dacairl.algorithms.discriminators import (AIRLDiscriminator, AIRLDiscriminatorConfig, DACDiscriminator,
                              DACDiscriminatorConfig, DiscBatch, with_default_penalty)
 from dacairl.envs import env_info
-from dacairl.learners.offpolicy import RunConfig
+from dacairl.learners.run import RunConfig
 from dacairl.learners.replay import Batch
 from dacairl.learners.sac import SAC, SACConfig
 from dacairl.nets import TwinQ, polyak_update
@@ -109,6 +109,7 @@ class MixedConfig(AdversarialConfig):
     its own (None: the same minibatch as DAC's, from the whole replay); see ``airl.AIRLConfig.disc_recent``."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         alpha = float(self.alpha)
         if not 0.0 <= alpha <= 1.0:  # also refuses NaN
             raise ValueError(f"alpha (the weight of DAC's loss; 1 - alpha is AIRL's) must be in [0, 1], "
