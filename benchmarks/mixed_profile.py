@@ -51,7 +51,8 @@ def ms_per_update(trainer, updates: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--updates", type=int, default=200, help="timed updates of each (default 200)")
     parser.add_argument("--rows", type=int, default=40, help="operators in the profile table (default 40)")
@@ -61,7 +62,8 @@ def main() -> None:
     mix = ready(Mixed(expert, MixedConfig(alpha=0.5)), expert, args.threads)
     for rep in range(2):  # alternating, so a change in machine load hits both
         t_dac, t_mix = ms_per_update(dac, args.updates), ms_per_update(mix, args.updates)
-        print(f"rep {rep}: DAC-SAC {t_dac:.2f} ms/update, mix {t_mix:.2f} ms/update, ratio {t_dac / t_mix:.3f}")
+        print(f"rep {rep}: DAC-SAC {t_dac:.2f} ms/update, mix {t_mix:.2f} ms/update, "
+              f"ratio {t_dac / t_mix:.3f}")
     generator = torch.Generator().manual_seed(1)
     with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as prof:
         for step in range(50):

@@ -183,3 +183,49 @@ def test_expert_train_card_evaluate_tiny(tmp_path, capsys):
     code, out, err = run_cli(["evaluate", str(run / "policy.pt"), "--episodes", "1", "--json"], capsys)
     assert code == 0, err
     assert json.loads(out.strip().splitlines()[-1])["env_id"] == "InvertedPendulum-v5"
+
+
+def _teacher_notebook(path, solution_source):
+    import nbformat
+
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_markdown_cell("# A lab"),
+                nbformat.v4.new_code_cell(solution_source, metadata={"tags": ["solution"]})]
+    path.write_text(nbformat.writes(nb))
+
+
+def test_cli_labs_writes_the_student_notebooks(monkeypatch, tmp_path, capsys):
+    import nbformat
+
+    teacher = tmp_path / "notebooks"
+    teacher.mkdir()
+    _teacher_notebook(teacher / "01_lab.ipynb", "def f(x):\n    # BEGIN SOLUTION (double x)\n    return 2 * x\n"
+                                                "    # END SOLUTION\n")
+    monkeypatch.setattr("dacairl.ui.cli.NOTEBOOKS_DIR", teacher)
+    code, out, err = run_cli(["labs", "--student", str(tmp_path / "student")], capsys)
+    assert code == 0, err
+    assert out == f"{tmp_path / 'student' / '01_lab.ipynb'}\n"
+    source = nbformat.read(tmp_path / "student" / "01_lab.ipynb", as_version=4).cells[1].source
+    assert "return 2 * x" not in source and "# TODO: double x" in source and "NotImplementedError" in source
+    code, out, _ = run_cli(["labs", "--student", str(tmp_path / "again"), "--json"], capsys)
+    assert code == 0 and json.loads(out) == {"written": [str(tmp_path / "again" / "01_lab.ipynb")]}
+
+
+@pytest.mark.parametrize("case, needle", [
+    ("same-folder", "must go to another folder than"),
+    ("no-notebooks", "no notebooks (*.ipynb) in"),
+    ("unmarked-solution", "01_lab.ipynb: cell 1 is tagged 'solution' but has no '# BEGIN SOLUTION' region"),
+])
+def test_cli_labs_errors_are_one_line(case, needle, monkeypatch, tmp_path, capsys):
+    teacher = tmp_path / "notebooks"
+    teacher.mkdir()
+    if case == "unmarked-solution":
+        _teacher_notebook(teacher / "01_lab.ipynb", "def f(x):\n    return 2 * x\n")
+    elif case == "same-folder":
+        _teacher_notebook(teacher / "01_lab.ipynb", "# BEGIN SOLUTION\nx = 1\n# END SOLUTION\n")
+    monkeypatch.setattr("dacairl.ui.cli.NOTEBOOKS_DIR", teacher)
+    out_dir = teacher if case == "same-folder" else tmp_path / "student"
+    code, out, err = run_cli(["labs", "--student", str(out_dir)], capsys)
+    assert code == 2 and out == ""
+    assert err.startswith("error: ") and needle in err and err.count("\n") == 1
+    assert not (tmp_path / "student").exists()

@@ -58,7 +58,7 @@ def test_demo_runs_both_parts_in_order_and_the_workflow_resumes(tmp_path, capsys
 
 def test_cli_demo_parts(monkeypatch, tmp_path):
     calls = []
-    monkeypatch.setattr(dacairl.ui.demo, "run_demo", lambda **kw: calls.append(kw) or {})
+    monkeypatch.setattr(dacairl.ui.cli, "run_demo", lambda **kw: calls.append(kw) or {})
     assert main(["demo", "--only", "workflow", "--out", str(tmp_path), "--no-progress"]) == 0
     assert main(["demo", "--out", str(tmp_path), "--seed", "2"]) == 0
     assert calls[0]["parts"] == ("workflow",) and calls[0]["progress"] is False

@@ -88,8 +88,8 @@ def test_run_ids_are_unique_stable_and_readable():
 
 
 def test_other_experiments_keep_their_run_ids():
-    """Only ``PINNED`` changed these ids: without the pin each is its old run, which ran (and rebuilds)
-    with the actor's action in s_a; with it, the grid's runs take the zero action there."""
+    """Only the pins (``compat.PINS``) changed these ids: without the pin each is its old run, which ran (and
+    rebuilds) with the actor's action in s_a; with it, the grid's runs take the zero action there."""
     for (name, size, i), run_id in OLD_RUN_IDS.items():
         spec = grid(name, size)[i]
         assert dict(spec.overrides)["absorbing_action"] == "zero" and spec.run_id != run_id
@@ -511,7 +511,7 @@ def test_cli_sweep_alpha_selects_the_mixed_runs_of_those_alphas(monkeypatch, tmp
         chosen["alphas"] = [s.algorithm_config().alpha for s in grid(name, size) if select(s)]
         return sweeps.SweepReport([], [], [], {}, str(out))
 
-    monkeypatch.setattr(ex, "run_sweep", fake_run_sweep)
+    monkeypatch.setattr("dacairl.ui.cli.run_sweep", fake_run_sweep)
     code, _, err = cli(["sweep", "alpha-sweep", "--alpha", "0.25", "--alpha", "1", "--out", tmp_path / "s"])
     assert code == 0, err
     assert chosen["alphas"] == [0.25, 1.0]
@@ -524,7 +524,7 @@ def test_cli_sweep_augmentation_selects_those_pipelines(monkeypatch, tmp_path):
         chosen["pairs"] = [(s.expert_size, s.augmented_size) for s in grid(name, size) if select(s)]
         return sweeps.SweepReport([], [], [], {}, str(out))
 
-    monkeypatch.setattr(ex, "run_sweep", fake_run_sweep)
+    monkeypatch.setattr("dacairl.ui.cli.run_sweep", fake_run_sweep)
     code, _, err = cli(["sweep", "augmentation-normal", "--size", "lab", "--augmentation", "200k->1M",
                         "--augmentation", "5000->25k", "--out", tmp_path / "s"])
     assert code == 0, err
@@ -687,14 +687,12 @@ def test_a_sweep_reuses_a_matching_run_of_another_sweep(aug_swept, tiny, tmp_pat
 def test_a_failed_try_does_not_block_the_pipeline_folder(tmp_path, monkeypatch):
     """A try that failed before the pipeline wrote anything left only error.txt in the folder: the next try
     opens it all the same (here it stops after stage expert, so run_one refuses to make records of it)."""
-    from dacairl.lab import pipeline
-
     (spec,) = tiny_experiment().grid("quick")
     folder = tmp_path / "runs" / spec.run_id
     folder.mkdir(parents=True)
     (folder / "error.txt").write_text("Traceback (most recent call last): ...")
-    real = pipeline.run_pipeline
-    monkeypatch.setattr(pipeline, "run_pipeline", lambda config, out, **kw: real(config, out, until="expert", **kw))
+    real = sweeps.run_pipeline
+    monkeypatch.setattr(sweeps, "run_pipeline", lambda config, out, **kw: real(config, out, until="expert", **kw))
     with pytest.raises(ValueError, match="not a finished pipeline"):
         run_one(spec, tmp_path)
     assert (folder / "pipeline.json").exists() and (folder / "expert.npz").exists()

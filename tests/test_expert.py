@@ -17,7 +17,7 @@ from dacairl.learners.replay import ReplayBuffer
 from dacairl.learners.sac import SAC, SACConfig
 
 
-def test_presets_cover_every_env_with_the_issue_targets():
+def test_presets_cover_every_env_with_its_target_return():
     targets = {env: p.target_return for env, p in expert_mod.EXPERT_PRESETS.items()}
     assert targets == {"BipedalWalker-v3": 300.0, "Hopper-v5": 2500.0, "InvertedPendulum-v5": 1000.0}
 

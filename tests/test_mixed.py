@@ -200,6 +200,23 @@ def test_rewards_come_from_the_current_discriminators(expert, falling):
     torch.testing.assert_close(info["train/reward_airl_mean"], new.airl.mean())
 
 
+def test_rewards_read_no_log_pi_and_one_actor_pass_scores_both_disc_minibatches(expert, falling, monkeypatch):
+    mixed, batch = ready(expert, falling)
+    expert_rows, policy_rows = mixed.sample_expert(32), mixed.sample_policy(32)
+    ref_e, ref_p = mixed.airl_batch(expert_rows), mixed.airl_batch(policy_rows)
+    view_e, view_p = mixed.airl_batches(expert_rows, policy_rows)
+    assert torch.equal(view_e.log_prob, ref_e.log_prob) and torch.equal(view_p.log_prob, ref_p.log_prob)
+    assert all(torch.equal(x, y) for x, y in zip(view_e[:4], expert_rows[:4]))
+    assert all(torch.equal(x, y) for x, y in zip(view_p[:4], policy_rows[:4]))
+    calls = []
+    log_prob = mixed.learner.actor.log_prob
+    monkeypatch.setattr(mixed.learner.actor, "log_prob", lambda *a: calls.append(len(a[0])) or log_prob(*a))
+    mixed.learner.reward_fn(batch)  # f alone: the actor is not run on the learner's minibatch
+    assert calls == []
+    mixed.after_step(1)
+    assert calls == [64]  # expert and policy rows of the AIRL step, in one pass
+
+
 def test_both_discriminators_step_on_the_same_minibatches(expert, falling, monkeypatch):
     mixed, _ = ready(expert, falling)
     seen = {}

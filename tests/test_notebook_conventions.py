@@ -47,23 +47,20 @@ def test_notebook_is_stored_executed_without_widget_state(path):
         assert not any(o.get("output_type") == "error" for o in c["outputs"])
 
 
-# -- what nbval compares is the same on every CPU and thread count ---------------------------------------
+# -- what nbval compares is the same on every CPU and thread count ----------------------------------------
 
 #: Calls that roll out a policy or train one. A rollout of BipedalWalker or Hopper is chaotic: the last bits
 #: of a matrix product (which differ between CPUs' kernels and thread counts) change its returns and lengths.
-ROLLOUT_CALL = re.compile(
-    r"\b(evaluate\w*|rollout\w*|collect_expert_dataset|collect_dataset|augment|run_pipeline|sweep|train\w*)\s*\("
-)
+ROLLOUT_CALL = re.compile(r"\b(evaluate\w*|rollout\w*|collect_expert_dataset|collect_dataset|augment"
+                          r"|run_pipeline|sweep|train\w*)\s*\(")
 #: nbval compares every output field but these (its defaults without --nbdime).
 UNCOMPARED_FIELDS = {"image/png", "image/jpeg", "application/vnd.jupyter.widget-view+json"}
 FIGURE_REPR = re.compile(r"<Figure size \d+x\d+ with \d+ Axes>")
-SANITIZE_PATTERNS = get_sanitize_patterns(
-    (Path(__file__).resolve().parent / "nbval_sanitize.cfg").read_text()
-)
+SANITIZE_PATTERNS = get_sanitize_patterns((Path(__file__).resolve().parent / "nbval_sanitize.cfg").read_text())
 
 
 def compared_text(cell: dict) -> str:
-    """The stored output text of ``cell`` that nbval compares, after the sanitize file; "" when it is ignored."""
+    """The stored output text of ``cell`` that nbval compares, after the sanitize file ("" if ignored)."""
     markers = dict(find_metadata_tags(cell["metadata"])) | dict(find_comment_markers("".join(cell["source"])))
     if markers.get("skip") or markers.get("check") is False:
         return ""
@@ -92,45 +89,48 @@ def rollout_cells_with_compared_numbers(nb: dict) -> list[int]:
 
 
 def synthetic_notebook(source: str, stdout: str, tags: tuple[str, ...] = ()) -> dict:
+    """A title, a first code cell, and code cell 1: ``source`` with ``tags``, stored with ``stdout``."""
     return {"cells": [{"cell_type": "markdown", "metadata": {}, "source": "# a lab"},
-                      {"cell_type": "code", "metadata": {"tags": list(tags)}, "source": "SEED = 0", "outputs": []},
+                      {"cell_type": "code", "metadata": {}, "source": "SEED = 0", "outputs": []},
                       {"cell_type": "code", "metadata": {"tags": list(tags)}, "source": source,
                        "outputs": [{"output_type": "stream", "name": "stdout", "text": stdout}]}]}
+
+
+def flagged(source: str, stdout: str, tags: tuple[str, ...] = ()) -> list[int]:
+    return rollout_cells_with_compared_numbers(synthetic_notebook(source, stdout, tags))
 
 
 def test_the_rule_flags_an_untagged_rollout_that_prints_its_returns():
     line = "BipedalWalker-v3 (normal, 3 episodes): return 307.7 +- 0.5 [min 307.3, max 308.4], length 840\n"
     source = "r = evaluate(expert, 'BipedalWalker-v3', episodes=3)\nprint(r)"
-    assert rollout_cells_with_compared_numbers(synthetic_notebook(source, line)) == [1]
-    assert rollout_cells_with_compared_numbers(synthetic_notebook(source, line, ("nbval-ignore-output",))) == []
-    assert rollout_cells_with_compared_numbers(synthetic_notebook(source, line, ("nbval-skip",))) == []
-    commented = "# NBVAL_IGNORE_OUTPUT\n" + source
-    assert rollout_cells_with_compared_numbers(synthetic_notebook(commented, line)) == []
+    assert flagged(source, line) == [1]
+    assert flagged(source, line, ("nbval-ignore-output",)) == []
+    assert flagged(source, line, ("nbval-skip",)) == []
+    assert flagged("# NBVAL_IGNORE_OUTPUT\n" + source, line) == []
     # training too, and every rollout entry point of the library
-    trained = "result = DAC(expert, config).train(run)\nprint(result.final_eval['mean'])"
-    assert rollout_cells_with_compared_numbers(synthetic_notebook(trained, "-176.1\n")) == [1]
+    assert flagged("result = DAC(expert, config).train(run)\nprint(result.final_eval['mean'])", "-176.1\n") == [1]
     for call in ("collect_expert_dataset(ENV_ID, 5000)", "collect_dataset(policy, ENV_ID, 301)",
-                 "envs.rollout_frames(policy.act, ENV_ID)", "run_pipeline(config, out)", "sweep('sanity', 'quick', out)",
-                 "evaluate_hardcore_seeds(policy)"):
-        assert rollout_cells_with_compared_numbers(synthetic_notebook(f"x = {call}\nprint(x)", "size 5000\n")) == [1]
+                 "envs.rollout_frames(policy.act, ENV_ID)", "run_pipeline(config, out)",
+                 "sweep('sanity', 'quick', out)", "evaluate_hardcore_seeds(policy)", "augment(dac, expert, 6000)"):
+        assert flagged(f"x = {call}\nprint(x)", "size 5000\n") == [1], call
 
 
 def test_the_rule_lets_through_what_is_the_same_on_every_cpu():
     source = "r = evaluate(expert, 'BipedalWalker-v3', episodes=3)\nassert r.min >= 300\nprint('invariants hold')"
-    assert rollout_cells_with_compared_numbers(synthetic_notebook(source, "invariants hold\n")) == []
+    assert flagged(source, "invariants hold\n") == []
     figure = {"output_type": "display_data", "metadata": {},
               "data": {"image/png": "iVBORw0KGgo=", "text/plain": "<Figure size 1200x260 with 1 Axes>"}}
     nb = synthetic_notebook("frames, ret = envs.rollout_frames(expert.act, ENV_ID)\nplots.show_frames(frames)", "")
     nb["cells"][2]["outputs"] = [figure]
     assert rollout_cells_with_compared_numbers(nb) == []
     # a table read from assets/results/ is recorded text: compared, whatever numbers it holds
-    assert rollout_cells_with_compared_numbers(synthetic_notebook("print(final_table(records))", "309.2\n")) == []
-    # the sanitize file's masks apply: a wall time is masked before the check
-    assert rollout_cells_with_compared_numbers(synthetic_notebook("t = train_off_policy(a, run)", "done in 5.4 s\n")) == []
+    assert flagged("print(final_table(records))", "309.2\n") == []
+    # the sanitize file's masks apply first: a wall time is masked
+    assert flagged("t = train_off_policy(agent, run)", "done in 5.4 s\n") == []
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_no_compared_output_is_a_number_of_a_rollout(path):
-    flagged = rollout_cells_with_compared_numbers(json.loads(path.read_text()))
-    assert flagged == [], (f"code cells {flagged} roll out or train a policy and nbval compares the numbers they "
-                           "print, which differ between CPUs: tag them nbval-ignore-output and assert what holds")
+    cells = rollout_cells_with_compared_numbers(json.loads(path.read_text()))
+    assert cells == [], (f"code cells {cells} roll out or train a policy and nbval compares the numbers they "
+                         "print, which differ between CPUs: tag them nbval-ignore-output and assert what holds")

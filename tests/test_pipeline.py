@@ -22,10 +22,16 @@ from dacairl.lab.pipeline import (
     done_stages,
     format_comparison,
     marker_path,
-    run_pipeline,
     same_stage_inputs,
     table_rows,
 )
+from dacairl.lab.pipeline import run_pipeline as run_pipeline_without_figure
+from dacairl.ui.plots import save_comparison_figure
+
+
+def run_pipeline(config, out, **kwargs):
+    """``run_pipeline`` as the CLI calls it: with its comparison figure (``dacairl.ui.plots``)."""
+    return run_pipeline_without_figure(config, out, figure=save_comparison_figure, **kwargs)
 
 ENV = "InvertedPendulum-v5"
 TINY = PipelineConfig(
@@ -353,7 +359,7 @@ def test_not_a_pipeline_folder(tmp_path):
     ({"deterministic_rollouts": False}, "TD3 policy is deterministic"),
     ({"dac_hidden": (0,)}, "dac_hidden"),
     ({"seed": -1}, "seed must be >= 0"),
-    ({"absorbing_action": "none"}, "absorbing_action must be 'zero' or 'policy'"),
+    ({"absorbing_action": "none"}, "absorbing_action must be 'policy' or 'zero'"),
 ])
 def test_config_errors(changes, message):
     with pytest.raises(ValueError, match=message):

@@ -7,8 +7,10 @@ import json
 
 import pytest
 
+from cli_helpers import cli
 from dacairl.lab.experiments import grid
 from dacairl.ui import report
+from dacairl.ui.cli import build_parser
 
 
 def test_readme_is_a_front_door():
@@ -19,7 +21,7 @@ def test_readme_is_a_front_door():
 
 
 def test_generated_files_are_current_with_assets():
-    assert report.regenerate(check=True) == [], "stale: run `python -m dacairl report`"
+    assert report.regenerate(check=True, parser=build_parser()) == [], "stale: run `python -m dacairl report`"
 
 
 def test_check_finds_a_stale_file_and_regenerate_repairs_it(tmp_path):
@@ -54,11 +56,32 @@ def test_render_requires_markers(tmp_path):
     missing = tmp_path / "doc.md"
     missing.write_text("no markers")
     with pytest.raises(ValueError, match="doc.md"):
-        report.regenerate(check=True, files={missing: ("cli",)})
+        report.regenerate(check=True, parser=build_parser(), files={missing: ("cli",)})
+    cli_page = tmp_path / "cli.md"
+    cli_page.write_text("<!-- cli:start -->\n<!-- cli:end -->\n")
+    with pytest.raises(ValueError, match="cli.md: the cli block is written from the command line's parser"):
+        report.regenerate(check=True, files={cli_page: ("cli",)})
+
+
+def test_cli_report_check_names_the_stale_files_and_report_repairs_them(tmp_path, monkeypatch):
+    page = tmp_path / "page.md"
+    current = report.render("<!-- claims:start -->\n<!-- claims:end -->\n", ["claims"])
+    page.write_text(current.replace("<!-- claims:start -->\n", "<!-- claims:start -->\n| typed by hand |\n"))
+    monkeypatch.setattr(report, "GENERATED", {page: ("claims",)})
+    monkeypatch.setattr("dacairl.ui.cli.ROOT", tmp_path)
+    code, out, err = cli(["report", "--check"])
+    assert code == 2 and out == ""
+    assert err == "error: out of date with assets/: page.md; run `python -m dacairl report`\n"
+    code, out, _ = cli(["report", "--json"])
+    assert code == 0 and json.loads(out) == {"rewritten": ["page.md"]} and page.read_text() == current
+    code, out, _ = cli(["report", "--check"])
+    assert code == 0 and out == "generated files are up to date\n"
+    code, out, _ = cli(["report"])
+    assert code == 0 and out == "README.md and docs/ regenerated from assets/\n"
 
 
 def test_cli_reference_holds_every_command_help():
-    text = report.cli_section()
+    text = report.cli_section(build_parser())
     for words in (("demo",), ("expert", "collect"), ("train", "mixed"), ("sweep",), ("results", "publish"),
                   ("report",)):
         assert f"### `{' '.join(words)}`" in text
@@ -83,6 +106,24 @@ def _run(algo, env_id="BipedalWalker-v3", seed=0, complete=True, steps=600_000, 
 
 def _expert(env_id):
     return {"BipedalWalker-v3": 300.0, "Hopper-v5": 3000.0, "InvertedPendulum-v5": 1000.0}[env_id]
+
+
+def test_a_verdict_rests_on_the_runs_of_one_rule_set_and_names_it():
+    today = {"name": "dac", "absorbing_action": "zero", "absorbing_in_actor_loss": False, "disc": {"bce_weight": 1.0}}
+    before = {"name": "dac", "absorbing_action": "policy", "absorbing_in_actor_loss": True, "disc": {"bce_weight": 0.5}}
+    airl = [_run("airl", seed=s, hardcore=-55.0) for s in (0, 1)]  # PPO: no pin applies, counted under either set
+    old = [_run("dac", seed=s, hardcore=-90.0, algorithm=before) for s in (0, 1)]
+    claim = next(c for c in report.CLAIMS if c.paper == "Table 1")
+    v = report.verdict_of(claim, airl + old, [])
+    assert v.verdict == report.REPRODUCED
+    assert v.ours == ("AIRL -55.0 (2 seeds), DAC -90.0 (2 seeds); 600k steps; runs with policy action in s_a, "
+                      "s_a rows in the actor loss, DAC loss 0.5 x BCE")
+    new = [_run("dac", seed=2, hardcore=-40.0, algorithm=today)]  # today's rules decide once they have a run
+    v = report.verdict_of(claim, airl + old + new, [])
+    assert v.verdict == report.NOT_REPRODUCED  # -40 alone, never pooled with the old runs' -90
+    assert v.ours == "AIRL -55.0 (2 seeds), DAC -40.0 (1 seed); 600k steps; runs of today's defaults"
+    unfinished = [dict(new[0], complete=False)]  # no finished run of today's rules: the earlier set decides
+    assert report.verdict_of(claim, airl + old + unfinished, []).verdict == report.REPRODUCED
 
 
 def test_table1_verdict_rests_on_the_mean_hardcore_returns():
@@ -197,7 +238,7 @@ def test_speed_section_shows_the_update_profile_when_recorded(monkeypatch, tmp_p
 
 def test_results_section_reads_the_published_records(monkeypatch, tmp_path):
     from dacairl.lab import results
-    from dacairl.lab.experiments import append_record
+    from dacairl.lab.records import append_record
 
     spec = grid("domain-shift", "paper")[0]
     append_record(tmp_path / "domain-shift-paper.jsonl", {
@@ -221,7 +262,7 @@ def _arm(arm, complete, steps, final, hardcore, curve):
 def test_results_section_shows_the_augmentation_experiments(monkeypatch, tmp_path):
     """Table 2 beside the paper's (one scale finished, one running, one not run) and Fig. 8's normal-terrain finals."""
     from dacairl.lab import results
-    from dacairl.lab.experiments import append_record
+    from dacairl.lab.records import append_record
 
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     assert "Table 2" not in report.results_section() and "Fig. 8" not in report.results_section()
@@ -252,7 +293,7 @@ def test_results_section_shows_the_augmentation_experiments(monkeypatch, tmp_pat
 
 def test_each_size_of_augmentation_results_has_its_block_naming_its_budget(monkeypatch, tmp_path):
     from dacairl.lab import results
-    from dacairl.lab.experiments import append_record
+    from dacairl.lab.records import append_record
 
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     lab = grid("augmentation-hardcore", "lab")[2]  # 30k -> 300k: DAC 100k steps, AIRL 600k
@@ -272,7 +313,8 @@ def test_each_size_of_augmentation_results_has_its_block_naming_its_budget(monke
     # a pipeline spec from before the zero-action default (its settings lack the field) ran the old rule
     old = {**paper.to_dict(), "pipeline": {k: v for k, v in paper.to_dict()["pipeline"].items()
                                            if k != "absorbing_action"}}
-    assert "actor's action in s_a" in report._pipeline_budget([{**a, "spec": old} for a in paper.arms()], "paper")
+    assert "DAC with policy action in s_a (the project's defaults before" in report._pipeline_budget(
+        [{**a, "spec": old} for a in paper.arms()], "paper")
     assert "s_a" not in report._pipeline_budget(paper.arms(), "paper")
 
 

@@ -11,6 +11,7 @@ import pytest
 from cli_helpers import cli
 from dacairl.lab.experiments import grid
 from dacairl.lab.records import append_record, read_records
+from dacairl.lab import compat
 from dacairl.lab.results import (arm_of, augmentation_of, final_table, load_results, progress_records, publish,
                              shipped_policy, spec_for, steps_to)
 
@@ -55,13 +56,14 @@ def test_progress_record_reads_the_curve_so_far(tmp_path, specs):
 
 
 def test_progress_of_a_run_made_before_the_absorbing_pin(tmp_path, specs):
-    """A folder of a run from before ``PINNED`` (old run id) still reads, labelled with the rule it ran."""
+    """A folder of a run from before every pin (old run id) still reads, labelled with the rules it ran."""
     dac = next(s for s in specs if s.algo == "dac")
-    old = replace(dac, overrides=tuple(o for o in dac.overrides if o[0] != "absorbing_action"))
-    assert old.run_id != dac.run_id
+    old = replace(dac, overrides=compat.unpinned(dac.algo, dac.learner, dac.overrides)[-1])
+    assert old.run_id != dac.run_id and not {k for k, _ in old.overrides} & {p.key for p in compat.PINS}
     _write_metrics(tmp_path / old.run_id, [{"step": 1000, "eval/return_mean": 7.0}])
     (rec,) = progress_records(tmp_path / old.run_id)
-    assert rec["run_id"] == old.run_id and arm_of(rec) == "DAC (td3, policy action in s_a)"
+    assert rec["run_id"] == old.run_id
+    assert arm_of(rec) == "DAC (td3, policy action in s_a, s_a rows in the actor loss, DAC loss 0.5 x BCE)"
     _write_metrics(tmp_path / dac.run_id, [{"step": 1000, "eval/return_mean": 7.0}])
     assert arm_of(progress_records(tmp_path / dac.run_id)[0]) == "DAC (td3)"
 
@@ -137,6 +139,12 @@ def test_final_table_keeps_runs_of_each_absorbing_action_apart(specs):
     assert [(r["arm"], r["absorbing_action"], len(r["seeds"])) for r in rows] == [  # today's default first
         ("DAC (td3)", "zero", 1), ("DAC (td3, policy action in s_a)", "policy", 2)]
     assert rows[0]["normal_mean"] == pytest.approx(300.0) and rows[1]["normal_mean"] == pytest.approx(110.0)
+    # the earlier DAC loss alone (the zero action) is a row of its own, with a name of its own
+    old_loss = dict(_record(dac, 2000, 80.0), complete=True,
+                    algorithm={"name": "dac", "absorbing_action": "zero", "disc": {"bce_weight": 0.5}})
+    rows = final_table([old, policy, zero, old_loss])
+    assert [r["arm"] for r in rows] == ["DAC (td3)", "DAC (td3, DAC loss 0.5 x BCE)", "DAC (td3, policy action in s_a)"]
+    assert rows[1]["normal_mean"] == pytest.approx(80.0) and len({r["arm"] for r in rows}) == len(rows)
     # with PPO no critic bootstraps through s_a: the setting names no row
     airl = next(s for s in specs if s.algo == "airl")
     ppo = [dict(_record(airl, 2000, 50.0), complete=True, algorithm={"name": "airl", **extra})

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import base64
-import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -11,7 +10,6 @@ from pathlib import Path
 import ipywidgets as widgets
 import pytest
 
-from dacairl.lab import pipeline
 from dacairl.ui import widgets as panels
 from dacairl.lab.pipeline import STAGES, PipelineConfig
 from dacairl.ui.widgets import Panel, dataset_panel, field_doc, training_panel
@@ -228,18 +226,9 @@ def test_an_error_inside_the_training_callback_is_shown(expert, monkeypatch):
     assert not panel.run_button.disabled and panel.stop_button.disabled
 
 
-def test_mixed_that_cannot_be_imported_says_so_instead_of_crashing(expert, monkeypatch):
-    monkeypatch.setitem(sys.modules, "dacairl.algorithms.mixed", None)  # as before dacairl/mixed.py existed
-    panel = tiny_panel(expert=expert)
-    panel.controls["algo"].value = "mixed"
-    run(panel)
-    text = output_text(panel)
-    assert "DAC-regulated AIRL (mixed) is not available: dacairl.algorithms.mixed cannot be imported" in text
-    assert "error" in panel.status.value and not panel.run_button.disabled
-
-
 def test_mixed_trains_with_the_alpha_of_the_slider(expert):
-    mixed = pytest.importorskip("dacairl.algorithms.mixed")
+    from dacairl.algorithms import mixed
+
     panel = tiny_panel(expert=expert)
     assert panel.controls["alpha"].value == mixed.MixedConfig().alpha
     assert panel.controls["alpha"].tooltip == field_doc(mixed.MixedConfig, "alpha")
@@ -250,7 +239,6 @@ def test_mixed_trains_with_the_alpha_of_the_slider(expert):
     assert panel.trainer.config.alpha == 0.25 and panel.trainer.config.sac.hidden == (32, 32)
     assert any(v == v for v in panel.curve["train/reward_dac_mean"])
     assert panel.progress.value == panel.progress.max
-
 
 
 # ---- the DAC-AIRL workflow ------------------------------------------------------------------------------
@@ -360,7 +348,7 @@ def test_stop_ends_the_workflow_in_its_training_stage_and_run_starts_afresh(tmp_
 
 def test_stop_during_a_stage_without_metrics_rows_ends_the_workflow_before_the_next(tmp_path, monkeypatch):
     panel = workflow_panel(tmp_path)
-    original = pipeline.run_pipeline
+    original = panels.run_pipeline
 
     def press_stop_during_augment(config, out_dir, *, until, **kwargs):
         result = original(config, out_dir, until=until, **kwargs)
@@ -368,7 +356,7 @@ def test_stop_during_a_stage_without_metrics_rows_ends_the_workflow_before_the_n
             panel.stop()
         return result
 
-    monkeypatch.setattr(pipeline, "run_pipeline", press_stop_during_augment)
+    monkeypatch.setattr(panels, "run_pipeline", press_stop_during_augment)
     run(panel)
     assert panel.error is None, output_text(panel)
     assert panel.status.value == "stopped before stage dac-airl (3 of 7 done)"

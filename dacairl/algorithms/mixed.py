@@ -46,6 +46,8 @@ wrapped rows as ``dacairl.algorithms.airl`` with SAC does, so the absorbing stat
 h and the discount are exported as ``run_dir/reward_g.pt`` in ``dacairl.algorithms.airl``'s format. See
 docs/findings/airl-termination-bias.md.
 
+What an update costs next to DAC on SAC, and where its time goes: docs/findings/mixed-speed.md.
+
 Metrics (besides the loop's ``charts/*``, ``eval/*``, ``time/*``): ``losses/actor_loss`` (the mix),
 ``losses/actor_loss_dac``, ``losses/actor_loss_airl``, ``losses/qf_loss_dac``, ``losses/qf_loss_airl``,
 ``losses/qf_values_dac``, ``losses/qf_values_airl``, ``losses/temperature`` (temp_DAC),
@@ -286,10 +288,19 @@ class Mixed(AdversarialTrainer):
         0 in the absorbing state's self-loop (the policy has no choice there)."""
         return with_wrapped_log_prob(batch, self.learner.actor)
 
+    @torch.no_grad()
+    def airl_batches(self, expert: DiscBatch, policy: DiscBatch) -> tuple[DiscBatch, DiscBatch]:
+        """``airl_batch`` of both minibatches of a discriminator step, from one actor pass over their rows
+        (the actor's forward pass is row by row, so each row's log pi is the one ``airl_batch`` gives)."""
+        n = len(expert.obs)
+        both = DiscBatch(*(torch.cat([e, p]) for e, p in zip(expert[:4], policy[:4])))
+        log_prob = self.airl_batch(both).log_prob
+        return expert._replace(log_prob=log_prob[:n]), policy._replace(log_prob=log_prob[n:])
+
     def reward(self, batch: DiscBatch) -> MixedRewards:
-        """Both rewards from the current discriminators: DAC's logit and AIRL's f."""
-        return MixedRewards(self.disc.reward(batch),
-                            self.disc_airl.reward(self.airl_batch(batch), entropy_from_learner=True))
+        """Both rewards from the current discriminators: DAC's logit and AIRL's f (which reads no log pi:
+        SAC's soft backup pays it, so the actor is not run on the minibatch here)."""
+        return MixedRewards(self.disc.reward(batch), self.disc_airl.reward(batch, entropy_from_learner=True))
 
     # ---- discriminator updates ---------------------------------------------------------------------
 
@@ -304,7 +315,7 @@ class Mixed(AdversarialTrainer):
             policy = self.sample_policy(n)
             info = _prefixed(self.disc.train_step(expert, policy, self.generator), "dac")
             policy_airl = policy if recent is None else self.sample_policy(n, recent)
-            airl = self.disc_airl.train_step(self.airl_batch(expert), self.airl_batch(policy_airl), self.generator)
+            airl = self.disc_airl.train_step(*self.airl_batches(expert, policy_airl), self.generator)
             info.update(_prefixed(airl, "airl"))
             self.disc_updates += 1
         return {**info, "disc/updates": torch.tensor(float(self.disc_updates))}

@@ -35,18 +35,22 @@ class Pin:
     era: int
     """When it was pinned, in order: a spec recorded before era k lacks every pin of era k or later."""
     pipeline_field: str
-    """The ``PipelineConfig`` setting that holds it for the pipeline's stages."""
+    """The ``PipelineConfig`` setting that holds it for the pipeline's stages (also its name in ``rule_set``)."""
+    label: str
+    """How a table names a run that holds the value ``before`` (a run with the value ``now`` goes unnamed)."""
 
     def applies(self, algo: str, learner: str) -> bool:
         return algo in self.algos and learner in self.learners
 
 
 PINS: tuple[Pin, ...] = (
-    Pin("absorbing_action", ("dac", "airl", "mixed"), OFF_POLICY_LEARNERS, "zero", "policy", 1, "absorbing_action"),
+    Pin("absorbing_action", ("dac", "airl", "mixed"), OFF_POLICY_LEARNERS, "zero", "policy", 1, "absorbing_action",
+        "policy action in s_a"),
     Pin("absorbing_in_actor_loss", ("dac", "airl", "mixed"), OFF_POLICY_LEARNERS, False, True, 2,
-        "absorbing_in_actor_loss"),
-    Pin("disc.bce_weight", ("dac",), OFF_POLICY_LEARNERS, 1.0, 0.5, 2, "dac_bce_weight"),
-    Pin("dac_disc.bce_weight", ("mixed",), OFF_POLICY_LEARNERS, 1.0, 0.5, 2, "dac_bce_weight"),
+        "absorbing_in_actor_loss", "s_a rows in the actor loss"),
+    Pin("disc.bce_weight", ("dac",), OFF_POLICY_LEARNERS, 1.0, 0.5, 2, "dac_bce_weight", "DAC loss 0.5 x BCE"),
+    Pin("dac_disc.bce_weight", ("mixed",), OFF_POLICY_LEARNERS, 1.0, 0.5, 2, "dac_bce_weight",
+        "DAC loss 0.5 x BCE"),
 )
 #: ``absorbing_action`` of every run recorded without it: the actor's action in the absorbing state.
 ABSORBING_ACTION_BEFORE = PINS[0].before
@@ -146,6 +150,38 @@ def record_rules(record: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
     return tuple(out)
 
 
+def rule_set(record: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
+    """The pinned settings a published record's result depends on, named by their ``PipelineConfig`` field and
+    sorted: ``record_rules`` of a training run (() where no pin applies, as AIRL-PPO); every arm of a DAC-AIRL
+    pipeline has its pipeline's (DAC-AIRL trains on the rollouts of the pipeline's DAC stage)."""
+    pipeline = (record.get("spec") or {}).get("pipeline")
+    if pipeline is not None:
+        return tuple(sorted((f, pipeline.get(f, before)) for f, before in PIPELINE_BEFORE.items()))
+    field = {p.key: p.pipeline_field for p in PINS}
+    return tuple(sorted((field[key], value) for key, value in record_rules(record)))
+
+
+def rules_label(rules: Iterable[tuple[str, Any]]) -> tuple[str, ...]:
+    """How a table names the settings of ``rules`` (pairs of ``record_rules`` or ``rule_set``) that are not at their
+    value now: a pin's ``label`` for its value before, 'key=value' for any other; () for today's rules."""
+    out = []
+    for key, value in rules:
+        p = next(p for p in PINS if key in (p.key, p.pipeline_field))
+        if value != p.now:
+            text = p.label if value == p.before else f"{key}={value}"
+            if text not in out:
+                out.append(text)
+    return tuple(out)
+
+
+def rules_age(rules: Iterable[tuple[str, Any]]) -> tuple[bool, ...]:
+    """A sort key of rule sets (``rule_set``), today's first: for each pin, latest era first, whether ``rules``
+    holds another value than its value now."""
+    given = dict(rules)
+    order = sorted({p.pipeline_field: p for p in PINS}.values(), key=lambda p: -p.era)
+    return tuple(p.pipeline_field in given and given[p.pipeline_field] != p.now for p in order)
+
+
 def _lookup(d: dict[str, Any], key: str) -> tuple[bool, Any]:
     """(True, the value at dotted ``key`` of nested dict ``d``), or (False, None) where there is none."""
     for name in key.split("."):
@@ -160,4 +196,5 @@ def _copy(d: Any) -> Any:
 
 
 __all__ = ["ABSORBING_ACTION_BEFORE", "PINS", "PIPELINE_BEFORE", "Pin", "fill_before", "pin", "pins_for",
-           "STAGE_ALGOS", "record_rules", "rules_of", "unpinned", "unpinned_pipeline", "with_before"]
+           "STAGE_ALGOS", "record_rules", "rule_set", "rules_age", "rules_label", "rules_of", "unpinned",
+           "unpinned_pipeline", "with_before"]

@@ -23,7 +23,8 @@ Reading::
     for row in final_table(records):
         print(row["algo"], row["seeds"], row["hardcore_mean"])
 
-The notebooks and ``python -m dacairl report`` (the README's results tables) read only this.
+The notebooks and ``python -m dacairl report`` (the results tables of ``docs/results.md`` and the README's
+verdicts) read only this.
 """
 
 from __future__ import annotations
@@ -269,15 +270,16 @@ def absorbing_action_of(record: dict[str, Any]) -> str | None:
 def arm_of(record: dict[str, Any]) -> str:
     """A readable name of the record's arm: 'DAC (td3)', 'AIRL (ppo)', 'mixed alpha=0.25 (sac)', and for
     the arms of a DAC-AIRL pipeline its n -> m: 'DAC-AIRL 5k->100k (ppo)', 'AIRL-only 5k->100k (ppo)'. A run
-    whose critic took the actor's action in the absorbing state (the DAC paper's code, this project's
-    default before 'zero') says so: 'DAC (td3, policy action in s_a)'."""
+    with a pinned setting (``compat.PINS``) at another value than today's says which
+    (``compat.rules_label``): 'DAC (td3, policy action in s_a, s_a rows in the actor loss, DAC loss 0.5 x BCE)'
+    for a run of the DAC paper's absorbing-state rule and the earlier DAC loss. Two records of one
+    ``final_table`` row have one name, and two rows never do."""
     alpha = alpha_of(record)
     name = ALGO_NAMES.get(record["algo"], record["algo"].upper()) if alpha is None else f"mixed alpha={alpha:g}"
     aug = augmentation_of(record)
     if aug is not None:
         name += f" {augmentation_label(*aug)}"
-    policy = ", policy action in s_a" if absorbing_action_of(record) == "policy" else ""
-    return f"{name} ({record.get('learner', '')}{policy})"
+    return f"{name} ({', '.join((record.get('learner', ''), *compat.rules_label(compat.record_rules(record))))})"
 
 
 def _arm_order(algo: str, aug: tuple[int, int] | None) -> tuple:
@@ -296,6 +298,7 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     | arm | readable name of the row's algorithm (and alpha, for DAC-regulated AIRL; n -> m, for a pipeline's arms) |
     | augmentation | (n, m) of a DAC-AIRL pipeline's arm (None for the other experiments) |
     | absorbing_action | the critic target's action in the absorbing state ('zero' or 'policy'; None with PPO): runs of both never share a row |
+    | rules | (key, value) of every pinned setting that applies (``compat.record_rules``): runs of two never share a row |
     | seeds | run seeds that went into the row |
     | complete | how many of them finished their budget (all of them, or none) |
     | steps | steps reached (min over the row's runs) and the budget |
@@ -321,7 +324,7 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
                 per_seed.setdefault(str(terrain_seed), []).append(ret)
         rows.append({
             "env_id": env_id, "algo": algo, "learner": learner, "alpha": alpha, "augmentation": aug,
-            "absorbing_action": absorbing_action, "arm": arm_of(recs[0]),
+            "absorbing_action": absorbing_action, "rules": rules, "arm": arm_of(recs[0]),
             "seeds": [r["seed"] for r in recs],
             "complete": sum(bool(r.get("complete", True)) for r in recs),
             "steps": min(r["steps"] for r in recs),

@@ -30,8 +30,10 @@ from dacairl.learners.replay import ReplayBuffer
 from dacairl.learners.run import RunConfig, seed_everything
 from dacairl.policy import load_policy
 from dacairl.ui.demo import run_demo
-from dacairl.ui.notebooks import execute_all
+from dacairl.ui.labs import build_student_notebooks
+from dacairl.ui.notebooks import NOTEBOOKS_DIR, execute_all
 from dacairl.ui.plots import save_comparison_figure
+from dacairl.ui.report import ROOT, regenerate
 
 EPILOG = """examples:
   python -m dacairl demo
@@ -42,6 +44,7 @@ EPILOG = """examples:
   python -m dacairl train dac --env BipedalWalker-v3 --expert data/bw-30k.npz --steps 600000 --out runs/dac-bw
   python -m dacairl train airl --env BipedalWalker-v3 --expert data/bw-30k.npz --steps 600000 --hardcore-eval --out runs/airl-bw
   python -m dacairl experiments
+  python -m dacairl labs --student student-notebooks
   python -m dacairl sweep domain-shift --size lab --workers 2 --out runs/sweeps
   python -m dacairl pipeline --env BipedalWalker-v3 --expert-size 30000 --augmented-size 300000 --dac-steps 600000 --airl-steps 600000 --out runs/dac-airl
 """
@@ -242,7 +245,7 @@ def _add_expert(sub) -> None:
     p = sub.add_parser("expert", help="train, card and collect data from SAC experts")
     esub = p.add_subparsers(dest="expert_command", metavar="ACTION", required=True)
     q = esub.add_parser("train", help="train a SAC expert with the project's preset for the env",
-                        description="Train a SAC expert (settings: dacairl.expert.EXPERT_PRESETS) into a run "
+                        description="Train a SAC expert (settings: dacairl.learners.expert.EXPERT_PRESETS) into a run "
                                     "folder: config.json, metrics.csv, checkpoint.pt, policy.pt, policy_best.pt.")
     q.add_argument("--env", type=_env_id, required=True, help="environment id")
     q.add_argument("--out", type=Path, required=True, help="run folder")
@@ -298,11 +301,23 @@ def _add_notebooks(sub) -> None:
 
 def _add_report(sub) -> None:
     """The ``report`` command."""
-    p = sub.add_parser("report", help="regenerate the README's tables from assets/",
-                       description="Rewrite the README sections between <!-- NAME:start/end --> markers from "
-                                   "the expert cards and benchmark records in assets/.")
-    p.add_argument("--check", action="store_true", help="exit 1 if the README is out of date")
+    p = sub.add_parser("report", help="regenerate the README's verdict table and docs/ tables from assets/",
+                       description="Rewrite the blocks between <!-- NAME:start/end --> markers in README.md, "
+                                   "docs/results.md, docs/benchmarks.md and docs/cli.md from assets/ and the "
+                                   "CLI's parsers.")
+    p.add_argument("--check", action="store_true", help="exit 2 if a generated file is out of date")
     _common(p)
+
+
+def _add_labs(sub) -> None:
+    """The ``labs`` command."""
+    p = sub.add_parser("labs", help="write the student versions of the lab notebooks (exercises left to do)",
+                       description="Write the student version of every notebooks/*.ipynb into a folder: each "
+                                   "exercise's solution becomes a # TODO and raise NotImplementedError, and the "
+                                   "outputs of exercise and checker cells are removed (see dacairl.ui.labs).")
+    p.add_argument("--student", type=Path, required=True, metavar="OUT",
+                   help="folder for the student notebooks (created if needed; not notebooks/ itself)")
+    p.add_argument("--json", action="store_true", help="print one final JSON line of results")
 
 
 def _add_train(sub) -> None:
@@ -377,7 +392,8 @@ def _add_sweep(sub) -> None:
 
 def _add_results(sub) -> None:
     """The ``results`` command."""
-    p = sub.add_parser("results", help="publish a sweep's records into assets/results/ (what notebooks and README read)",
+    p = sub.add_parser("results", help="publish a sweep's records into assets/results/ (what the notebooks, docs/results.md and the "
+                            "README's verdicts read)",
                        description="Merge the records of a sweep folder (OUT/records.jsonl of `sweep`) into "
                                    "assets/results/<experiment>-<size>.jsonl, keyed by run id. Runs still training "
                                    "are published as progress records (complete: false, the steps and curve so "
@@ -457,7 +473,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for add in (_add_demo, _add_expert, _add_evaluate, _add_notebooks, _add_report, _add_train, _add_experiments, _add_sweep, _add_results, _add_pipeline):
+    for add in (_add_demo, _add_expert, _add_evaluate, _add_notebooks, _add_labs, _add_report, _add_train, _add_experiments,
+                _add_sweep, _add_results, _add_pipeline):
         add(sub)
     return parser
 
@@ -526,15 +543,29 @@ def cmd_notebooks(args) -> dict:
     return {"executed": [str(p) for p in done]}
 
 
-def cmd_report(args) -> dict:
-    from dacairl.ui.report import update_readme  # local until dacairl.ui.report stops importing this module
-
-    current = update_readme(check=args.check)
-    if args.check and not current:
-        raise CLIError("README.md is out of date with assets/: run `python -m dacairl report`")
+def cmd_labs(args) -> dict:
+    try:
+        written = build_student_notebooks(NOTEBOOKS_DIR, args.student)
+    except (ValueError, FileNotFoundError) as exc:
+        raise CLIError(" ".join(str(exc).split())) from None
     if not args.json:
-        print("README.md is up to date" if args.check else "README.md regenerated from assets/")
-    return {"up_to_date": current}
+        for path in written:
+            print(path)
+    return {"written": [str(path) for path in written]}
+
+
+def cmd_report(args) -> dict:
+    stale = regenerate(check=args.check, parser=build_parser())
+    names = [str(path.relative_to(ROOT)) for path in stale]
+    if args.check:
+        if stale:
+            raise CLIError(f"out of date with assets/: {', '.join(names)}; run `python -m dacairl report`")
+        if not args.json:
+            print("generated files are up to date")
+        return {"stale": []}
+    if not args.json:
+        print("README.md and docs/ regenerated from assets/")
+    return {"rewritten": names}
 
 
 def _check_run_folder(args, learner: str, hidden: tuple[int, ...]) -> None:
@@ -712,7 +743,7 @@ def cmd_pipeline(args) -> dict[str, Any]:
             "results": result.results}
 
 COMMANDS = {"demo": cmd_demo, "expert": cmd_expert, "evaluate": cmd_evaluate, "notebooks": cmd_notebooks,
-            "report": cmd_report, "train": cmd_train, "experiments": cmd_experiments, "sweep": cmd_sweep,
+            "labs": cmd_labs, "report": cmd_report, "train": cmd_train, "experiments": cmd_experiments, "sweep": cmd_sweep,
             "results": cmd_results, "pipeline": cmd_pipeline}
 
 

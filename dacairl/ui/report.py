@@ -2,7 +2,8 @@
 
 Every number between ``<!-- NAME:start -->`` and ``<!-- NAME:end -->`` markers in these files is written
 by this module from a file in ``assets/`` (expert cards, published run records, benchmark records) or
-from the command line's own parsers; none is typed by hand:
+from the command line's parser (which the caller passes in: ``python -m dacairl report`` gives
+``dacairl.ui.cli.build_parser()``); none is typed by hand:
 
 | file | blocks |
 |---|---|
@@ -12,7 +13,8 @@ from the command line's own parsers; none is typed by hand:
 | ``docs/cli.md`` | ``cli`` (each command's ``--help``) |
 
 A verdict follows a rule written in code beside its claim (``CLAIMS``) and printed under the table.
-``regenerate(check=True)`` lists the files that are out of date without writing (the tests use it).
+``regenerate(check=True, parser=build_parser())`` lists the files that are out of date without writing (the
+tests use it).
 """
 
 from __future__ import annotations
@@ -29,13 +31,12 @@ from typing import Callable, Iterable
 from dacairl.envs import HARDCORE_SEEDS, SUPPORTED_ENVS
 from dacairl.io import atomic_write_bytes
 from dacairl.lab import results as published
-from dacairl.lab.compat import ABSORBING_ACTION_BEFORE
+from dacairl.lab import compat
 from dacairl.lab.experiments import (ALGO_NAMES, AUGMENTATIONS_HARDCORE, AUGMENTATIONS_NORMAL, EXPERIMENTS,
                                      PIPELINE_ARMS, augmentation_label)
 from dacairl.lab.pipeline import REACHED_SHARE
-from dacairl.lab.results import (LAST_EVALS, absorbing_action_of, alpha_of, arm_of, augmentation_of, final_table,
+from dacairl.lab.results import (LAST_EVALS, alpha_of, arm_of, augmentation_of, final_table,
                                  load_pipeline_results, load_results, steps_to)
-from dacairl.ui.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
@@ -265,11 +266,11 @@ def _pipeline_budget(records: list[dict], size: str) -> str:
     text = f"`--size {size}`: DAC {k(dac)} steps, each AIRL run {k(airl)}"
     if (dac, airl) != (600_000, 600_000):
         text += " (the paper: 600k each; a reduced-budget stand-in)"
-    rules = {absorbing_action_of(r) for r in records if r["algo"] == "dac"}
-    if rules == {ABSORBING_ACTION_BEFORE}:
-        text += "; DAC with the actor's action in s_a (the DAC paper's rule, this project's default before 'zero')"
-    elif len(rules) > 1:
-        text += "; DAC runs of both absorbing-state rules"
+    rules = {compat.rule_set(r) for r in records if r["algo"] == "dac"}
+    if len(rules) > 1:
+        text += "; DAC runs of " + _plural(len(rules), "rule set") + " (pinned settings)"
+    elif rules and (labels := compat.rules_label(rules.pop())):
+        text += f"; DAC with {', '.join(labels)} (the project's defaults before; see docs/findings/)"
     return text
 
 
@@ -339,17 +340,20 @@ def fig10_block(records: list[dict], size: str) -> str:
              f"{budget // 1000}k steps per run"
              + (" (the paper: 600k; a reduced-budget stand-in)" if size != "paper" else "")
              + f". The paper: after a large early fluctuation the hardcore return settles near -40. 'Last "
-             f"{LAST_EVALS}' averages each run's last {LAST_EVALS} evaluations; 'action in s_a' is the critics' "
-             "target action in the absorbing state (zero: the default; policy: the DAC paper's rule, the "
-             "default before)." + (" Columns 3-6 average the row's seeds; 'per seed' gives each run's final "
+             f"{LAST_EVALS}' averages each run's last {LAST_EVALS} evaluations; 'settings' names each setting "
+             "the row's runs hold at the project's default before (policy action in s_a: the critics' target "
+             "takes the actor's action in the absorbing state, the DAC paper's rule; s_a rows in the actor loss; "
+             "DAC loss 0.5 x BCE: the mean instead of the sum of the discriminator's two BCE terms); "
+             "'defaults': none." + (" Columns 3-6 average the row's seeds; 'per seed' gives each run's final "
                                    "evaluations." if by_seed else ""), "",
-             f"| alpha | action in s_a | hardcore | hardcore, last {LAST_EVALS} | normal terrain | "
+             f"| alpha | settings | hardcore | hardcore, last {LAST_EVALS} | normal terrain | "
              f"normal, last {LAST_EVALS} |" + (" per seed: hardcore / normal |" if by_seed else "") + " runs |",
              "|---|---|---|---|---|---|" + ("---|" if by_seed else "") + "---|"]
     for row in rows:
         per_run = "; ".join(f"s{seed} {_fmt(row['hardcore_by_run'][seed])} / {_fmt(row['normal_by_run'][seed])}"
                             for seed in row["seeds"])
-        lines.append(f"| {row['alpha']:g} | {row['absorbing_action']} | {_fmt(row['hardcore_mean'])} | "
+        settings = ", ".join(compat.rules_label(row["rules"])) or "defaults"
+        lines.append(f"| {row['alpha']:g} | {settings} | {_fmt(row['hardcore_mean'])} | "
                      f"{_fmt(row['hardcore_last'])} | "
                      f"{_fmt(row['normal_mean'])} | {_fmt(row['normal_last'])} |"
                      + (f" {per_run} |" if by_seed else "") + f" {_status(row)} |")
@@ -539,25 +543,24 @@ def judge_alpha_sweep(records: list[dict], expert: Callable[[str], float] = expe
 
 
 _T1, _T2 = EXPERIMENTS["domain-shift"].paper_reference, EXPERIMENTS["augmentation-hardcore"].paper_reference
-_BOTH_RULES = "DAC runs of both absorbing-state rules count"
 CLAIMS: tuple[Claim, ...] = (
     Claim("Fig. 2", "sanity: DAC and AIRL both reach the expert on InvertedPendulum and Hopper",
           "both near-perfect (curves)", ("sanity",),
           f"reproduced if DAC and AIRL each reach {REACHED_SHARE:.0%} of the shipped expert's return (final "
           "evaluation, mean over finished runs) on both tasks; not reproduced if a finished one falls short; "
-          f"partial while one has no finished run ({_BOTH_RULES})", judge_sanity),
+          "partial while one has no finished run", judge_sanity),
     Claim("Fig. 6", "sample efficiency: DAC learns faster than AIRL on BipedalWalker",
           "DAC reaches ~300 in fewer steps (curves)", ("sample-efficiency", "domain-shift"),
           f"first evaluation at or above {REACHED_SHARE:.0%} of the expert's return, per finished run (the "
           "domain-shift runs, trained as this experiment): reproduced if every DAC run gets there before any AIRL "
-          f"run, partial if only DAC's median is earlier, else not reproduced ({_BOTH_RULES})",
+          "run, partial if only DAC's median is earlier, else not reproduced",
           judge_sample_efficiency),
     Claim("Table 1", "domain shift: AIRL transfers better than DAC (train normal, test hardcore)",
           f"hardcore AIRL {_T1['average']['airl']:.1f}, DAC {_T1['average']['dac']:.1f} (600k steps)",
           ("domain-shift",),
           "reproduced if the finished AIRL runs' mean final return on the hardcore terrain seeds "
-          f"{', '.join(map(str, HARDCORE_SEEDS))} is above the finished DAC runs', else not reproduced "
-          f"({_BOTH_RULES})", judge_domain_shift),
+          f"{', '.join(map(str, HARDCORE_SEEDS))} is above the finished DAC runs', else not reproduced",
+          judge_domain_shift),
     Claim("Fig. 8", "augmentation, normal terrain: DAC-AIRL beats AIRL on the original data at every scale",
           "DAC-AIRL converges faster and more stably at every scale (curves)", ("augmentation-normal",),
           "at each scale " + ", ".join(augmentation_label(*p) for p in AUGMENTATIONS_NORMAL) + ", over the seeds "
@@ -582,13 +585,40 @@ def _records(claim: Claim, size: str) -> list[dict]:
     return [r for name in claim.experiments for r in load_results(name, size)]
 
 
+def _rule_sets(records: list[dict]) -> list[tuple[tuple[str, object], ...]]:
+    """The rule sets (``compat.rule_set``) of ``records``, today's first, then by era (``compat.rules_age``)."""
+    found = {compat.rule_set(r) for r in records} - {()}
+    return sorted(found, key=lambda rules: (compat.rules_age(rules), repr(rules)))
+
+
+def _of_rules(records: list[dict], rules: tuple) -> list[dict]:
+    """The records of ``rules``, with those no pin applies to (AIRL-PPO: the same run under every rule set)."""
+    wanted = dict(rules)
+    return [r for r in records if all(wanted.get(k, v) == v for k, v in compat.rule_set(r))]
+
+
+def judge_by_rule_set(claim: Claim, records: list[dict]) -> Verdict | None:
+    """The claim's rule on the runs of one rule set: the first in ``_rule_sets`` order on whose runs it has a
+    verdict (runs of two rule sets never pool); the verdict says which, where it is not today's."""
+    candidates = _rule_sets(records)
+    if not candidates:
+        return claim.judge(records)
+    for rules in candidates:
+        verdict = claim.judge(_of_rules(records, rules))
+        if verdict is not None:
+            labels = compat.rules_label(rules)
+            which = f"runs with {', '.join(labels)}" if labels else "runs of today's defaults"
+            return Verdict(f"{verdict.ours}; {which}", verdict.verdict)
+    return None
+
+
 def verdict_of(claim: Claim, paper_records: list[dict], lab_records: list[dict]) -> Verdict:
-    """The claim's verdict: its rule on the paper-size records; 'lab size only' (with the lab runs' number)
-    where only lab-size runs have finished; 'not yet run' where none has."""
-    at_paper = claim.judge(paper_records)
+    """The claim's verdict: its rule on the paper-size records of one rule set (``judge_by_rule_set``); 'lab size
+    only' (with the lab runs' number) where only lab-size runs have finished; 'not yet run' where none has."""
+    at_paper = judge_by_rule_set(claim, paper_records)
     if at_paper is not None:
         return at_paper
-    at_lab = claim.judge(lab_records)
+    at_lab = judge_by_rule_set(claim, lab_records)
     if at_lab is not None:
         return Verdict(f"`--size lab` only: {at_lab.ours}", LAB_SIZE_ONLY)
     return Verdict("no finished run", NOT_YET_RUN)
@@ -601,7 +631,10 @@ def claims_section() -> str:
         lines.append(f"| {claim.paper} | {claim.claim} | {claim.paper_number} | {v.ours} | **{v.verdict}** |")
     lines += ["", "Only finished runs of the paper's budget (`--size paper`) decide a verdict; where only lab-size "
                   "runs have finished it is 'lab size only' (their number shown), and with none 'not yet run'. "
-                  "The rules:", ""]
+                  "A verdict rests on runs of one rule set (the pinned settings: the action in the absorbing state, "
+                  "whether s_a rows count in the actor loss, the DAC loss; an arm of a DAC-AIRL pipeline has its "
+                  "pipeline's): today's defaults where such runs decide it, else the latest earlier set that does, "
+                  "named beside the number. The rules:", ""]
     lines += [f"- {claim.paper}: {claim.rule}." for claim in CLAIMS]
     return "\n".join(lines)
 
@@ -624,12 +657,13 @@ def _commands(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()):
             yield from _commands(sub, path + (name,))
 
 
-def cli_section() -> str:
+def cli_section(parser: argparse.ArgumentParser) -> str:
+    """Each command's ``--help`` of ``parser`` (the command line's, ``dacairl.ui.cli.build_parser()``)."""
     parts = []
-    for words, parser in _commands(build_parser()):
-        formatter = parser.formatter_class
-        parser.formatter_class = lambda prog, formatter=formatter: formatter(prog, width=HELP_WIDTH)
-        parts.append(f"### `{' '.join(words)}`\n\n```\n{parser.format_help().rstrip()}\n```")
+    for words, command in _commands(parser):
+        formatter = command.formatter_class
+        command.formatter_class = lambda prog, formatter=formatter: formatter(prog, width=HELP_WIDTH)
+        parts.append(f"### `{' '.join(words)}`\n\n```\n{command.format_help().rstrip()}\n```")
     return "\n\n".join(parts)
 
 
@@ -637,34 +671,42 @@ def cli_section() -> str:
 # Writing the files
 # ------------------------------------------------------------------------------------------------
 
+#: The blocks written from ``assets/`` alone; ``cli`` is written from the command line's parser.
 SECTIONS: dict[str, Callable[[], str]] = {
     "claims": claims_section, "experts": experts_section, "results": results_section, "speed": speed_section,
-    "imitation-speed": imitation_speed_section, "cli": cli_section}
+    "imitation-speed": imitation_speed_section}
 #: Each generated file and the blocks it holds.
 GENERATED: dict[Path, tuple[str, ...]] = {
     README: ("claims",), DOCS / "results.md": ("experts", "results"),
     DOCS / "benchmarks.md": ("speed", "imitation-speed"), DOCS / "cli.md": ("cli",)}
 
 
-def render(text: str, names: Iterable[str]) -> str:
-    """``text`` with each block of ``names`` rewritten; a missing marker pair raises ``ValueError``."""
+def render(text: str, names: Iterable[str], parser: argparse.ArgumentParser | None = None) -> str:
+    """``text`` with each block of ``names`` rewritten (``cli`` from ``parser``); a missing marker pair, or the
+    ``cli`` block without a parser, raises ``ValueError``."""
     for name in names:
         pattern = re.compile(rf"(<!-- {name}:start -->\n).*?(<!-- {name}:end -->)", re.S)
         if not pattern.search(text):
             raise ValueError(f"no <!-- {name}:start --> ... <!-- {name}:end --> markers")
-        block = SECTIONS[name]()
+        if name == "cli":
+            if parser is None:
+                raise ValueError("the cli block is written from the command line's parser; pass parser=")
+            block = cli_section(parser)
+        else:
+            block = SECTIONS[name]()
         text = pattern.sub(lambda m: m.group(1) + block + "\n" + m.group(2), text)
     return text
 
 
-def regenerate(check: bool = False, files: dict[Path, tuple[str, ...]] | None = None) -> list[Path]:
-    """Rewrite the generated blocks of ``files`` (default ``GENERATED``); the files that were out of date.
-    With ``check``, write nothing and only list them."""
+def regenerate(check: bool = False, parser: argparse.ArgumentParser | None = None,
+               files: dict[Path, tuple[str, ...]] | None = None) -> list[Path]:
+    """Rewrite the generated blocks of ``files`` (default ``GENERATED``; the ``cli`` block from ``parser``); the
+    files that were out of date. With ``check``, write nothing and only list them."""
     stale = []
     for path, names in (GENERATED if files is None else files).items():
         text = path.read_text()
         try:
-            new = render(text, names)
+            new = render(text, names, parser)
         except ValueError as err:
             raise ValueError(f"{path}: {err}") from None
         if new != text:
@@ -672,9 +714,3 @@ def regenerate(check: bool = False, files: dict[Path, tuple[str, ...]] | None = 
             if not check:
                 atomic_write_bytes(path, new.encode())
     return stale
-
-
-def update_readme(check: bool = False) -> bool:
-    """What ``python -m dacairl report [--check]`` calls: True if every generated file is (now) current."""
-    stale = regenerate(check=check)
-    return not (check and stale)

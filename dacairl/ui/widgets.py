@@ -350,8 +350,7 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
 
     A notebook writes ``training_panel()`` or ``training_panel(env_id="BipedalWalker-v3",
     algos=("dac", "mixed"), eval_hardcore=True)``. The alpha slider (the weight of DAC's actor loss in
-    ``alpha * L_DAC + (1 - alpha) * L_AIRL``) is enabled for "mixed" only; if ``dacairl.algorithms.mixed`` cannot be
-    imported, choosing it and pressing Run says so in the output area. After a run, ``panel.result``
+    ``alpha * L_DAC + (1 - alpha) * L_AIRL``) is enabled for "mixed" only. After a run, ``panel.result``
     is the ``TrainResult`` and ``panel.trainer`` the trainer (also after Stop: its learner holds the
     policy as it was).
 
@@ -371,6 +370,29 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
     with ``eval_episodes`` every ``max(DAC steps, AIRL steps) // evals`` steps, and on BipedalWalker-v3
     also on the hardcore seeds.
     """
+    configs, settings = _checked_settings(algos, settings)
+    base = None  # the workflow's settings, if it is offered
+    if WORKFLOW in algos:
+        base = workflow if workflow is not None else DEMO_WORKFLOW
+    controls = _TrainingControls(algos, configs, base, expert_size=expert_size, max_expert_size=max_expert_size,
+                                 steps=steps, max_steps=max_steps, seed=seed,
+                                 max_augmented_size=max_augmented_size)
+    runner = _TrainingRunner(env_id, controls, base, expert=expert, evals=evals, eval_episodes=eval_episodes,
+                             eval_hardcore=eval_hardcore, settings=settings, data_seed=data_seed, out_dir=out_dir)
+    if all(a == WORKFLOW for a in algos):
+        title = f"Run the DAC-AIRL workflow on {env_id}"
+    else:
+        title = f"Train an imitation learner on {env_id}" + (
+            " or run the DAC-AIRL workflow" if WORKFLOW in algos else "")
+    panel = TrainingPanel(controls.widgets, runner.train, title=title,
+                          buttons=[] if controls.stages is None else [controls.stages])
+    panel.result = panel.trainer = panel.out_dir = None
+    return panel
+
+
+def _checked_settings(algos: Sequence[str], settings: Mapping[str, Any] | None) -> tuple[dict[str, type], dict]:
+    """The config class of each single-run entry of ``algos``, and ``settings`` with the panel's warm-up
+    default; an unknown entry, or a setting no config has, raises ``ValueError``."""
     for name in algos:
         if name not in ALGORITHMS and name != WORKFLOW:
             raise ValueError(f"unknown algorithm {name!r}; valid: {', '.join([*ALGORITHMS, WORKFLOW])}")
@@ -381,97 +403,130 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
     unknown = set(settings or {}) - set().union(*(field_names(c()) for c in configs.values()))
     if unknown:
         raise ValueError(f"settings {sorted(unknown)} name no field of the {'/'.join(configs)} configs")
-    settings = {"learning_starts": LEARNING_STARTS, **(settings or {})}
+    return configs, {"learning_starts": LEARNING_STARTS, **(settings or {})}
 
-    wide = {"description_width": "initial"}
-    labels = {**{a: spec.label for a, spec in ALGORITHMS.items()}, WORKFLOW: WORKFLOW_LABEL}
-    algo_w = widgets.Dropdown(options=[(labels[a], a) for a in algos], value=algos[0],
-                              description="algorithm", style=wide)
-    alpha_doc, alpha_default = "weight of DAC's actor loss: alpha L_DAC + (1 - alpha) L_AIRL", 0.5
-    if "mixed" in configs:
-        alpha_doc = field_doc(configs["mixed"], "alpha") or alpha_doc
-        alpha_default = float(configs["mixed"]().alpha)
-    alpha_w = widgets.FloatSlider(value=alpha_default, min=0.0, max=1.0, step=0.05, description="alpha",
-                                  tooltip=alpha_doc, continuous_update=False)
-    base, sizes, budgets = None, [expert_size], [steps]  # base: the workflow's settings, if offered
-    if WORKFLOW in algos:
-        base = workflow if workflow is not None else DEMO_WORKFLOW
-        sizes, budgets = sizes + [base.expert_size], budgets + [base.dac_steps, base.airl_steps]
-    size_w = widgets.IntSlider(**_grid(max(1, max_expert_size // 500), max_expert_size, *sizes),
-                               continuous_update=False, style=wide)
-    steps_w = widgets.IntSlider(**_grid(max(1, max_steps // 400), max_steps, *budgets),
-                                continuous_update=False, style=wide)
-    seed_w = widgets.IntText(value=seed, description="seed", tooltip=field_doc(RunConfig, "seed"),
-                             layout=widgets.Layout(width="160px"))
-    controls = {"algo": algo_w, "alpha": alpha_w, "expert_size": size_w, "steps": steps_w}
-    buttons: list[widgets.Widget] = []
-    # Per mode ("run": a single run, "workflow"): the values of the shared sliders, their labels and tooltips.
-    values_of = {"run": {"expert_size": expert_size, "steps": steps}}
-    meaning = {"run": {"expert_size": ("expert size", field_doc(AdversarialConfig, "expert_size")),
-                       "steps": ("steps", field_doc(RunConfig, "total_steps"))}}
-    if base is not None:
-        values_of["workflow"] = {"expert_size": base.expert_size, "steps": base.dac_steps}
-        meaning["workflow"] = {"expert_size": ("expert size n", field_doc(PipelineConfig, "expert_size")),
-                               "steps": ("DAC steps", field_doc(PipelineConfig, "dac_steps"))}
-        controls["augmented_size"] = widgets.IntSlider(
+
+class _TrainingControls:
+    """The controls of ``training_panel`` and how they follow the algorithm dropdown.
+
+    ``widgets`` maps each value name (``algo``, ``alpha``, ``expert_size``, ``steps``, with the workflow also
+    ``augmented_size`` and ``airl_steps``, then ``seed``) to its widget; ``stages`` is the workflow's stages
+    bar (None without the workflow). The alpha slider is enabled for "mixed" only, the workflow's sliders and
+    bar for the workflow only. The expert-size and steps sliders are shared: each mode ("run", "workflow")
+    keeps its own values, labels and tooltips, swapped in when the dropdown changes mode.
+    """
+
+    def __init__(self, algos: Sequence[str], configs: Mapping[str, type], base: PipelineConfig | None, *,
+                 expert_size: int, max_expert_size: int, steps: int, max_steps: int, seed: int,
+                 max_augmented_size: int):
+        wide = {"description_width": "initial"}
+        labels = {**{a: spec.label for a, spec in ALGORITHMS.items()}, WORKFLOW: WORKFLOW_LABEL}
+        self.algo = widgets.Dropdown(options=[(labels[a], a) for a in algos], value=algos[0],
+                                     description="algorithm", style=wide)
+        alpha_doc, alpha_default = "weight of DAC's actor loss: alpha L_DAC + (1 - alpha) L_AIRL", 0.5
+        if "mixed" in configs:
+            alpha_doc = field_doc(configs["mixed"], "alpha") or alpha_doc
+            alpha_default = float(configs["mixed"]().alpha)
+        self.alpha = widgets.FloatSlider(value=alpha_default, min=0.0, max=1.0, step=0.05, description="alpha",
+                                         tooltip=alpha_doc, continuous_update=False)
+        sizes, budgets = [expert_size], [steps]
+        if base is not None:
+            sizes, budgets = sizes + [base.expert_size], budgets + [base.dac_steps, base.airl_steps]
+        self.expert_size = widgets.IntSlider(**_grid(max(1, max_expert_size // 500), max_expert_size, *sizes),
+                                             continuous_update=False, style=wide)
+        self.steps = widgets.IntSlider(**_grid(max(1, max_steps // 400), max_steps, *budgets),
+                                       continuous_update=False, style=wide)
+        self.widgets: dict[str, widgets.Widget] = {"algo": self.algo, "alpha": self.alpha,
+                                                   "expert_size": self.expert_size, "steps": self.steps}
+        self.values_of = {"run": {"expert_size": expert_size, "steps": steps}}
+        self.meaning = {"run": {"expert_size": ("expert size", field_doc(AdversarialConfig, "expert_size")),
+                                "steps": ("steps", field_doc(RunConfig, "total_steps"))}}
+        self.stages: widgets.IntProgress | None = None
+        if base is not None:
+            self._add_workflow(base, max_augmented_size, wide)
+        self.widgets["seed"] = widgets.IntText(value=seed, description="seed", tooltip=field_doc(RunConfig, "seed"),
+                                               layout=widgets.Layout(width="160px"))
+        self.show(self.algo.value)
+        self.algo.observe(self._on_algo, names="value")
+
+    def _add_workflow(self, base: PipelineConfig, max_augmented_size: int, style: dict) -> None:
+        """The workflow's mode of the shared sliders, its augmented-size and AIRL-steps sliders, its stages bar."""
+        self.values_of["workflow"] = {"expert_size": base.expert_size, "steps": base.dac_steps}
+        self.meaning["workflow"] = {"expert_size": ("expert size n", field_doc(PipelineConfig, "expert_size")),
+                                    "steps": ("DAC steps", field_doc(PipelineConfig, "dac_steps"))}
+        self.widgets["augmented_size"] = widgets.IntSlider(
             value=base.augmented_size, **_grid(max(1, max_augmented_size // 500), max_augmented_size,
                                                base.augmented_size),
-            description="augmented size m", continuous_update=False, style=wide,
+            description="augmented size m", continuous_update=False, style=style,
             tooltip=field_doc(PipelineConfig, "augmented_size"))
-        controls["airl_steps"] = widgets.IntSlider(
-            value=base.airl_steps, min=steps_w.min, max=steps_w.max, step=steps_w.step,
-            description="AIRL steps", continuous_update=False, style=wide,
+        self.widgets["airl_steps"] = widgets.IntSlider(
+            value=base.airl_steps, min=self.steps.min, max=self.steps.max, step=self.steps.step,
+            description="AIRL steps", continuous_update=False, style=style,
             tooltip=field_doc(PipelineConfig, "airl_steps"))
-        stages_w = widgets.IntProgress(value=0, min=0, max=len(STAGES), description="stages")
-        buttons.append(stages_w)
-    controls["seed"] = seed_w
+        self.stages = widgets.IntProgress(value=0, min=0, max=len(STAGES), description="stages")
 
+    @staticmethod
     def mode(algo: str) -> str:
         return "workflow" if algo == WORKFLOW else "run"
 
-    def show(algo: str) -> None:
+    def show(self, algo: str) -> None:
         """Enable the sliders ``algo`` uses; give the shared ones the values and meaning of its mode."""
-        alpha_w.disabled = algo != "mixed"
-        m = mode(algo)
-        for name, w in (("expert_size", size_w), ("steps", steps_w)):
-            w.description, w.tooltip = meaning[m][name]
-            w.value = values_of[m][name]
-        if base is not None:
+        self.alpha.disabled = algo != "mixed"
+        m = self.mode(algo)
+        for name, w in (("expert_size", self.expert_size), ("steps", self.steps)):
+            w.description, w.tooltip = self.meaning[m][name]
+            w.value = self.values_of[m][name]
+        if self.stages is not None:
             for name in ("augmented_size", "airl_steps"):
-                controls[name].disabled = m != "workflow"
-            stages_w.layout.display = None if m == "workflow" else "none"
+                self.widgets[name].disabled = m != "workflow"
+            self.stages.layout.display = None if m == "workflow" else "none"
 
-    def on_algo(change: dict) -> None:
-        old = mode(change["old"])
-        values_of[old] = {"expert_size": size_w.value, "steps": steps_w.value}
-        show(change["new"])
+    def _on_algo(self, change: dict) -> None:
+        self.values_of[self.mode(change["old"])] = {"expert_size": self.expert_size.value,
+                                                    "steps": self.steps.value}
+        self.show(change["new"])
 
-    show(algo_w.value)
-    algo_w.observe(on_algo, names="value")
 
-    datasets: dict[int, Any] = {}
+class _TrainingRunner:
+    """What ``training_panel``'s Run does (in the panel's thread): one training run, or the DAC-AIRL workflow
+    stage by stage. Expert datasets collected for single runs are kept, one per size."""
 
-    def expert_data(size: int, panel: TrainingPanel):
-        if expert is not None:
-            if not datasets:
-                given = isinstance(expert, TransitionDataset)
-                datasets[0] = expert if given else load_dataset(expert, env_id=env_id)
-            return datasets[0]
-        if size not in datasets:
-            panel.output.append_stdout(f"collecting {size:,} transitions of the shipped {env_id} expert\n")
-            datasets[size] = collect_expert_dataset(env_id, size, seed=data_seed, progress=False)
-        return datasets[size]
+    def __init__(self, env_id: str, controls: _TrainingControls, base: PipelineConfig | None, *,
+                 expert: TransitionDataset | str | os.PathLike | None, evals: int, eval_episodes: int,
+                 eval_hardcore: bool, settings: Mapping[str, Any], data_seed: int,
+                 out_dir: str | os.PathLike | None):
+        self.env_id, self.controls, self.base = env_id, controls, base
+        self.expert, self.evals, self.eval_episodes, self.eval_hardcore = expert, evals, eval_episodes, eval_hardcore
+        self.settings, self.data_seed, self.out_dir = settings, data_seed, out_dir
+        self.datasets: dict[int, TransitionDataset] = {}
 
-    def train(values: dict, panel: TrainingPanel) -> str:
-        algo, n = values["algo"], values["expert_size"]
-        if algo == WORKFLOW:
-            return run_workflow(values, panel)
+    def train(self, values: dict, panel: TrainingPanel) -> str:
+        """The panel's action: the status line at the end."""
+        if values["algo"] == WORKFLOW:
+            return self.run_workflow(values, panel)
+        return self.run_single(values, panel)
+
+    def expert_data(self, size: int, panel: TrainingPanel) -> TransitionDataset:
+        """The given expert data, or ``size`` transitions of the shipped expert (collected once per size)."""
+        if self.expert is not None:
+            if not self.datasets:
+                given = isinstance(self.expert, TransitionDataset)
+                self.datasets[0] = self.expert if given else load_dataset(self.expert, env_id=self.env_id)
+            return self.datasets[0]
+        if size not in self.datasets:
+            panel.output.append_stdout(f"collecting {size:,} transitions of the shipped {self.env_id} expert\n")
+            self.datasets[size] = collect_expert_dataset(self.env_id, size, seed=self.data_seed, progress=False)
+        return self.datasets[size]
+
+    def run_single(self, values: dict, panel: TrainingPanel) -> str:
+        """Train one algorithm with the sliders' settings, the curve drawn live."""
+        algo, n, env_id = values["algo"], values["expert_size"], self.env_id
         config = with_fields(algorithm_config(algo, expert_size=n, alpha=values["alpha"] if algo == "mixed" else None),
-                             settings)
-        data = expert_data(n, panel)
+                             self.settings)
+        data = self.expert_data(n, panel)
         run = RunConfig(env_id=env_id, total_steps=values["steps"], seed=values["seed"],
-                        eval_every=max(1, values["steps"] // evals), eval_episodes=eval_episodes,
-                        eval_hardcore=eval_hardcore, log_every=max(1, values["steps"] // 100))
+                        eval_every=max(1, values["steps"] // self.evals), eval_episodes=self.eval_episodes,
+                        eval_hardcore=self.eval_hardcore, log_every=max(1, values["steps"] // 100))
         panel.result = panel.trainer = None
         panel.trainer = make_trainer(algo, data, config)
         panel.progress.max = run.total_steps
@@ -484,22 +539,33 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
         result = panel.result
         return f"done: {result.steps:,} steps, {result.wall_time_s:.0f} s, final evaluation {final:.1f}"
 
-    def run_workflow(values: dict, panel: TrainingPanel) -> str:
+    def workflow_config(self, values: dict) -> tuple[PipelineConfig, dict[str, int]]:
+        """The workflow's settings from the sliders, and the step budget of each of its training stages."""
+        budget = {"dac": values["steps"], "dac-airl": values["airl_steps"], "airl-only": values["airl_steps"]}
+        config = replace(self.base, env_id=self.env_id, expert_size=values["expert_size"],
+                         augmented_size=values["augmented_size"], dac_steps=values["steps"],
+                         airl_steps=values["airl_steps"], seed=values["seed"], data_seed=self.data_seed,
+                         eval_episodes=self.eval_episodes, eval_every=max(1, max(budget.values()) // self.evals))
+        return config, budget
+
+    def new_folder(self, config: PipelineConfig) -> str:
+        """A new folder for one workflow Run: under ``out_dir``, or a new temporary folder."""
+        if self.out_dir is None:
+            return tempfile.mkdtemp(prefix="dacairl-workflow-")
+        os.makedirs(self.out_dir, exist_ok=True)
+        name = f"n{config.expert_size}-m{config.augmented_size}-seed{config.seed}-"
+        return tempfile.mkdtemp(prefix=name, dir=self.out_dir)
+
+    def run_workflow(self, values: dict, panel: TrainingPanel) -> str:
+        """Run the DAC-AIRL workflow stage by stage in a new folder; Stop ends it at the next metrics row or the
+        next stage."""
+        stages_w = self.controls.stages
         panel.result = panel.trainer = panel.out_dir = None
         stages_w.value = 0
-        budget = {"dac": values["steps"], "dac-airl": values["airl_steps"], "airl-only": values["airl_steps"]}
-        config = replace(base, env_id=env_id, expert_size=values["expert_size"],
-                         augmented_size=values["augmented_size"], dac_steps=values["steps"],
-                         airl_steps=values["airl_steps"], seed=values["seed"], data_seed=data_seed,
-                         eval_episodes=eval_episodes, eval_every=max(1, max(budget.values()) // evals))
-        if out_dir is None:  # made after the config's checks (m > n, ...): a refused Run leaves no folder
-            folder = tempfile.mkdtemp(prefix="dacairl-workflow-")
-        else:
-            os.makedirs(out_dir, exist_ok=True)
-            name = f"n{config.expert_size}-m{config.augmented_size}-seed{config.seed}-"
-            folder = tempfile.mkdtemp(prefix=name, dir=out_dir)
+        config, budget = self.workflow_config(values)
+        folder = self.new_folder(config)  # made after the config's checks (m > n, ...): a refused Run leaves none
         panel.out_dir = folder
-        panel.output.append_stdout(f"DAC-AIRL workflow on {env_id} in {folder}\n")
+        panel.output.append_stdout(f"DAC-AIRL workflow on {self.env_id} in {folder}\n")
 
         def on_row(_stage: str, step: int, metrics: dict[str, Any]) -> None:
             panel.callback(step, metrics)
@@ -529,20 +595,16 @@ def training_panel(env_id: str = "InvertedPendulum-v5",
             stages_w.value = k
             panel.output.append_stdout(f"{panel.phase}: {text} ({time.monotonic() - started:.0f} s)\n")
         panel.result = result
+        return self.show_workflow_result(panel, result, folder, time.monotonic() - t0)
+
+    @staticmethod
+    def show_workflow_result(panel: TrainingPanel, result: Any, folder: str, seconds: float) -> str:
+        """Put the workflow's table and figure in the output area; the status line."""
         panel.output.append_stdout(f"\n{result.results['table']}\n")
         png = (Path(folder) / "comparison.png").read_bytes()
         panel.output.outputs += ({"output_type": "display_data", "metadata": {},
                                   "data": {"image/png": base64.b64encode(png).decode("ascii"),
                                            "text/plain": f"<comparison figure: {folder}/comparison.png>"}},)
         rows = {r["method"]: r["normal_mean"] for r in result.results["rows"]}
-        return (f"done: {time.monotonic() - t0:.0f} s; return DAC-AIRL {rows['DAC-AIRL']:.1f}, AIRL-only "
+        return (f"done: {seconds:.0f} s; return DAC-AIRL {rows['DAC-AIRL']:.1f}, AIRL-only "
                 f"{rows['AIRL-only']:.1f}, DAC {rows['DAC']:.1f}, expert {rows['expert']:.1f}")
-
-    if all(a == WORKFLOW for a in algos):
-        title = f"Run the DAC-AIRL workflow on {env_id}"
-    else:
-        title = f"Train an imitation learner on {env_id}" + (
-            " or run the DAC-AIRL workflow" if WORKFLOW in algos else "")
-    panel = TrainingPanel(controls, train, title=title, buttons=buttons)
-    panel.result = panel.trainer = panel.out_dir = None
-    return panel

@@ -1,0 +1,97 @@
+"""Tests of dacairl.algorithms.reward_transfer: learned rewards (AIRL's g, DAC's D) as PPO's reward in a new
+domain, with the absorbing state's value at a termination, and the env's reward as the ceiling."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from dacairl.algorithms.airl import AIRL, AIRLConfig
+from dacairl.algorithms.dac import DAC, DACConfig
+from dacairl.algorithms.discriminators import AIRLDiscriminatorConfig, DACDiscriminatorConfig
+from dacairl.algorithms.reward_transfer import (DACReward, load_transfer_reward, rollout_reward_fn, source_of,
+                                                 train_on_reward)
+from dacairl.learners import PPOConfig, RunConfig, SACConfig, TD3Config
+from dacairl.learners.ppo import Rollout
+
+ENV = "InvertedPendulum-v5"
+PPO = PPOConfig(n_steps=128, n_epochs=1, minibatch_size=64, hidden=(16, 16))
+
+
+@pytest.fixture(scope="module")
+def airl_reward(expert, tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("airl")
+    cfg = AIRLConfig(ppo=PPO, disc=AIRLDiscriminatorConfig(reward_hidden=(16,), potential_hidden=(16,)),
+                     disc_batch_size=64, disc_updates_per_round=2)
+    AIRL(expert, cfg).train(RunConfig(env_id=ENV, total_steps=256, eval_every=0, eval_episodes=1),
+                            run_dir=run_dir, progress=False)
+    return run_dir / "reward_g.pt"
+
+
+@pytest.fixture(scope="module")
+def dac_run(expert, tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("dac")
+    small = {"hidden": (16, 16), "learning_starts": 100, "batch_size": 32, "buffer_size": 2_000}
+    cfg = DACConfig(td3=TD3Config(**small), sac=SACConfig(**small), disc=DACDiscriminatorConfig(hidden=(16,)),
+                    disc_batch_size=32)
+    DAC(expert, cfg).train(RunConfig(env_id=ENV, total_steps=300, eval_every=0, eval_episodes=1,
+                                     checkpoint_every=300), run_dir=run_dir, progress=False)
+    return run_dir
+
+
+def rollout(obs, actions, terminated) -> Rollout:
+    t = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float32))  # noqa: E731
+    zeros = torch.zeros(len(obs), 1)
+    return Rollout(t(obs)[:, None], t(obs)[:, None], t(actions)[:, None], zeros, zeros, zeros,
+                   t(terminated)[:, None], zeros, t(obs)[:, None], zeros)
+
+
+def test_airl_reward_adds_the_absorbing_future_at_a_termination(airl_reward):
+    reward = load_transfer_reward(airl_reward, ENV)
+    assert source_of(reward) == "airl" and source_of(None) == "env"
+    obs = np.random.default_rng(0).normal(size=(3, 4)).astype(np.float32)
+    fn = rollout_reward_fn(reward, np.array([-3.0]), np.array([3.0]), gamma=0.9)
+    r = fn(rollout(obs, np.zeros((3, 1)), [0, 1, 0]))[:, 0].numpy()
+    g = reward(obs)
+    np.testing.assert_allclose(r, g + np.array([0, 1, 0]) * 0.9 * reward.absorbing_reward / 0.1, rtol=1e-5)
+
+
+def test_dac_reward_is_the_logit_with_the_indicator_and_clipped_actions(dac_run):
+    reward = load_transfer_reward(dac_run, ENV)
+    assert isinstance(reward, DACReward) and source_of(reward) == "dac"
+    obs = np.random.default_rng(1).normal(size=(2, 4)).astype(np.float32)
+    fn = rollout_reward_fn(reward, np.array([-3.0]), np.array([3.0]), gamma=0.99)
+    r = fn(rollout(obs, np.array([[5.0], [-1.0]]), [1, 0]))[:, 0].numpy()
+    x = torch.cat([torch.as_tensor(obs), torch.zeros(2, 1), torch.tensor([[3.0], [-1.0]])], dim=-1)
+    with torch.no_grad():
+        logit = reward.score.disc.score(x).numpy()
+    s_a = torch.cat([torch.zeros(1, 4), torch.ones(1, 1), torch.zeros(1, 1)], dim=-1)
+    with torch.no_grad():
+        r_abs = float(reward.score.disc.score(s_a)[0])
+    np.testing.assert_allclose(r, logit + np.array([1, 0]) * 0.99 * r_abs / 0.01, rtol=1e-5)
+
+
+def test_rewards_of_another_env_or_no_file_are_refused(airl_reward, dac_run, tmp_path):
+    with pytest.raises(ValueError, match="not on 'Hopper-v5'"):
+        load_transfer_reward(airl_reward, "Hopper-v5")
+    with pytest.raises(ValueError, match="not on 'Hopper-v5'"):
+        load_transfer_reward(dac_run, "Hopper-v5")
+    with pytest.raises(FileNotFoundError, match="AIRL reward file"):
+        load_transfer_reward(tmp_path / "missing.pt", ENV)
+
+
+def test_a_policy_trains_on_a_learned_reward_and_records_its_source(airl_reward, tmp_path):
+    reward = load_transfer_reward(airl_reward, ENV)
+    run = RunConfig(env_id=ENV, total_steps=256, eval_every=0, eval_episodes=1)
+    result = train_on_reward(reward, run, PPO, run_dir=tmp_path, progress=False, reward_path=str(airl_reward))
+    config = json.loads((tmp_path / "config.json").read_text())
+    assert config["algo"] == "transfer" and config["transfer"]["source"] == "airl"
+    assert config["transfer"]["reward_path"] == str(airl_reward) and result.final_eval is not None
+    learned = [row["train/reward_mean"] for row in result.history if "train/reward_mean" in row]
+    baseline = train_on_reward(None, run, PPO, progress=False)
+    env = [row["train/reward_mean"] for row in baseline.history if "train/reward_mean" in row]
+    # InvertedPendulum pays 1 per step alive (0 on the falling step); g pays something else
+    assert env and all(0.0 < r <= 1.0 for r in env) and not np.allclose(learned, env)
