@@ -641,7 +641,7 @@ def test_interrupted_pipeline_resumes_at_its_first_unfinished_stage(aug_swept, t
     for stage in ("evaluate", "report"):
         marker_path(folder, stage).unlink()
         for rel in STAGE_OUTPUTS[stage]:
-            (folder / rel).unlink()
+            (folder / rel).unlink(missing_ok=True)  # comparison.png: only with a figure writer
     policy = folder / "dac-airl" / "policy.pt"
     mtime = policy.stat().st_mtime_ns
     again = run_one(spec, copy)

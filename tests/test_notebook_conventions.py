@@ -134,3 +134,100 @@ def test_no_compared_output_is_a_number_of_a_rollout(path):
     cells = rollout_cells_with_compared_numbers(json.loads(path.read_text()))
     assert cells == [], (f"code cells {cells} roll out or train a policy and nbval compares the numbers they "
                          "print, which differ between CPUs: tag them nbval-ignore-output and assert what holds")
+
+
+# -- every notebook is a lab: objectives first, summary and questions last, exercises paired with checkers ---
+
+
+def markdown_headings(nb: dict) -> list[str]:
+    """The level-2 headings of ``nb``'s markdown cells, in order."""
+    return [line[3:].strip() for c in nb["cells"] if c["cell_type"] == "markdown"
+            for line in "".join(c["source"]).splitlines() if line.startswith("## ")]
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_is_a_lab_with_objectives_summary_and_questions(path):
+    nb = json.loads(path.read_text())
+    markdown = [c for c in nb["cells"] if c["cell_type"] == "markdown"]
+    headings = markdown_headings(nb)
+    assert headings[0] == "Objectives of this notebook", "the first section after the title: the objectives"
+    objectives = "".join(markdown[1]["source"]) if len(markdown) > 1 else ""
+    assert objectives.startswith("## Objectives of this notebook")
+    assert 3 <= sum(line.startswith("- ") for line in objectives.splitlines()) <= 5, "3-5 objectives"
+    assert headings[-2:] == ["Summary", "Questions"], "a lab ends with its summary, then its questions"
+    questions = "".join(markdown[-1]["source"]).split("### ")[0]
+    assert 3 <= len(re.findall(r"^\d+\. ", questions, flags=re.M)) <= 5, "3-5 questions"
+    assert nb["cells"][-1]["cell_type"] == "markdown"
+
+
+#: Words of the project's history that belong in docs/findings/, not in what a lab teaches.
+HISTORY_WORDS = re.compile(r"\b((?-i:DESIGN)|the issue|needed (four|three|two) fixes|our four|"
+                           r"today's default|"
+                           r"before the .{0,20}default)\b", re.I)
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_markdown_teaches_and_leaves_history_to_the_findings(path):
+    nb = json.loads(path.read_text())
+    for index, cell in enumerate(nb["cells"]):
+        if cell["cell_type"] == "markdown":
+            match = HISTORY_WORDS.search("".join(cell["source"]))
+            assert match is None, f"cell {index}: {match.group(0)!r} is history (docs/findings/)"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_each_exercise_is_followed_by_its_checker(path):
+    from dacairl.ui.labs import CHECK_TAG, SOLUTION_TAG, exercise_cells
+
+    nb = json.loads(path.read_text())
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    for i, cell in enumerate(code):
+        tags = cell["metadata"].get("tags", [])
+        if SOLUTION_TAG in tags:
+            check = code[i + 1] if i + 1 < len(code) else None
+            assert check is not None and CHECK_TAG in check["metadata"].get("tags", []), \
+                f"code cell {i}: an exercise is followed by its checker cell"
+            name = re.search(r"^def (\w+)\(", "".join(cell["source"]), flags=re.M).group(1)
+            solution, checker = exercise_cells(name)
+            assert "".join(cell["source"]) == solution.source, f"code cell {i}: {name} as in dacairl.ui.labs"
+            assert "".join(check["source"]) == checker.source
+            # the checker's verdict is deterministic, so nbval compares it: it must have been stored as a pass
+            assert "nbval-ignore-output" not in check["metadata"].get("tags", [])
+            assert "".join("".join(o.get("text", "")) for o in check["outputs"]).startswith("PASS  Correct!")
+        elif CHECK_TAG in tags:
+            assert i > 0 and SOLUTION_TAG in code[i - 1]["metadata"].get("tags", []), \
+                f"code cell {i}: a checker cell follows its exercise"
+
+
+def test_every_exercise_is_in_a_notebook():
+    from dacairl.ui.labs import SOLUTIONS
+
+    sources = "\n".join("".join(c["source"]) for p in NOTEBOOKS for c in json.loads(p.read_text())["cells"])
+    missing = [name for name in SOLUTIONS if f"def {name}(" not in sources]
+    assert missing == [], f"exercises no notebook teaches: {missing}"
+
+
+#: Widgets whose state is not stored: their cells' outputs (a widget view) are not compared.
+WIDGET_CALL = re.compile(r"\b(explorer|gradient_penalty_control|absorbing_control|alpha_control"
+                         r"|training_panel"
+                         r"|dataset_panel)\s*\(")
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_widget_cells_are_not_compared(path):
+    nb = json.loads(path.read_text())
+    for index, cell in enumerate(nb["cells"]):
+        if cell["cell_type"] == "code" and WIDGET_CALL.search("".join(cell["source"])):
+            assert "nbval-ignore-output" in cell["metadata"].get("tags", []), \
+                f"cell {index} shows a widget: tag it nbval-ignore-output"
+
+
+def test_lab_rules_reject_a_notebook_without_objectives():
+    nb = synthetic_notebook("SEED = 1", "")
+    assert markdown_headings(nb) == []
+    objectives = {"cell_type": "markdown", "metadata": {}, "source": "## Objectives of this notebook\n- a"}
+    nb["cells"].insert(1, objectives)
+    assert markdown_headings(nb) == ["Objectives of this notebook"]
+    assert HISTORY_WORDS.search("The AIRL half needed four fixes before this meant anything")
+    assert HISTORY_WORDS.search("(DESIGN allows it)") and not HISTORY_WORDS.search("the design of f")
+    assert WIDGET_CALL.search('explorer(experiment="domain-shift")') and not WIDGET_CALL.search("explore = 1")

@@ -346,8 +346,8 @@ def test_results_section_shows_the_alpha_sweep_and_its_budget(monkeypatch, tmp_p
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     text = report.results_section()
     assert "**Fig. 10 (alpha sweep)**" in text and "50k steps per run (the paper: 600k; a reduced-budget stand-in)" in text
-    assert "| 0 | zero | -80.0 | -80.0 | 250.0 | 250.0 | 1 seed, finished |" in text
-    assert "| 0.25 | zero | -100.0 | -80.0 | 10.0 | 250.0 | 1 seed, 0 finished; at 20k of 50k steps |" in text
+    assert "| 0 | defaults | -80.0 | -80.0 | 250.0 | 250.0 | 1 seed, finished |" in text
+    assert "| 0.25 | defaults | -100.0 | -80.0 | 10.0 | 250.0 | 1 seed, 0 finished; at 20k of 50k steps |" in text
 
 
 def test_alpha_sweep_with_two_seeds_shows_each_run_beside_the_mean(monkeypatch, tmp_path):
@@ -365,5 +365,5 @@ def test_alpha_sweep_with_two_seeds_shows_each_run_beside_the_mean(monkeypatch, 
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     text = report.results_section()
     assert "| per seed: hardcore / normal | runs |" in text
-    assert "| 0.75 | zero | -75.0 | -75.0 | 100.0 | 100.0 | s0 -40.0 / 300.0; s1 -110.0 / -100.0 | 2 seeds, finished |" \
+    assert "| 0.75 | defaults | -75.0 | -75.0 | 100.0 | 100.0 | s0 -40.0 / 300.0; s1 -110.0 / -100.0 | 2 seeds, finished |" \
         in text
