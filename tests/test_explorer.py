@@ -116,7 +116,7 @@ def test_unpublished_run_says_not_run_with_its_command(tmp_path):
     assert "python -m dacairl results publish runs/sweeps/domain-shift-paper" in explorer.missing.value
     # its policy is not in this folder: the caption says no filmstrip yet, and how to make one
     assert "no filmstrip yet" in explorer.frames.children[0].value
-    assert "make_filmstrips" in explorer.frames.children[0].value
+    assert ex.FILMSTRIP_COMMAND in explorer.frames.children[0].value
 
 
 def test_paper_numbers_beside_the_returns():

@@ -111,28 +111,41 @@ def _expert(env_id):
 def test_a_verdict_rests_on_the_runs_of_one_rule_set_and_names_it():
     today = {"name": "dac", "absorbing_action": "zero", "absorbing_in_actor_loss": False, "disc": {"bce_weight": 1.0}}
     before = {"name": "dac", "absorbing_action": "policy", "absorbing_in_actor_loss": True, "disc": {"bce_weight": 0.5}}
-    airl = [_run("airl", seed=s, hardcore=-55.0) for s in (0, 1)]  # PPO: no pin applies, counted under either set
-    old = [_run("dac", seed=s, hardcore=-90.0, algorithm=before) for s in (0, 1)]
+    airl = [_run("airl", seed=s, hardcore=-55.0, normal=300.0) for s in (0, 1)]  # PPO: no pin applies
+    old = [_run("dac", seed=s, hardcore=-90.0, normal=300.0, algorithm=before) for s in (0, 1)]
     claim = next(c for c in report.CLAIMS if c.paper == "Table 1")
     v = report.verdict_of(claim, airl + old, [])
     assert v.verdict == report.REPRODUCED
-    assert v.ours == ("AIRL -55.0 (2 seeds), DAC -90.0 (2 seeds); 600k steps; runs with policy action in s_a, "
-                      "s_a rows in the actor loss, DAC loss 0.5 x BCE")
-    new = [_run("dac", seed=2, hardcore=-40.0, algorithm=today)]  # today's rules decide once they have a run
+    assert v.ours.startswith("hardcore return AIRL -55.0 [-55.0, -55.0] (2) (paper -56.6 outside the interval")
+    assert v.ours.endswith("600k steps; runs with policy action in s_a, s_a rows in the actor loss, DAC loss 0.5 x BCE")
+    new = [_run("dac", seed=2, hardcore=-40.0, normal=300.0, algorithm=today)]  # today's rules decide once they have a run
     v = report.verdict_of(claim, airl + old + new, [])
     assert v.verdict == report.NOT_REPRODUCED  # -40 alone, never pooled with the old runs' -90
-    assert v.ours == "AIRL -55.0 (2 seeds), DAC -40.0 (1 seed); 600k steps; runs of today's defaults"
+    assert "DAC -40.0 (1 seed) (paper -77.2, no interval with 1 seed;" in v.ours
+    assert v.ours.endswith("600k steps; runs of today's defaults")
     unfinished = [dict(new[0], complete=False)]  # no finished run of today's rules: the earlier set decides
     assert report.verdict_of(claim, airl + old + unfinished, []).verdict == report.REPRODUCED
 
 
-def test_table1_verdict_rests_on_the_mean_hardcore_returns():
-    dac = [_run("dac", seed=s, hardcore=h) for s, h in ((0, -70.0), (1, -50.0))]  # mean -60
-    airl = [_run("airl", seed=s, hardcore=h) for s, h in ((0, -55.0), (1, -63.0))]  # mean -59
-    v = report.judge_domain_shift(dac + airl)
-    assert v.verdict == report.REPRODUCED and v.ours == "AIRL -59.0 (2 seeds), DAC -60.0 (2 seeds); 600k steps"
+def _hardcore(mean, final_rewards):
+    return {"mean": mean, "final_rewards": final_rewards, "lengths": [100] * len(final_rewards)}
+
+
+def test_table1_verdict_rests_on_the_mean_hardcore_returns_and_walking():
+    dac = [_run("dac", seed=s, hardcore=h, normal=300.0) for s, h in ((0, -70.0), (1, -50.0))]  # mean -60
+    airl = [_run("airl", seed=s, hardcore=h, normal=n) for s, h, n in ((0, -55.0, 300.0), (1, -63.0, -100.0))]
+    airl[0]["final_hardcore_eval"] = _hardcore(-55.0, [-100.0, -100.0, 0.1, 0.2])  # an old record: no "fell"
+    airl[1]["final_hardcore_eval"] = _hardcore(-63.0, [-100.0] * 4)
+    v = report.judge_domain_shift(dac + airl, _expert)  # mean -59, above -60; one AIRL seed of two walks
+    assert v.verdict == report.REPRODUCED
+    assert v.ours.startswith("hardcore return AIRL -59.0 [-63.0, -55.0] (2) (paper -56.6 inside the interval; "
+                             "falls 75% [50%, 100%] (2); walks on normal terrain in 1 of 2 seeds), DAC -60.0 "
+                             "[-70.0, -50.0] (2) (paper -77.2 outside the interval; falls not recorded; walks on "
+                             "normal terrain in 2 of 2 seeds)")
+    airl[0]["final_eval"]["mean"] = 200.0  # neither AIRL run walks: a higher return is not transfer
+    assert report.judge_domain_shift(dac + airl, _expert).verdict == report.PARTIAL
     airl[1]["final_hardcore_eval"]["mean"] = -65.0  # mean -60: not above DAC's
-    assert report.judge_domain_shift(dac + airl).verdict == report.NOT_REPRODUCED
+    assert report.judge_domain_shift(dac + airl, _expert).verdict == report.NOT_REPRODUCED
     assert report.judge_domain_shift(dac) is None  # nothing to compare with
     assert report.judge_domain_shift([_run("dac", complete=False, hardcore=0.0)] + airl) is None
 
@@ -177,7 +190,9 @@ def test_augmentation_verdicts_need_every_scale(experiment, key, judge):
     first = _pipeline(experiment, scales[0], 0, -50.0, -60.0, key)
     assert judge([]) is None
     v = judge(first)
-    assert v.verdict == report.PARTIAL and "-50.0 vs -60.0 (1 seed)" in v.ours and "not run:" in v.ours
+    assert v.verdict == report.PARTIAL and "-50.0 (1 seed) vs -60.0 (1 seed)" in v.ours and "not run:" in v.ours
+    if experiment == "augmentation-hardcore":  # Table 2 prints numbers: each is placed against the interval
+        assert "DAC-AIRL paper -59.8, no interval with 1 seed" in v.ours
     every = [r for pair in scales for r in _pipeline(experiment, pair, 0, -50.0, -60.0, key)]
     assert judge(every).verdict == report.REPRODUCED
     worse = _pipeline(experiment, scales[1], 1, -90.0, -60.0, key)  # seed 1 of scale 2: mean -70 vs -60
@@ -199,7 +214,11 @@ def test_alpha_sweep_verdict_needs_a_walking_mix_near_minus_40():
     assert v.verdict == report.NOT_REPRODUCED and v.ours.startswith("no 0 < alpha < 1 walks")
     walking = _mixed(0.75, 0, [290.0] * 5, [-45.0] * 5)
     v = report.judge_alpha_sweep([standing, walking], _expert)
-    assert v.verdict == report.REPRODUCED and "alpha 0.75: hardcore -45.0, normal 290.0" in v.ours
+    assert v.verdict == report.REPRODUCED and "alpha 0.75: hardcore -45.0 (1 seed), normal 290.0 (1 seed)" in v.ours
+    assert "paper -40.0, no interval with 1 seed" in v.ours
+    second = _mixed(0.75, 1, [290.0] * 5, [-35.0] * 5)
+    assert "hardcore -40.0 [-45.0, -35.0] (2)" in report.judge_alpha_sweep([walking, second], _expert).ours
+    assert "paper -40.0 inside the interval" in report.judge_alpha_sweep([walking, second], _expert).ours
     falling = _mixed(0.75, 0, [290.0] * 5, [-80.0] * 5)
     assert report.judge_alpha_sweep([standing, falling], _expert).verdict == report.NOT_REPRODUCED
     assert report.judge_alpha_sweep([_mixed(1.0, 0, [300.0] * 5, [-30.0] * 5)], _expert) is None  # pure DAC
@@ -207,9 +226,9 @@ def test_alpha_sweep_verdict_needs_a_walking_mix_near_minus_40():
 
 def test_a_claim_without_paper_runs_is_lab_size_only_or_not_yet_run():
     claim = next(c for c in report.CLAIMS if c.paper == "Table 1")
-    lab = [_run("dac", hardcore=-60.0, steps=50_000), _run("airl", hardcore=-50.0, steps=50_000)]
+    lab = [_run("dac", hardcore=-60.0, steps=50_000), _run("airl", hardcore=-50.0, normal=300.0, steps=50_000)]
     v = report.verdict_of(claim, [], lab)
-    assert v.verdict == report.LAB_SIZE_ONLY and v.ours.startswith("`--size lab` only: AIRL -50.0")
+    assert v.verdict == report.LAB_SIZE_ONLY and v.ours.startswith("`--size lab` only: hardcore return AIRL -50.0")
     assert report.verdict_of(claim, [], []).verdict == report.NOT_YET_RUN
     assert report.verdict_of(claim, [_run("dac", complete=False, hardcore=0.0)], []).verdict == report.NOT_YET_RUN
     assert report.verdict_of(claim, lab, []).verdict == report.REPRODUCED
@@ -219,7 +238,8 @@ def test_claims_table_has_one_row_per_claim_and_its_rules():
     text = report.claims_section()
     for claim in report.CLAIMS:
         assert f"| {claim.paper} | {claim.claim} |" in text and f"- {claim.paper}: {claim.rule}." in text
-    assert {c.paper for c in report.CLAIMS} == {"Fig. 2", "Fig. 6", "Table 1", "Fig. 8", "Table 2", "Fig. 10"}
+    assert {c.paper for c in report.CLAIMS} == {"Fig. 2", "Fig. 6", "Table 1", "Fig. 8", "Table 2", "Fig. 10",
+                                                "beyond"}
 
 
 def test_speed_section_shows_the_update_profile_when_recorded(monkeypatch, tmp_path):
@@ -249,7 +269,8 @@ def test_results_section_reads_the_published_records(monkeypatch, tmp_path):
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     text = report.results_section()
     # the last two: no hardcore curve, the mean of the normal curve's (at most 5) evaluations
-    assert "| dacairl DAC (td3) | -50.0 | -55.0 | -65.0 | -70.0 | -60.0 | 301.2 | - | 195.0 | 1 seed, finished |" in text
+    assert ("| dacairl DAC (td3) | -50.0 (1 seed) | -55.0 (1 seed) | -65.0 (1 seed) | -70.0 (1 seed) | -60.0 (1 seed) "
+            "| 301.2 (1 seed) | - | 195.0 (1 seed) | 1 seed, finished |") in text
     assert "| paper AIRL | -50.9 | -56.7 | -57.3 | -58.5 | -56.6 |" in text
     assert "| dacairl DAC (td3) | 0 | 20,000 | 20,000 | 301.2 |" in text
 
@@ -280,14 +301,15 @@ def test_results_section_shows_the_augmentation_experiments(monkeypatch, tmp_pat
         curve = ([100_000, 600_000], [280.0, final]) if arm["algo"] == "dac-airl" else ([600_000], [final])
         append_record(tmp_path / "augmentation-normal-paper.jsonl", _arm(arm, True, 600_000, final, -60.0, curve))
     text = report.results_section()
-    assert "| 5k -> 100k | -59.8 | -62.1 | -50.0 | -61.0 | -80.0 | 1 seed, finished |" in text
-    assert "| 30k -> 150k | -52.7 | -60.6 | -66.0 | - | -70.0 | 1 seed, 0 finished; seed 0 DAC-AIRL at 250k of 600k |" \
-        in text
+    assert "| 5k -> 100k | -59.8 | -62.1 | -50.0 (1 seed) | -61.0 (1 seed) | -80.0 (1 seed) | 1 seed, finished |" in text
+    assert ("| 30k -> 150k | -52.7 | -60.6 | -66.0 (1 seed) | - | -70.0 (1 seed) | 1 seed, 0 finished; seed 0 DAC-AIRL "
+            "at 250k of 600k |") in text
     assert "| 30k -> 300k | -45.1 | -57.3 | - | - | - | not run |" in text
     assert "| average | -52.5 | -60.0 | - | - | | |" in text
     card = json.loads((report.ASSETS / "experts" / "BipedalWalker-v3.json").read_text())
     assert f"first evaluation at or above 90% of the expert ({0.9 * card['evaluation']['return_mean']:.1f})" in text
-    assert "| 30k -> 300k | 250.0 | 285.0 | 200.0 | 100,000 | not within 600,000 | 1 seed, finished |" in text
+    assert ("| 30k -> 300k | 250.0 (1 seed) | 285.0 (1 seed) | 200.0 (1 seed) | 100,000 | not within 600,000 | "
+            "1 seed, finished |") in text
     assert text.index("Table 2") < text.index("Fig. 8")
 
 
@@ -302,7 +324,7 @@ def test_each_size_of_augmentation_results_has_its_block_naming_its_budget(monke
                       _arm(arm, True, arm["target_steps"], 100.0, hc, ([arm["target_steps"]], [100.0])))
     text = report.results_section()
     assert "`--size lab`: DAC 100k steps, each AIRL run 600k (the paper: 600k each; a reduced-budget stand-in)" in text
-    assert "| 30k -> 300k | -45.1 | -57.3 | -55.0 | -65.0 | -90.0 | 1 seed, finished |" in text
+    assert "| 30k -> 300k | -45.1 | -57.3 | -55.0 (1 seed) | -65.0 (1 seed) | -90.0 (1 seed) | 1 seed, finished |" in text
     paper = grid("augmentation-hardcore", "paper")[2]
     for arm in paper.arms():  # a paper-size record gets its block, first; the lab block stays
         append_record(tmp_path / "augmentation-hardcore-paper.jsonl",
@@ -326,7 +348,7 @@ def test_table2_average_over_the_papers_scales(monkeypatch, tmp_path):
                for arm, hc in zip(spec.arms(), (-90.0, dac_airl, airl_only))]
     block = report.table2_block(records)
     assert "| average | -52.5 | -60.0 | -40.0 | -62.0 | | |" in block
-    assert block.count("1 seed, finished") == 3
+    assert block.count("| 1 seed, finished |") == 3 + 9  # the scales, then each of their arms
 
 
 def test_results_section_shows_the_alpha_sweep_and_its_budget(monkeypatch, tmp_path):
@@ -346,8 +368,10 @@ def test_results_section_shows_the_alpha_sweep_and_its_budget(monkeypatch, tmp_p
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     text = report.results_section()
     assert "**Fig. 10 (alpha sweep)**" in text and "50k steps per run (the paper: 600k; a reduced-budget stand-in)" in text
-    assert "| 0 | defaults | -80.0 | -80.0 | 250.0 | 250.0 | 1 seed, finished |" in text
-    assert "| 0.25 | defaults | -100.0 | -80.0 | 10.0 | 250.0 | 1 seed, 0 finished; at 20k of 50k steps |" in text
+    assert ("| 0 | defaults | -80.0 (1 seed) | -80.0 (1 seed) | - | - | - | - | 250.0 (1 seed) | 250.0 (1 seed) "
+            "| 1 seed, finished |") in text
+    assert ("| 0.25 | defaults | -100.0 (1 seed) | -80.0 (1 seed) | - | - | - | - | 10.0 (1 seed) | 250.0 (1 seed) "
+            "| 1 seed, 0 finished; at 20k of 50k steps |") in text
 
 
 def test_alpha_sweep_with_two_seeds_shows_each_run_beside_the_mean(monkeypatch, tmp_path):
@@ -365,5 +389,50 @@ def test_alpha_sweep_with_two_seeds_shows_each_run_beside_the_mean(monkeypatch, 
     monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
     text = report.results_section()
     assert "| per seed: hardcore / normal | runs |" in text
-    assert "| 0.75 | defaults | -75.0 | -75.0 | 100.0 | 100.0 | s0 -40.0 / 300.0; s1 -110.0 / -100.0 | 2 seeds, finished |" \
-        in text
+    assert ("| 0.75 | defaults | -75.0 [-110.0, -40.0] (2) | -75.0 [-110.0, -40.0] (2) | - | - | - | - | "
+            "100.0 [-100.0, 300.0] (2) | 100.0 [-100.0, 300.0] (2) | s0 -40.0 / 300.0; s1 -110.0 / -100.0 | "
+            "2 seeds, finished |") in text
+
+
+def test_tables_of_several_seeds_show_intervals_counts_and_falls(monkeypatch, tmp_path):
+    from dacairl.lab import results
+    from dacairl.lab.stats import summarize
+
+    specs = [s for s in grid("domain-shift", "paper") if s.algo == "airl"][:4]
+    returns = (-101.3, -95.7, -82.8, -98.2)
+    lines = [json.dumps({
+        "run_id": spec.run_id, "experiment": spec.experiment, "size": "paper", "algo": "airl", "learner": "ppo",
+        "env_id": spec.env_id, "seed": spec.seed, "spec": spec.to_dict(), "steps": 600_000, "complete": True,
+        "target_steps": 600_000, "final_eval": {"mean": 300.0, "final_rewards": [0.1], "lengths": [1600]},
+        "final_hardcore_eval": {"mean": ret, "seeds": [42], "returns": [ret], "lengths": [100 + spec.seed],
+                                "final_rewards": [-100.0 if spec.seed else 0.2]},
+        "curve": {"step": [600_000], "eval/return_mean": [300.0]}}) for spec, ret in zip(specs, returns)]
+    (tmp_path / "domain-shift-paper.jsonl").write_text("\n".join(lines) + "\n")
+    monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
+    text = report.results_section()
+    cell = str(summarize(returns))
+    assert cell.endswith("(4)") and "[" in cell
+    falls = summarize([0.0, 100.0, 100.0, 100.0]).format(0, "%")
+    assert (f"| dacairl AIRL (ppo) | {cell} | {falls} | {summarize([100, 101, 102, 103]).format(0)} | - | - | "
+            "300.0 [300.0, 300.0] (4) | 0% [0%, 0%] (4) | 4 seeds, finished |") in text
+
+
+def _tuning(setting, seed, final, last, experiment="airl-tuning"):
+    return _run("airl", seed=seed, normal=final, curve=([1, 2, 3, 4, 5], [last] * 4 + [final]),
+                experiment=experiment, spec={"overrides": [list(kv) for kv in setting]})
+
+
+def test_airl_tuning_verdict_counts_seeds_at_the_target_per_setting():
+    default = [_tuning((), s, 290.0, 200.0, "domain-shift") for s in range(4)]  # last 5 below 250
+    assert report.judge_airl_tuning(default) is None  # not yet run until an airl-tuning run finished
+    tuned = (("entropy_weight", 0.1),)
+    two = [_tuning(tuned, s, 290.0, 270.0) for s in (0, 1)]
+    v = report.judge_airl_tuning(default + two)
+    assert v.verdict == report.PARTIAL  # 2 of 2 at the target: seeds 2 and 3 could still make 3 of 4
+    assert "default: 0 of 4 seeds at the target" in v.ours and "entropy_weight=0.1: 2 of 2 seeds" in v.ours
+    three = two + [_tuning(tuned, 2, 285.0, 260.0), _tuning(tuned, 3, 100.0, 100.0)]
+    assert report.judge_airl_tuning(default + three).verdict == report.REPRODUCED
+    missed = [_tuning(tuned, s, 290.0 if s == 0 else 100.0, 270.0) for s in range(4)]
+    assert report.judge_airl_tuning(default + missed).verdict == report.NOT_REPRODUCED
+    claim = next(c for c in report.CLAIMS if c.paper == "beyond")
+    assert report.verdict_of(claim, default, []).verdict == report.NOT_YET_RUN

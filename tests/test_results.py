@@ -281,3 +281,16 @@ def test_final_table_keeps_each_augmentation_scale_apart():
     other = dict(_record(spec, spec.steps, 1.0), complete=True)
     assert augmentation_of(other) is None and arm_of(other) == "AIRL (ppo)"
     assert final_table([other])[0]["augmentation"] is None
+
+
+def test_falls_of_an_old_bipedalwalker_record_come_from_its_final_rewards():
+    from dacairl.lab.results import episode_outcomes
+
+    old = {"final_rewards": [-100.0, 0.3, -100.0, -100.0], "lengths": [100, 1600, 80, 120]}
+    out = episode_outcomes(old, "BipedalWalker-v3")
+    assert out == {"fall_rate": 0.75, "mean_length": 475.0, "mean_distance": None, "course_share": None}
+    assert episode_outcomes(old, "Hopper-v5")["fall_rate"] is None  # -100 means a fall only on BipedalWalker
+    new = {**old, "fell": [False, False, True, False], "distances": [10.0, 30.0], "course_shares": [0.1, 0.3]}
+    assert episode_outcomes(new, "BipedalWalker-v3") == {"fall_rate": 0.25, "mean_length": 475.0,
+                                                         "mean_distance": 20.0, "course_share": 0.2}
+    assert episode_outcomes(None, "BipedalWalker-v3")["fall_rate"] is None

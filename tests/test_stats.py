@@ -31,7 +31,17 @@ def test_one_seed_has_no_interval_and_says_so():
 
 def test_contains_answers_whether_the_paper_number_is_inside():
     s = summarize([-61.0, -46.1, -76.0, -70.0])
-    assert s.contains(s.mean) and not s.contains(s.high + 1.0) and "4 seeds" in str(s)
+    assert s.contains(s.mean) and not s.contains(s.high + 1.0) and str(s).endswith("] (4)")
+    assert s.versus(s.mean).endswith("inside the interval") and "outside" in s.versus(s.high + 1.0)
+    assert summarize([-46.1]).versus(-77.2) == "paper -77.2, no interval with 1 seed"
+
+
+def test_a_cell_shows_the_mean_its_interval_and_the_seed_count():
+    s = summarize([0.5, 1.0])
+    assert summarize([-46.1]).format() == "-46.1 (1 seed)"
+    assert summarize([2.0, 2.0, 2.0]).format() == "2.0 [2.0, 2.0] (3)"
+    low, high = s.low, s.high
+    assert s.format(2, "%") == f"0.75% [{low:.2f}%, {high:.2f}%] (2)"
 
 
 def test_non_finite_values_are_left_out_and_none_left_is_an_error():

@@ -16,6 +16,9 @@ same run::
 | dac       | ``DACConfig``   | ``DAC``   | td3, sac |
 | airl      | ``AIRLConfig``  | ``AIRL``  | ppo, sac |
 | mixed     | ``MixedConfig`` | ``Mixed`` | sac |
+
+Reward transfer (``train transfer``, ``dacairl.algorithms.reward_transfer``) is not in the table: it trains no
+discriminator and imitates no expert, only PPO on a given reward, whose settings are ``learner_config("ppo")``.
 """
 
 from __future__ import annotations

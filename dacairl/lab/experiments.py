@@ -19,8 +19,10 @@ ratios m / n; lab, the paper's (n, m) with 100k DAC steps and the paper's 600k s
 
 ``Experiment.grid(size)`` expands an experiment into its runs, one frozen spec each, with a stable
 ``run_id`` (readable fields + a hash of every setting, so a changed preset never reuses an old run's
-results). A spec is a ``RunSpec`` (one training run) or, for the augmentation experiments, a
-``PipelineSpec`` (one DAC-AIRL workflow of ``dacairl.lab.pipeline``: DAC, DAC-AIRL and AIRL-only).
+results). A spec is a ``RunSpec`` (one training run), for the augmentation experiments a
+``PipelineSpec`` (one DAC-AIRL workflow of ``dacairl.lab.pipeline``: DAC, DAC-AIRL and AIRL-only), and
+for reward-transfer a ``TransferSpec`` (a fresh PPO policy on a learned reward in hardcore terrain,
+``dacairl.algorithms.reward_transfer``; its DAC reward is a domain-shift DAC run of another sweep folder).
 
 | name                  | paper            | runs (quick / lab / paper) |
 |---|---|---|
@@ -30,6 +32,7 @@ results). A spec is a ``RunSpec`` (one training run) or, for the augmentation ex
 | augmentation-normal   | Fig. 8           | BipedalWalker-v3 pipelines 5k->25k, 30k->300k, 200k->1M x seeds; normal-terrain returns |
 | augmentation-hardcore | Table 2, Fig. 9  | BipedalWalker-v3 pipelines 5k->100k, 30k->150k, 30k->300k x seeds; hardcore returns |
 | alpha-sweep           | Fig. 10          | BipedalWalker-v3 x DAC-regulated AIRL, alpha 0 to 1 by 0.25 x seeds, as domain-shift |
+| reward-transfer       | (beyond)         | BipedalWalker-v3 hardcore x PPO on AIRL's g, DAC's D, the env reward x seeds |
 
 An experiment compares ``algos`` and, within each, ``variants``: sets of algorithm settings (overrides)
 that make one arm each, such as the alpha values of the alpha sweep. An augmentation experiment runs
@@ -56,11 +59,12 @@ from itertools import product
 from typing import Any
 
 from dacairl.algorithms.adversarial import AdversarialConfig, AdversarialTrainer
-from dacairl.algorithms.registry import algorithm_config, get_algorithm, make_trainer
+from dacairl.algorithms.registry import algorithm_config, get_algorithm, learner_config, make_trainer, set_setting
 from dacairl.data import TransitionDataset
 from dacairl.envs import HARDCORE_SEEDS, env_info
 from dacairl.lab import compat
 from dacairl.lab.pipeline import ARMS, PAPER_TABLE2, PipelineConfig
+from dacairl.learners.ppo import PPOConfig
 from dacairl.learners.run import RunConfig
 
 #: The three sizes of every experiment, smallest first.
@@ -72,7 +76,8 @@ PIPELINE_ALGO = "dac-airl"
 PIPELINE_ARMS: tuple[str, ...] = tuple(folder for _, folder, _ in ARMS if folder is not None)
 #: How records and tables name each algorithm.
 ALGO_NAMES: dict[str, str] = {"dac": "DAC", "airl": "AIRL", "mixed": "mixed", "dac-airl": "DAC-AIRL",
-                              "airl-only": "AIRL-only"}
+                              "airl-only": "AIRL-only", "airl-g": "PPO on AIRL's g", "dac-d": "PPO on DAC's D",
+                              "env": "PPO on the env reward"}
 
 Override = compat.Override
 
@@ -321,12 +326,160 @@ class PipelineSpec:
         return out
 
 
-Spec = RunSpec | PipelineSpec
+#: The arms of the reward-transfer experiment and the reward each trains on
+#: (``dacairl.algorithms.reward_transfer.SOURCES``): AIRL's exported g, DAC's discriminator, the env's reward.
+TRANSFER_ARMS: dict[str, str] = {"airl-g": "airl", "dac-d": "dac", "env": "env"}
+#: The learned rewards reward-transfer trains on: AIRL's g of the best normal-terrain AIRL run of the shipped
+#: domain-shift paper runs (seed 0: 271 at 600k steps; seeds 1-3 collapsed to -101, -109 and 164), a file
+#: relative to the repository root; and DAC's discriminator of the seed-0 DAC run of domain-shift at the same
+#: size, found in a sweep folder by its run id without the hash (any era of its pinned settings).
+TRANSFER_AIRL_REWARD = ("assets/results/policies/"
+                        "domain-shift_paper_airl-ppo_BipedalWalker-v3_x30k_t600k_s0_319eca68.reward_g.pt")
+TRANSFER_DAC_SEED = 0
+
+
+@dataclass(frozen=True)
+class TransferSpec:
+    """One reward-transfer run of an experiment grid (``dacairl.algorithms.reward_transfer.train_on_reward``):
+    a fresh PPO policy trained in the target domain on one arm's reward, evaluated with the env's true return.
+
+    The same contract as ``RunSpec``: ``run_id``, ``digest``, ``to_dict`` / ``from_dict``, ``record_ids``;
+    its folder is ``out_dir/runs/<run_id>/`` (a PPO run folder).
+    """
+
+    experiment: str
+    """Name of the experiment in ``EXPERIMENTS`` this run belongs to."""
+    size: str
+    """Size of the grid it came from: 'quick', 'lab' or 'paper'."""
+    arm: str
+    """Which reward PPO trains on: 'airl-g', 'dac-d' or 'env' (``TRANSFER_ARMS``)."""
+    env_id: str
+    """Environment."""
+    steps: int
+    """Environment steps to train for (PPO trains in whole rollouts and may run a little past it)."""
+    seed: int
+    """Seed of the run (networks, exploration, training episodes)."""
+    eval_every: int
+    """Evaluate the deterministic policy every this many env steps (0: only at the end)."""
+    eval_episodes: int
+    """Normal-terrain episodes per evaluation (evaluation seeds 10_000_000 + i)."""
+    reward: str | None = None
+    """Where the arm's reward comes from: for 'airl-g' a reward file relative to the repository root, for
+    'dac-d' the run id of a DAC run folder without its hash (``dac_run_prefix``), for 'env' None."""
+    hardcore: bool = True
+    """Train on BipedalWalker hardcore terrain (the shifted domain)."""
+    eval_hardcore: bool = True
+    """Also evaluate every time on the paper's hardcore seeds 42, 1126, 1140, 37 (BipedalWalker only)."""
+    hidden: tuple[int, ...] | None = None
+    """Hidden layers of PPO's actor and critic (None: PPO's default 64x64)."""
+    overrides: tuple[Override, ...] = ()
+    """Further PPO settings as (dotted key, value) pairs under ``ppo.``, e.g. ``("ppo.n_steps", 512)``."""
+
+    algo = "transfer"
+    """What runs: PPO on a given reward (``python -m dacairl train transfer``)."""
+    learner = "ppo"
+    """The policy optimiser."""
+    expert_size = 0
+    """Expert transitions: none (the reward it trains on was learned from them elsewhere)."""
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "hidden", None if self.hidden is None else tuple(int(h) for h in self.hidden))
+        set_(self, "overrides", tuple(sorted((str(k), _freeze(v)) for k, v in self.overrides)))
+        if self.size not in SIZES:
+            raise ValueError(f"unknown size {self.size!r}; valid: {', '.join(SIZES)}")
+        if self.arm not in TRANSFER_ARMS:
+            raise ValueError(f"unknown reward-transfer arm {self.arm!r}; valid: {', '.join(TRANSFER_ARMS)}")
+        if (self.reward is None) != (self.arm == "env"):
+            raise ValueError(f"arm {self.arm!r}: reward must be {'None' if self.arm == 'env' else 'given'}, "
+                             f"got {self.reward!r}")
+        info = env_info(self.env_id)
+        if (self.hardcore or self.eval_hardcore) and not info.has_hardcore:
+            raise ValueError(f"{self.env_id} has no hardcore terrain (only BipedalWalker-v3 does)")
+        for name in ("steps",):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("seed", "eval_every", "eval_episodes"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        self.ppo_config()  # every override must name a PPO setting
+
+    @property
+    def source(self) -> str:
+        """The reward source of ``dacairl.algorithms.reward_transfer``: 'airl', 'dac' or 'env'."""
+        return TRANSFER_ARMS[self.arm]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as plain JSON values (tuples as lists); ``TransferSpec.from_dict`` reads it back."""
+        return json.loads(json.dumps(asdict(self)))
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TransferSpec:
+        """A spec from ``to_dict()`` (e.g. a record's ``spec``); unknown keys are refused."""
+        unknown = set(d) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"not TransferSpec fields: {', '.join(sorted(unknown))}")
+        return cls(**{k: _freeze(v) if k == "overrides" else v for k, v in d.items()})
+
+    @property
+    def digest(self) -> str:
+        """SHA-1 of every field (sorted JSON): the part of ``run_id`` that changes with any setting."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha1(text.encode()).hexdigest()
+
+    @property
+    def run_id(self) -> str:
+        """A stable, file-name-safe id, e.g.
+        ``reward-transfer_paper_airl-g-ppo_BipedalWalker-v3_hc_t600k_s0_1a2b3c4d`` (hc: trained on hardcore)."""
+        terrain = "_hc" if self.hardcore else ""
+        return (f"{self.experiment}_{self.size}_{self.arm}-{self.learner}_{self.env_id}{terrain}"
+                f"_t{size_label(self.steps)}_s{self.seed}_{self.digest[:8]}")
+
+    @property
+    def record_ids(self) -> tuple[str, ...]:
+        """The ``run_id`` of each record this run yields: its own."""
+        return (self.run_id,)
+
+    def run_config(self) -> RunConfig:
+        """The ``RunConfig`` of this run (the target terrain, one torch thread)."""
+        return RunConfig(env_id=self.env_id, hardcore=self.hardcore, total_steps=self.steps, seed=self.seed,
+                         eval_every=self.eval_every, eval_episodes=self.eval_episodes,
+                         eval_hardcore=self.eval_hardcore, threads=1)
+
+    def ppo_config(self) -> PPOConfig:
+        """PPO's settings, built as ``python -m dacairl train transfer`` builds them
+        (``dacairl.algorithms.registry.learner_config``), plus ``overrides``."""
+        config = learner_config("ppo", hidden=self.hidden)
+        for key, value in self.overrides:
+            if not key.startswith("ppo."):
+                raise ValueError(f"override {key!r}: a reward-transfer run takes PPO settings only (ppo.*)")
+            config = set_setting(config, key.removeprefix("ppo."), value)
+        return config
+
+
+def dac_run_prefix(size: str, seed: int = TRANSFER_DAC_SEED) -> str:
+    """The run id, without its hash, of domain-shift's DAC run of ``size`` and ``seed`` at the current grid
+    (e.g. ``domain-shift_paper_dac-td3_BipedalWalker-v3_x30k_t600k_s0_``): what reward-transfer's 'dac-d' arm
+    looks for in sweep folders."""
+    spec = next(s for s in EXPERIMENTS["domain-shift"].grid(size) if s.algo == "dac" and s.seed == seed)
+    return spec.run_id[: -len(spec.digest[:8])]
+
+
+def dac_source_command(size: str, seed: int = TRANSFER_DAC_SEED) -> str:
+    """The command that makes the DAC run reward-transfer's 'dac-d' arm of ``size`` needs."""
+    return (f"python -m dacairl sweep domain-shift --size {size} --algo dac --seed {seed} "
+            f"--out runs/sweeps/domain-shift-{size}")
+
+
+Spec = RunSpec | PipelineSpec | TransferSpec
 
 
 def spec_from_dict(d: dict[str, Any]) -> Spec:
-    """``RunSpec.from_dict`` or ``PipelineSpec.from_dict``, whichever ``d`` (a record's ``spec``) is."""
-    return PipelineSpec.from_dict(d) if "pipeline" in d else RunSpec.from_dict(d)
+    """``RunSpec.from_dict``, ``PipelineSpec.from_dict`` or ``TransferSpec.from_dict``, whichever ``d`` (a
+    record's ``spec``) is."""
+    if "pipeline" in d:
+        return PipelineSpec.from_dict(d)
+    return TransferSpec.from_dict(d) if "arm" in d else RunSpec.from_dict(d)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -378,6 +531,24 @@ class PipelineBudget:
 
 
 @dataclass(frozen=True)
+class TransferBudget:
+    """How big one size of a reward-transfer experiment is: one PPO run per arm (``TRANSFER_ARMS``) and seed."""
+
+    steps: int
+    """Environment steps of each PPO run."""
+    seeds: tuple[int, ...]
+    """Run seeds (one run per seed and arm)."""
+    eval_every: int
+    """Evaluate every this many env steps (0: only at the end)."""
+    eval_episodes: int
+    """Normal-terrain episodes per evaluation (the paper's four hardcore seeds are always evaluated)."""
+    hidden: tuple[int, ...] | None = None
+    """PPO's networks (None: its default 64x64)."""
+    overrides: tuple[Override, ...] = ()
+    """Further PPO settings (``TransferSpec.overrides``)."""
+
+
+@dataclass(frozen=True)
 class Experiment:
     """One experiment of the paper: environments x algorithms x seeds, in three sizes.
 
@@ -396,9 +567,10 @@ class Experiment:
     """Environments (training on normal terrain)."""
     algos: tuple[tuple[str, str], ...]
     """(algorithm, learner) pairs compared."""
-    budgets: dict[str, dict[str, Budget | PipelineBudget]]
-    """size -> environment -> ``Budget`` (training runs) or ``PipelineBudget`` (DAC-AIRL pipelines, with
-    ``algos`` ``(("dac-airl", airl_learner),)``)."""
+    budgets: dict[str, dict[str, Budget | PipelineBudget | TransferBudget]]
+    """size -> environment -> ``Budget`` (training runs), ``PipelineBudget`` (DAC-AIRL pipelines, with
+    ``algos`` ``(("dac-airl", airl_learner),)``) or ``TransferBudget`` (reward transfer, with ``algos``
+    ``(("transfer", "ppo"),)``)."""
     metric: str
     """The figure of merit and how to read it off the records."""
     paper_claim: str
@@ -427,6 +599,14 @@ class Experiment:
                     continue
                 if isinstance(b, PipelineBudget):
                     specs += self._pipelines(size, env_id, seed, b)
+                    continue
+                if isinstance(b, TransferBudget):
+                    specs += [TransferSpec(experiment=self.name, size=size, arm=arm, env_id=env_id, steps=b.steps,
+                                           seed=seed, eval_every=b.eval_every, eval_episodes=b.eval_episodes,
+                                           reward={"airl": TRANSFER_AIRL_REWARD, "env": None,
+                                                   "dac": dac_run_prefix(size)}[source],
+                                           hidden=b.hidden, overrides=b.overrides)
+                              for arm, source in TRANSFER_ARMS.items()]
                     continue
                 for (algo, learner), variant in product(self.algos, self.variants):
                     overrides = compat.pin(algo, learner, b.overrides.get(algo, ()) + variant)
@@ -467,7 +647,9 @@ class Experiment:
         }
 
 
-def _budget_summary(b: Budget | PipelineBudget) -> dict[str, Any]:
+def _budget_summary(b: Budget | PipelineBudget | TransferBudget) -> dict[str, Any]:
+    if isinstance(b, TransferBudget):
+        return {"steps": b.steps, "seeds": list(b.seeds), "arms": list(TRANSFER_ARMS)}
     if isinstance(b, PipelineBudget):
         return {"steps": b.steps, "dac_steps": b.dac_steps or b.steps, "seeds": list(b.seeds),
                 "augmentations": [augmentation_label(n, m) for n, m in b.augmentations]}
@@ -659,6 +841,29 @@ EXPERIMENTS: dict[str, Experiment] = {
         paper_claim="after a large early fluctuation the hardcore return converges near -40, better and more "
                     "stable than running DAC and AIRL one after the other (section 6.5)",
     ),
+    "reward-transfer": Experiment(
+        name="reward-transfer", paper="(beyond the paper)",
+        description="AIRL's claim tested directly: a fresh PPO policy trained on BipedalWalker-v3 hardcore terrain "
+                    "on AIRL's exported g (the best domain-shift AIRL run's reward_g.pt), on DAC's discriminator "
+                    "(domain-shift's seed-0 DAC run of the same size, from a sweep folder given with "
+                    "--reuse-from) or on the env's reward (the ceiling); every evaluation on the hardcore seeds "
+                    "42, 1126, 1140, 37 with the true return. Paper size: 600k PPO steps per run, about 18 "
+                    "minutes of training on a free core, 6 runs",
+        envs=("BipedalWalker-v3",), algos=(("transfer", "ppo"),),
+        budgets={
+            "quick": {"BipedalWalker-v3": TransferBudget(steps=1_024, seeds=(0,), eval_every=0, eval_episodes=1,
+                                                         hidden=(32, 32), overrides=(("ppo.n_steps", 512),))},
+            "lab": {"BipedalWalker-v3": TransferBudget(steps=150_000, seeds=(0,), eval_every=25_000,
+                                                       eval_episodes=3)},
+            "paper": {"BipedalWalker-v3": TransferBudget(steps=600_000, seeds=(0, 1), eval_every=25_000,
+                                                         eval_episodes=5)},
+        },
+        eval_hardcore=True,
+        metric="hardcore return after training on hardcore terrain (record 'final_hardcore_eval'.mean) per arm, "
+               "averaged over run seeds: how much of the env reward's (ceiling) result each learned reward gets",
+        paper_claim="(not in the paper) AIRL's state-only g transfers to changed dynamics (Fu et al. 2018): PPO on "
+                    "g in hardcore terrain beats PPO on DAC's D and approaches PPO on the true reward",
+    ),
 }
 
 
@@ -677,4 +882,5 @@ def grid(name: str, size: str) -> list[RunSpec]:
 
 __all__ = ["SIZES", "EXPERIMENTS", "TABLE1", "TABLE2", "ALGO_NAMES", "PIPELINE_ALGO", "PIPELINE_ARMS", "ALPHAS",
            "AIRL_TUNING", "AUGMENTATIONS_NORMAL", "AUGMENTATIONS_HARDCORE", "Budget", "PipelineBudget", "Experiment",
-           "RunSpec", "PipelineSpec", "Spec", "augmentation_label", "size_label", "get_experiment", "grid", "spec_from_dict"]
+           "RunSpec", "PipelineSpec", "TransferSpec", "TransferBudget", "Spec",
+           "TRANSFER_ARMS", "TRANSFER_AIRL_REWARD", "dac_run_prefix", "dac_source_command", "augmentation_label", "size_label", "get_experiment", "grid", "spec_from_dict"]

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from dacairl.io import provenance, read_metrics
-from dacairl.lab.experiments import ALGO_NAMES, PipelineSpec, RunSpec
+from dacairl.lab.experiments import ALGO_NAMES, PipelineSpec, RunSpec, TransferSpec
 from dacairl.lab.pipeline import STAGES, marker_path
 
 #: Version of the record format written to ``records.jsonl``.
@@ -113,9 +113,10 @@ def _train_commit(config: dict[str, Any], result: dict[str, Any]) -> str | None:
     return start if not later else f"{start} (resumed under {', '.join(dict.fromkeys(later))})"
 
 
-def make_record(spec: RunSpec, run_dir: str | os.PathLike, out_dir: str | os.PathLike | None = None,
+def make_record(spec: RunSpec | TransferSpec, run_dir: str | os.PathLike, out_dir: str | os.PathLike | None = None,
                 dataset_path: str | os.PathLike | None = None) -> dict[str, Any]:
-    """The record of a finished run folder: its spec, config, provenance, final evaluations and curve."""
+    """The record of a finished run folder: its spec, config, provenance, final evaluations and curve; a
+    reward-transfer run's also holds ``transfer`` (config.json's: source, reward_path, absorbing_reward)."""
     run_dir = Path(run_dir)
     result = json.loads((run_dir / "result.json").read_text())
     config = json.loads((run_dir / "config.json").read_text())
@@ -146,6 +147,7 @@ def make_record(spec: RunSpec, run_dir: str | os.PathLike, out_dir: str | os.Pat
         "run_dir": rel(run_dir),
         "policy": rel(run_dir / "policy.pt"),
         "reward_g": rel(run_dir / "reward_g.pt") if (run_dir / "reward_g.pt").exists() else None,
+        **({"transfer": config.get("transfer")} if isinstance(spec, TransferSpec) else {}),
     })
 
 

@@ -21,7 +21,7 @@ Reading::
     from dacairl.lab.results import load_results, final_table
     records = load_results("domain-shift", "paper")
     for row in final_table(records):
-        print(row["algo"], row["seeds"], row["hardcore_mean"])
+        print(row["algo"], row["seeds"], row["hardcore_mean"], row["hardcore_outcomes_by_run"])
 
 The notebooks and ``python -m dacairl report`` (the results tables of ``docs/results.md`` and the README's
 verdicts) read only this.
@@ -235,6 +235,38 @@ def _mean(values: Iterable[float | None]) -> float | None:
     return float(np.mean(xs)) if xs else None
 
 
+#: BipedalWalker's last reward of an episode that ends in a fall: a record made before evaluations kept
+#: ``fell`` gives its falls by this (``dacairl.evaluate.EvalResult.final_rewards``).
+FALL_REWARD = -100.0
+
+
+def episode_outcomes(evaluation: dict[str, Any] | None, env_id: str) -> dict[str, float | None]:
+    """How one evaluation's episodes ended, beside their return (each None where the record does not say):
+
+    | key | meaning |
+    |---|---|
+    | fall_rate | share of episodes that ended in a fall (``fell``; a BipedalWalker record without it: a last reward of exactly -100) |
+    | mean_length | mean episode length in steps |
+    | mean_distance | mean distance the body got (``distances``) |
+    | course_share | mean share of the course reached (``course_shares``, BipedalWalker) |
+
+    On hardcore terrain a policy that stands without walking scores about -15 to -40 and one that falls at
+    the first obstacle -60 to -100, so the return alone cannot tell transfer from standing still.
+    """
+    ev = evaluation or {}
+    fell = ev.get("fell") or []
+    final_rewards = ev.get("final_rewards") or []
+    if not fell and final_rewards and env_id.startswith("BipedalWalker"):
+        fell = [reward == FALL_REWARD for reward in final_rewards]
+    lengths = ev.get("lengths") or []
+    return {
+        "fall_rate": float(np.mean(fell)) if fell else None,
+        "mean_length": float(np.mean(lengths)) if lengths else ev.get("mean_length"),
+        "mean_distance": _mean(ev.get("distances") or []),
+        "course_share": _mean(ev.get("course_shares") or []),
+    }
+
+
 def steps_to(record: dict[str, Any], threshold: float, key: str = "eval/return_mean") -> int | None:
     """The first evaluated step whose ``key`` is at least ``threshold`` (None: never, so far)."""
     curve = record.get("curve") or {}
@@ -305,8 +337,11 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     | normal_mean | mean over seeds of each run's last normal-terrain evaluation mean |
     | hardcore_mean | the same on the hardcore seeds (None if not evaluated) |
     | hardcore_per_seed | terrain seed -> mean over runs (finished runs only, which keep each episode) |
+    | hardcore_per_seed_by_run | terrain seed -> each run's mean there (one value per finished run; for intervals) |
     | hardcore_by_run, normal_by_run | run seed -> that run's last hardcore / normal-terrain evaluation mean |
     | normal_last, hardcore_last | mean over seeds of each run's mean over its last ``LAST_EVALS`` evaluations |
+    | normal_last_by_run, hardcore_last_by_run | run seed -> that run's mean over its last ``LAST_EVALS`` evaluations |
+    | hardcore_outcomes_by_run, normal_outcomes_by_run | run seed -> ``episode_outcomes`` of its last evaluation |
     | steps_to_threshold | per run seed: first step with eval mean >= ``threshold`` (if given) |
     """
     groups: dict[tuple, list[dict[str, Any]]] = {}
@@ -318,10 +353,15 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
         absorbing_action = dict(rules).get("absorbing_action")
         recs = sorted(recs, key=lambda r: r["seed"])
         per_seed: dict[str, list[float]] = {}
+        per_seed_by_run: dict[str, list[float]] = {}
         for r in recs:
             hc = r.get("final_hardcore_eval") or {}
+            this_run: dict[str, list[float]] = {}
             for terrain_seed, ret in zip(hc.get("seeds") or [], hc.get("returns") or []):
                 per_seed.setdefault(str(terrain_seed), []).append(ret)
+                this_run.setdefault(str(terrain_seed), []).append(ret)
+            for terrain_seed, rets in this_run.items():
+                per_seed_by_run.setdefault(terrain_seed, []).append(float(np.mean(rets)))
         rows.append({
             "env_id": env_id, "algo": algo, "learner": learner, "alpha": alpha, "augmentation": aug,
             "absorbing_action": absorbing_action, "rules": rules, "arm": arm_of(recs[0]),
@@ -332,10 +372,16 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
             "normal_mean": _mean((r.get("final_eval") or {}).get("mean") for r in recs),
             "hardcore_mean": _mean((r.get("final_hardcore_eval") or {}).get("mean") for r in recs),
             "hardcore_per_seed": {k: float(np.mean(v)) for k, v in per_seed.items()},
+            "hardcore_per_seed_by_run": per_seed_by_run,
             "hardcore_by_run": {r["seed"]: (r.get("final_hardcore_eval") or {}).get("mean") for r in recs},
             "normal_by_run": {r["seed"]: (r.get("final_eval") or {}).get("mean") for r in recs},
             "normal_last": _mean(_last_evals(r, "eval/return_mean") for r in recs),
             "hardcore_last": _mean(_last_evals(r, "eval/hardcore_return_mean") for r in recs),
+            "normal_last_by_run": {r["seed"]: _last_evals(r, "eval/return_mean") for r in recs},
+            "hardcore_last_by_run": {r["seed"]: _last_evals(r, "eval/hardcore_return_mean") for r in recs},
+            "hardcore_outcomes_by_run": {r["seed"]: episode_outcomes(r.get("final_hardcore_eval"), env_id)
+                                         for r in recs},
+            "normal_outcomes_by_run": {r["seed"]: episode_outcomes(r.get("final_eval"), env_id) for r in recs},
             "steps_to_threshold": None if threshold is None else {r["seed"]: steps_to(r, threshold) for r in recs},
         })
     return sorted(rows, key=lambda row: (row["env_id"], *_arm_order(row["algo"], row["augmentation"]),

@@ -39,10 +39,26 @@ class SeedSummary:
             return None
         return self.low <= value <= self.high
 
+    def format(self, digits: int = 1, unit: str = "") -> str:
+        """A table cell: ``-94.5 [-105.8, -83.5] (4)``, the seed count in brackets; ``-46.1 (1 seed)``."""
+        def number(x: float) -> str:
+            return f"{x:.{digits}f}{unit}"
+
+        if self.low is None or self.high is None:
+            return f"{number(self.mean)} (1 seed)"
+        return f"{number(self.mean)} [{number(self.low)}, {number(self.high)}] ({self.n})"
+
     def __str__(self) -> str:
-        if self.low is None:
-            return f"{self.mean:.1f} (1 seed)"
-        return f"{self.mean:.1f} [{self.low:.1f}, {self.high:.1f}] ({self.n} seeds)"
+        return self.format()
+
+    def versus(self, value: float, digits: int = 1, unit: str = "") -> str:
+        """Where ``value`` (the paper's number) lies: 'paper -56.6 outside the interval', or, with one seed,
+        'paper -77.2, no interval with 1 seed'."""
+        inside = self.contains(value)
+        number = f"paper {value:.{digits}f}{unit}"
+        if inside is None:
+            return f"{number}, no interval with 1 seed"
+        return f"{number} {'inside' if inside else 'outside'} the interval"
 
 
 def summarize(values: Sequence[float], seed: int = 0) -> SeedSummary:

@@ -10,7 +10,9 @@ The sweep (``sweep(name, size, out_dir)``)::
                                       pipeline run has one per arm: <run_id>/dac, <run_id>/dac-airl,
                                       <run_id>/airl-only
 
-1. Check the grid (a shipped expert for every environment in it) before anything runs.
+1. Check the grid (a shipped expert for every environment in it; for reward-transfer, each arm's learned
+   reward: the shipped AIRL g, and a finished domain-shift DAC run in ``out_dir`` or a ``reuse_from``
+   folder) before anything runs.
 2. Collect each expert dataset the grid's training runs need, once (in this process); a pipeline
    collects its own in its expert stage.
 3. Run every spec whose records are not all in ``records.jsonl`` on a local process pool
@@ -55,7 +57,10 @@ import torch
 
 from dacairl.data import collect_expert_dataset, load_dataset
 from dacairl.expert import expert_path
-from dacairl.lab.experiments import ALGO_NAMES, PipelineSpec, RunSpec, Spec, get_experiment, size_label
+from dacairl.algorithms.reward_transfer import load_transfer_reward, train_on_reward
+from dacairl.expert import ASSETS
+from dacairl.lab.experiments import (ALGO_NAMES, PipelineSpec, RunSpec, Spec, TransferSpec, dac_source_command,
+                                     get_experiment, size_label)
 from dacairl.lab.pipeline import FigureWriter, run_pipeline
 from dacairl.lab.records import RECORDS_FILE, append_record, make_pipeline_records, make_record, read_records
 
@@ -104,6 +109,31 @@ def _finished(spec: RunSpec, run_dir: Path) -> bool:
     return config.get("run", {}).get("total_steps") == spec.steps and result.get("steps", 0) >= spec.steps
 
 
+def transfer_reward_path(spec: TransferSpec, out_dir: str | os.PathLike,
+                         reuse_from: Iterable[str | os.PathLike] = ()) -> Path | None:
+    """The reward file or DAC run folder a reward-transfer run trains on (None: the env's reward).
+
+    'airl-g': the file ``spec.reward`` under the repository root. 'dac-d': the finished run folder
+    ``runs/<spec.reward><hash>/`` of ``out_dir`` or of a sweep folder of ``reuse_from`` (the first found, the
+    current grid's hash preferred); none raises ``FileNotFoundError`` naming the command that makes it.
+    """
+    if spec.source == "env":
+        return None
+    if spec.source == "airl":
+        path = ASSETS.parent / spec.reward
+        if not path.is_file():
+            raise FileNotFoundError(f"{spec.arm}: the AIRL reward file {spec.reward} is missing from the repository")
+        return path
+    folders = [Path(out_dir), *map(Path, reuse_from)]
+    found = [p.parent for folder in folders for p in sorted((folder / "runs").glob(f"{spec.reward}*/result.json"))]
+    if not found:
+        raise FileNotFoundError(
+            f"{spec.arm}: no finished DAC run {spec.reward}* in {', '.join(map(str, folders))}; make it with "
+            f"`{dac_source_command(spec.size)}` and rerun with --reuse-from runs/sweeps/domain-shift-{spec.size} "
+            f"(or leave the arm out: --algo airl-g --algo env)")
+    return found[0]
+
+
 def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
             reuse_from: Iterable[str | os.PathLike] = (), figure: FigureWriter | None = None) -> list[dict[str, Any]]:
     """Train ``spec`` in ``out_dir/runs/<run_id>/`` (resuming) and return its records, in ``record_ids`` order.
@@ -132,6 +162,15 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
             others += sorted(p.parent for sweep_dir in reuse_from for p in Path(sweep_dir).glob("runs/*/pipeline.json"))
             run_pipeline(spec.config, run_dir, progress=progress, reuse_from=others, figure=figure)
             return make_pipeline_records(spec, run_dir, out_dir)
+        if isinstance(spec, TransferSpec):
+            source = transfer_reward_path(spec, out_dir, reuse_from)
+            if not _finished(spec, run_dir):
+                run_dir.mkdir(parents=True, exist_ok=True)
+                reward = None if source is None else load_transfer_reward(source, spec.env_id)
+                train_on_reward(reward, spec.run_config(), spec.ppo_config(), run_dir=run_dir, resume=True,
+                                progress=progress, reward_path=None if source is None else str(source))
+            (run_dir / "error.txt").unlink(missing_ok=True)
+            return [make_record(spec, run_dir, out_dir)]
         data = ensure_dataset(out_dir, spec.env_id, spec.expert_size, spec.data_seed)
         if not _finished(spec, run_dir):
             run_dir.mkdir(parents=True, exist_ok=True)
@@ -230,11 +269,15 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
         if progress:
             print(text, file=stream, flush=True)
 
+    reuse_from = [str(p) for p in reuse_from]
     records_path = out_dir / RECORDS_FILE
     with _SweepLock(out_dir):
         done = {r["run_id"] for r in read_records(records_path)}
         todo = [s for s in specs if not done.issuperset(s.record_ids)]
         skipped = [s.run_id for s in specs if done.issuperset(s.record_ids)]
+        for spec in todo:  # a reward-transfer run whose learned reward is nowhere fails before anything runs
+            if isinstance(spec, TransferSpec):
+                transfer_reward_path(spec, out_dir, reuse_from)
         n_workers = min(workers, len(todo)) if todo else 0
         where = (f"{n_workers} worker(s)" if backend == "local" else
                  f"Ray ({ray_address or f'a local cluster of {n_workers} CPU(s)'})")
@@ -255,7 +298,7 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
             finally:
                 torch.set_num_threads(threads)
             run = _run_pool if backend == "local" else partial(_run_ray, address=ray_address)
-            ran, failed = run(todo, out_dir, n_workers, records_path, done, say, [str(p) for p in reuse_from], figure)
+            ran, failed = run(todo, out_dir, n_workers, records_path, done, say, reuse_from, figure)
     by_id = {r["run_id"]: r for r in read_records(records_path)}
     report = SweepReport([by_id[i] for s in specs for i in s.record_ids if i in by_id], ran, skipped, failed,
                          str(records_path))
@@ -419,4 +462,4 @@ class _SweepLock:
 
 
 __all__ = ["BACKENDS", "SweepError", "SweepReport", "dataset_path", "ensure_dataset", "missing_experts", "run_one",
-           "run_sweep", "select_runs", "sweep"]
+           "run_sweep", "select_runs", "sweep", "transfer_reward_path"]

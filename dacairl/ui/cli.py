@@ -17,6 +17,7 @@ from typing import Any, Callable
 import torch
 
 from dacairl.algorithms.registry import ALGORITHMS, LEARNING_STARTS, algorithm_config, learner_config, make_trainer
+from dacairl.algorithms.reward_transfer import load_transfer_reward, train_on_reward
 from dacairl.data import collect_expert_dataset, load_dataset
 from dacairl.envs import HARDCORE_SEEDS, SUPPORTED_ENVS, env_info, make_env
 from dacairl.evaluate import evaluate
@@ -43,9 +44,12 @@ EPILOG = """examples:
   python -m dacairl evaluate assets/experts/BipedalWalker-v3.pt --env BipedalWalker-v3 --hardcore --episodes 20
   python -m dacairl train dac --env BipedalWalker-v3 --expert data/bw-30k.npz --steps 600000 --out runs/dac-bw
   python -m dacairl train airl --env BipedalWalker-v3 --expert data/bw-30k.npz --steps 600000 --hardcore-eval --out runs/airl-bw
+  python -m dacairl train transfer --env BipedalWalker-v3 --hardcore --reward runs/airl-bw/reward_g.pt --steps 600000 --out runs/transfer-g
   python -m dacairl experiments
   python -m dacairl labs --student student-notebooks
   python -m dacairl sweep domain-shift --size lab --workers 2 --out runs/sweeps
+  python -m dacairl sweep reward-transfer --size paper --reuse-from runs/sweeps/domain-shift-paper --out runs/sweeps/rt
+  python -m dacairl frames
   python -m dacairl pipeline --env BipedalWalker-v3 --expert-size 30000 --augmented-size 300000 --dac-steps 600000 --airl-steps 600000 --out runs/dac-airl
 """
 
@@ -151,6 +155,14 @@ TRAIN_ALGOS: dict[str, tuple[str, str]] = {
               "DAC (SAC), --alpha 0 is AIRL (SAC). AIRL's reward g is exported as RUN/reward_g.pt. "
               "Example: python -m dacairl train mixed --alpha 0.5 --env BipedalWalker-v3 "
               "--expert data/bw-30k.npz --steps 600000 --hardcore-eval --out runs/mixed-bw"),
+    "transfer": ("Reward transfer: a fresh PPO policy on a learned reward (AIRL's g or DAC's D) or the env's",
+                 "Reward transfer (Fu et al. 2018's test of AIRL; dacairl.algorithms.reward_transfer): a fresh PPO "
+                 "policy trains, usually in the shifted domain (--hardcore), on the reward --reward gives: an "
+                 "AIRL reward file (RUN/reward_g.pt of `train airl` or `train mixed`: g(s)) or a DAC run folder "
+                 "(its discriminator: log D - log(1 - D)); without --reward, on the env's reward (the ceiling). "
+                 "A true termination also earns the absorbing state's discounted value. Evaluation uses the "
+                 "env's true return. Example: python -m dacairl train transfer --env BipedalWalker-v3 --hardcore "
+                 "--reward runs/airl-bw/reward_g.pt --steps 600000 --out runs/transfer-g"),
 }
 
 TRAIN_EPILOG = """run folder: config.json, metrics.csv, checkpoint.pt (resumable), policy.pt (final), policy_best.pt
@@ -161,7 +173,18 @@ folder is refused rather than overwritten.
 
 def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
     q.add_argument("--env", type=_env_id, required=True, help="environment id")
-    if algo == "sac":
+    if algo == "transfer":
+        q.add_argument("--reward", type=Path, default=None, metavar="FILE_OR_DAC_RUN",
+                       help="the reward to train on: an AIRL reward file (reward_g.pt) or a DAC run folder "
+                            "(config.json, checkpoint.pt), learned on --env (default: the env's own reward)")
+        q.add_argument("--hardcore", action="store_true",
+                       help="BipedalWalker-v3 only: train on hardcore terrain (the shifted domain); evaluations "
+                            "then also run on the hardcore terrain seeds of the paper's Table 1")
+    else:
+        # Not offered: given anyway, they are refused with a clear message (cmd_train).
+        q.add_argument("--reward", type=Path, default=None, help=argparse.SUPPRESS)
+        q.add_argument("--hardcore", action="store_true", help=argparse.SUPPRESS)
+    if algo in ("sac", "transfer"):
         # Not offered: given anyway, they are refused with a clear message (cmd_train).
         q.add_argument("--expert", type=Path, default=None, help=argparse.SUPPRESS)
         q.add_argument("--expert-size", type=_positive(), default=None, help=argparse.SUPPRESS)
@@ -183,7 +206,7 @@ def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
         q.add_argument("--no-absorbing", dest="absorbing", action="store_false", default=None,
                        help="the ablation: a true termination ends the episode's value (0 after it) instead of "
                             "leading to an absorbing state whose reward D learns")
-    if algo != "sac":
+    if algo not in ("sac", "transfer"):
         q.add_argument("--absorbing-action", choices=["zero", "policy"], default=None,
                        help="the action an off-policy critic's target takes in the absorbing state: the zero "
                             "action of its self-loop (zero, the default: no action the critic never saw) or the "
@@ -202,10 +225,10 @@ def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
                    help="BipedalWalker-v3 only: also evaluate on the hardcore terrain seeds of the paper's Table 1")
     off_policy = "" if algo != "airl" else " (not with --learner ppo, which has no warm-up)"
     q.add_argument("--learning-starts", type=_nonnegative, default=None, metavar="N",
-                   help=f"random actions and no updates for the first N steps{off_policy} "
-                        f"(default {LEARNING_STARTS})")
+                   help=argparse.SUPPRESS if algo == "transfer" else
+                   f"random actions and no updates for the first N steps{off_policy} (default {LEARNING_STARTS})")
     defaults = {"sac": "256,256", "dac": "256,256 (td3, sac)", "airl": "64,64 (ppo), 256,256 (sac)",
-                "mixed": "256,256 (sac)"}[algo]
+                "mixed": "256,256 (sac)", "transfer": "64,64 (ppo)"}[algo]
     q.add_argument("--hidden", type=_hidden, default=None, metavar="SIZES",
                    help=f"hidden layer sizes of the learner's actor and critic, e.g. 32,32 for quick tests "
                         f"(default {defaults}; discriminators keep theirs)")
@@ -322,12 +345,13 @@ def _add_labs(sub) -> None:
 
 def _add_train(sub) -> None:
     """The ``train`` command."""
-    p = sub.add_parser("train", help="train SAC, DAC, AIRL or DAC-regulated AIRL into a resumable run folder",
+    p = sub.add_parser("train", help="train SAC, DAC, AIRL, DAC-regulated AIRL or PPO on a learned reward into a "
+                                     "resumable run folder",
                        description="Train one algorithm into a run folder (config.json, metrics.csv, "
                                    "checkpoint.pt, policy.pt, policy_best.pt, result.json; AIRL and mixed "
                                    "also reward_g.pt). DAC, AIRL and mixed (DAC-regulated AIRL) imitate an "
                                    "expert dataset made by `expert collect`; SAC learns from the "
-                                   "environment's reward.",
+                                   "environment's reward; transfer trains PPO on a learned reward.",
                        epilog=TRAIN_EPILOG)
     tsub = p.add_subparsers(dest="algo", metavar="ALGO", required=True)
     for algo, (summary, description) in TRAIN_ALGOS.items():
@@ -371,9 +395,10 @@ def _add_sweep(sub) -> None:
     p.add_argument("--out", type=Path, required=True, help="sweep folder (data/, runs/, records.jsonl)")
     p.add_argument("--env", type=_env_id, action="append", default=None, metavar="ENV",
                    help="only the runs on this environment (repeatable)")
-    p.add_argument("--algo", choices=["dac", "airl", "mixed", "dac-airl"], action="append", default=None,
+    p.add_argument("--algo", choices=["dac", "airl", "mixed", "dac-airl", "airl-g", "dac-d", "env"],
+                   action="append", default=None,
                    help="only the runs of this algorithm (repeatable; dac-airl: the pipelines of the augmentation "
-                        "experiments)")
+                        "experiments; airl-g, dac-d, env: the arms of reward-transfer)")
     p.add_argument("--seed", type=_nonnegative, action="append", default=None, dest="seeds", metavar="SEED",
                    help="only the runs with this run seed (repeatable), e.g. one seed per machine")
     p.add_argument("--alpha", type=_unit_interval, action="append", default=None, dest="alphas", metavar="A",
@@ -385,7 +410,8 @@ def _add_sweep(sub) -> None:
     p.add_argument("--reuse-from", type=Path, action="append", default=[], metavar="SWEEP",
                    help="another sweep folder (repeatable): a DAC-AIRL pipeline copies a DAC or AIRL run of it "
                         "that trained with the same settings, data and seed instead of training it again, e.g. "
-                        "augmentation-hardcore's 30k pipelines take domain-shift's DAC runs")
+                        "augmentation-hardcore's 30k pipelines take domain-shift's DAC runs; reward-transfer's "
+                        "dac-d arm takes domain-shift's seed-0 DAC run of the same size as its reward")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
     p.add_argument("--no-progress", action="store_true", help="no line per finished run")
 
@@ -406,7 +432,22 @@ def _add_results(sub) -> None:
                    "finished `pipeline` folder (its results.json, comparison.txt and .png are shipped)")
     q.add_argument("--no-progress-records", action="store_true", help="publish finished runs only")
     q.add_argument("--no-policies", action="store_true", help="do not copy the finished runs' policies")
+    q.add_argument("--frames", action="store_true", help="also film the newly shipped policies into "
+                   "assets/results/frames/ (a few seconds each; else a line says how many are unfilmed)")
     q.add_argument("--json", action="store_true", help="print one final JSON line of results")
+
+
+def _add_frames(sub) -> None:
+    """The ``frames`` command."""
+    p = sub.add_parser("frames", help="film every shipped policy of assets/results/ into a filmstrip PNG "
+                                      "(what the explorer shows)",
+                       description="Precompute one filmstrip per shipped policy of assets/results/policies/ into "
+                                   "assets/results/frames/<run_id>.png (dacairl.ui.explorer.make_filmstrips): a "
+                                   "deterministic episode, a few seconds per policy. A filmstrip of the same "
+                                   "policy file is kept.")
+    p.add_argument("--force", action="store_true", help="film every policy again, even when up to date")
+    p.add_argument("--json", action="store_true", help="print one final JSON line of results")
+    p.add_argument("--no-progress", action="store_true", help="no line per filmstrip")
 
 
 def _add_pipeline(sub) -> None:
@@ -474,7 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in (_add_demo, _add_expert, _add_evaluate, _add_notebooks, _add_labs, _add_report, _add_train, _add_experiments,
-                _add_sweep, _add_results, _add_pipeline):
+                _add_sweep, _add_results, _add_frames, _add_pipeline):
         add(sub)
     return parser
 
@@ -581,17 +622,23 @@ def _check_run_folder(args, learner: str, hidden: tuple[int, ...]) -> None:
     try:
         config = json.loads(path.read_text())
         algorithm = config.get("algorithm") or {}
-        old = {"algo": config["algo"], "env": config["run"]["env_id"], "learner": algorithm.get("learner", "sac"),
+        old = {"algo": config["algo"], "env": config["run"]["env_id"],
+               "learner": algorithm.get("learner", "ppo" if config["algo"] == "transfer" else "sac"),
                "hidden": tuple(config["learner"]["hidden"]), "seed": config["run"]["seed"],
-               "alpha": algorithm.get("alpha")}
+               "alpha": algorithm.get("alpha"), "hardcore": config["run"].get("hardcore", False),
+               "reward": (config.get("transfer") or {}).get("reward_path")}
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise CLIError(f"cannot resume: {path} is unreadable or not a run config "
                        f"({type(exc).__name__}: {exc})") from None
     new = {"algo": args.algo, "env": args.env, "learner": learner, "hidden": hidden, "seed": args.seed}
     if args.algo == "mixed":
         new["alpha"] = args.alpha
+    if args.algo == "transfer":
+        new["hardcore"] = args.hardcore
+        new["reward"] = None if args.reward is None else str(args.reward.resolve())
+        old["reward"] = None if old["reward"] is None else str(Path(old["reward"]).resolve())
     flags = {"algo": "train ALGO", "env": "--env", "learner": "--learner", "hidden": "--hidden",
-             "seed": "--seed", "alpha": "--alpha"}
+             "seed": "--seed", "alpha": "--alpha", "hardcore": "--hardcore", "reward": "--reward"}
     for key, value in new.items():
         if old[key] != value:
             shown = ",".join(map(str, old[key])) if key == "hidden" else old[key]
@@ -604,14 +651,29 @@ def cmd_train(args) -> dict:
     torch.set_num_threads(args.threads)
     algo = args.algo
     info = env_info(args.env)
-    if algo == "sac" and (args.expert is not None or args.expert_size is not None):
-        raise CLIError("sac trains on the env reward; --expert/--expert-size are for dac/airl/mixed")
-    learner = getattr(args, "learner", None) or ("sac" if algo == "sac" else ALGORITHMS[algo].default_learner)
-    if args.hardcore_eval and not info.has_hardcore:
-        raise CLIError(f"--hardcore-eval: {args.env} has no hardcore terrain (only BipedalWalker-v3 does)")
+    if algo in ("sac", "transfer") and (args.expert is not None or args.expert_size is not None):
+        trains_on = "the env reward" if algo == "sac" else "--reward (or the env reward)"
+        raise CLIError(f"{algo} trains on {trains_on}; --expert/--expert-size are for dac/airl/mixed")
+    if algo != "transfer" and (args.reward is not None or args.hardcore):
+        flag = "--reward" if args.reward is not None else "--hardcore"
+        raise CLIError(f"{flag} is for `train transfer` (a fresh PPO policy on a given reward); {algo} trains "
+                       f"on normal terrain{' and learns its own reward' if algo != 'sac' else ''}")
+    learner = getattr(args, "learner", None) or {"sac": "sac", "transfer": "ppo"}.get(algo) \
+        or ALGORITHMS[algo].default_learner
+    if (args.hardcore_eval or args.hardcore) and not info.has_hardcore:
+        flag = "--hardcore" if args.hardcore else "--hardcore-eval"
+        raise CLIError(f"{flag}: {args.env} has no hardcore terrain (only BipedalWalker-v3 does)")
     if learner == "ppo" and args.learning_starts is not None:
         raise CLIError("--learning-starts is for off-policy learners (sac, td3); PPO has no warm-up")
-    if algo == "sac":
+    reward = None
+    if algo == "transfer":  # PPO on a given reward: no discriminator, so not in the registry's table
+        config, learner_cfg = None, learner_config("ppo", hidden=args.hidden)
+        if args.reward is not None:
+            try:
+                reward = load_transfer_reward(args.reward, args.env)
+            except (ValueError, FileNotFoundError) as exc:
+                raise CLIError(f"--reward: {' '.join(str(exc).split())}") from None
+    elif algo == "sac":
         config, learner_cfg = None, learner_config("sac", hidden=args.hidden, learning_starts=args.learning_starts)
     else:  # bad settings (--alpha) fail here
         config = algorithm_config(algo, learner, hidden=args.hidden, learning_starts=args.learning_starts,
@@ -622,7 +684,7 @@ def cmd_train(args) -> dict:
     _check_run_folder(args, learner, tuple(learner_cfg.hidden))
 
     expert = None
-    if algo != "sac":
+    if algo not in ("sac", "transfer"):
         try:
             expert = load_dataset(args.expert, env_id=args.env)
         except (ValueError, FileNotFoundError) as exc:
@@ -631,8 +693,9 @@ def cmd_train(args) -> dict:
             raise CLIError(f"--expert-size {args.expert_size} is larger than {args.expert} "
                            f"({len(expert)} transitions)")
 
-    run = RunConfig(env_id=args.env, total_steps=args.steps, seed=args.seed, eval_every=args.eval_every,
-                    eval_episodes=args.eval_episodes, eval_hardcore=args.hardcore_eval, threads=args.threads)
+    run = RunConfig(env_id=args.env, hardcore=args.hardcore, total_steps=args.steps, seed=args.seed,
+                    eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                    eval_hardcore=args.hardcore_eval or args.hardcore, threads=args.threads)
     common = dict(run_dir=args.out, resume=args.resume, progress=not args.no_progress)
     args.out.mkdir(parents=True, exist_ok=True)
     if algo == "sac":
@@ -643,18 +706,28 @@ def cmd_train(args) -> dict:
         agent = SAC(info.obs_dim, info.act_dim, low, high, learner_cfg)
         buffer = ReplayBuffer(info.obs_dim, info.act_dim, learner_cfg.buffer_size)
         result = train_off_policy(agent, run, buffer, algo="sac", **common)
+    elif algo == "transfer":
+        result = train_on_reward(reward, run, learner_cfg, reward_path=None if args.reward is None else
+                                 str(args.reward.resolve()), **common)
     else:
         result = make_trainer(algo, expert, config).train(run, **common)
 
     out = {"algo": algo, "env_id": args.env, "steps": result.steps, "wall_time_s": result.wall_time_s,
            "best_eval_mean": result.best_eval_mean, "final_eval_mean": (result.final_eval or {}).get("mean"),
            "policy": result.policy_path, "run_dir": str(args.out)}
+    hardcore = (result.final_eval or {}).get("hardcore")
+    if isinstance(hardcore, dict):
+        out["final_hardcore_eval_mean"] = hardcore.get("mean")
     if not args.json:
         best = "none" if result.best_eval_mean is None else f"{result.best_eval_mean:.1f}"
         final = "none" if out["final_eval_mean"] is None else f"{out['final_eval_mean']:.1f}"
         name = algo if algo == "sac" else f"{algo} ({learner})"
         if algo == "mixed":
             name = f"mixed (sac, alpha {config.alpha:g})"
+        if algo == "transfer":
+            name = f"ppo on {args.reward or 'the env reward'}"
+        if out.get("final_hardcore_eval_mean") is not None:
+            final += f" (hardcore {out['final_hardcore_eval_mean']:.1f})"
         print(f"trained {name} on {args.env} for {result.steps} steps in {result.wall_time_s / 60:.1f} min; "
               f"final eval {final}, best eval {best}; policy {result.policy_path}")
     return out
@@ -680,7 +753,7 @@ def cmd_sweep(args) -> dict:
         if not (folder / "runs").is_dir():
             raise CLIError(f"--reuse-from {folder}: not a sweep folder (no runs/)")
     def select(spec) -> bool:
-        return ((args.algo is None or spec.algo in args.algo)
+        return ((args.algo is None or spec.algo in args.algo or getattr(spec, "arm", None) in args.algo)
                 and (args.seeds is None or spec.seed in args.seeds)
                 and (args.alphas is None or (spec.algo == "mixed" and spec.algorithm_config().alpha in args.alphas))
                 and (args.augmentations is None
@@ -710,10 +783,46 @@ def cmd_results(args) -> dict:
                           policies=not args.no_policies)
     except FileNotFoundError as exc:
         raise CLIError(str(exc)) from None
+    unfilmed = [] if args.no_policies else _unfilmed_policies()
+    if args.frames and unfilmed:
+        from dacairl.ui.explorer import make_filmstrips
+
+        wanted = set(unfilmed)
+        make_filmstrips(only=lambda record: record["run_id"] in wanted, progress=not args.json)
+        unfilmed = []
     if not args.json:
         for path, n in written.items():
             print(f"{path}: {n} records")
-    return {"written": written}
+        if unfilmed:
+            print(f"{len(unfilmed)} shipped policies have no up-to-date filmstrip; make them with "
+                  f"`python -m dacairl frames` (or publish with --frames)")
+    return {"written": written, "unfilmed": unfilmed}
+
+
+def _unfilmed_policies() -> list[str]:
+    """Run ids of shipped policies whose filmstrip in assets/results/frames/ is missing or of another policy."""
+    import hashlib
+
+    from dacairl.lab.results import RESULTS_DIR
+    from dacairl.ui.explorer import frames_path, read_filmstrip, shipped_records
+
+    out = []
+    for record in shipped_records():
+        frames = frames_path(record["run_id"])
+        sha = hashlib.sha256((RESULTS_DIR / record["shipped"]["policy"]).read_bytes()).hexdigest()
+        if not frames.exists() or read_filmstrip(frames)[1].get("policy_sha256") != sha:
+            out.append(record["run_id"])
+    return out
+
+
+def cmd_frames(args) -> dict:
+    from dacairl.ui.explorer import make_filmstrips
+
+    done = make_filmstrips(force=args.force, progress=not args.no_progress and not args.json)
+    if not args.json:
+        made = sum(v == "made" for v in done.values())
+        print(f"{made} filmstrips made, {len(done) - made} kept (up to date) in assets/results/frames/")
+    return {"filmstrips": done}
 
 
 def cmd_pipeline(args) -> dict[str, Any]:
@@ -744,7 +853,7 @@ def cmd_pipeline(args) -> dict[str, Any]:
 
 COMMANDS = {"demo": cmd_demo, "expert": cmd_expert, "evaluate": cmd_evaluate, "notebooks": cmd_notebooks,
             "labs": cmd_labs, "report": cmd_report, "train": cmd_train, "experiments": cmd_experiments, "sweep": cmd_sweep,
-            "results": cmd_results, "pipeline": cmd_pipeline}
+            "results": cmd_results, "frames": cmd_frames, "pipeline": cmd_pipeline}
 
 
 def _strict_json(x: Any) -> Any:

@@ -22,7 +22,7 @@ side by side, downscaled to a PNG of a few tens of kB in ``assets/results/frames
 PNG's text fields hold the episode's return, length and ending, and the SHA-256 of the policy file it
 filmed, so a re-published policy shows as stale. Making them takes a few seconds per policy::
 
-    python -c "from dacairl.ui.explorer import make_filmstrips; make_filmstrips()"
+    python -m dacairl frames
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ FILMSTRIP_FRAMES = 6
 FILMSTRIP_EVERY = 10
 FILMSTRIP_SCALE = 0.25
 #: The command that makes missing filmstrips (``make_filmstrips``).
-FILMSTRIP_COMMAND = 'python -c "from dacairl.ui.explorer import make_filmstrips; make_filmstrips()"'
+FILMSTRIP_COMMAND = "python -m dacairl frames"
 #: How many of a run's last evaluations the table's "last" column averages (as ``final_table``).
 LAST_EVALS = 5
 

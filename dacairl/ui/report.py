@@ -35,8 +35,9 @@ from dacairl.lab import compat
 from dacairl.lab.experiments import (ALGO_NAMES, AUGMENTATIONS_HARDCORE, AUGMENTATIONS_NORMAL, EXPERIMENTS,
                                      PIPELINE_ARMS, augmentation_label)
 from dacairl.lab.pipeline import REACHED_SHARE
-from dacairl.lab.results import (LAST_EVALS, alpha_of, arm_of, augmentation_of, final_table,
+from dacairl.lab.results import (LAST_EVALS, alpha_of, arm_of, augmentation_of, episode_outcomes, final_table,
                                  load_pipeline_results, load_results, steps_to)
+from dacairl.lab.stats import SeedSummary, summarize
 
 ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
@@ -148,6 +149,41 @@ def _fmt(x, digits: int = 1) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
 
 
+def _summary(values: Iterable[float | None]) -> SeedSummary | None:
+    """Mean and 95% bootstrap interval over run seeds of the finite ``values`` (None: none is finite)."""
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return summarize(finite) if finite else None
+
+
+def _cell(values: Iterable[float | None], digits: int = 1, unit: str = "", scale: float = 1.0) -> str:
+    """A table cell over run seeds: '-94.5 [-105.8, -83.5] (4)', '-46.1 (1 seed)', '-' where unknown."""
+    summary = _summary(None if v is None else scale * v for v in values)
+    return "-" if summary is None else summary.format(digits, unit)
+
+
+def _outcome(row: dict, key: str, terrain: str = "hardcore") -> list[float | None]:
+    """``episode_outcomes``'s ``key`` of each run of a ``final_table`` row, on ``terrain``."""
+    return [outcome[key] for outcome in row[f"{terrain}_outcomes_by_run"].values()]
+
+
+#: The columns beside a hardcore return that tell walking from standing still and from falling.
+OUTCOME_HEAD = "falls on hardcore | hardcore episode length | hardcore distance | course reached"
+
+
+def _outcome_cells(row: dict) -> list[str]:
+    """``OUTCOME_HEAD``'s cells of a ``final_table`` row: each over the row's runs, '-' where not recorded."""
+    return [_cell(_outcome(row, "fall_rate"), 0, "%", 100.0), _cell(_outcome(row, "mean_length"), 0),
+            _cell(_outcome(row, "mean_distance")), _cell(_outcome(row, "course_share"), 0, "%", 100.0)]
+
+
+OUTCOME_NOTE = ("A policy that stands without walking scores about -15 to -40 on hardcore, one that falls at the "
+                "first obstacle -60 to -100: the falls, the episode length (an episode without a fall runs to the "
+                "time limit) and the distance tell them apart where the return cannot. Distance and course "
+                "share exist only in records made since evaluations keep them ('-': not recorded); a BipedalWalker "
+                "fall is read from an episode's last reward (-100) where a record predates the fall field. A cell "
+                "over several run seeds gives the mean, its 95% bootstrap interval and the seed count.")
+
+
 def _status(row: dict) -> str:
     n = len(row["seeds"])
     if row["complete"] == n:
@@ -177,11 +213,23 @@ def results_section() -> str:
             lines.append(f"| paper {algo.upper()} | " + " | ".join(f"{paper[str(s)]:.1f}" for s in HARDCORE_SEEDS)
                          + f" | {ref['average'][algo]:.1f} | | | | |")
             for row in (r for r in rows if r["algo"] == algo):
-                per = row["hardcore_per_seed"]
+                per = row["hardcore_per_seed_by_run"]
                 lines.append(f"| dacairl {row['arm']} | "
-                             + " | ".join(_fmt(per.get(str(s))) for s in HARDCORE_SEEDS)
-                             + f" | {_fmt(row['hardcore_mean'])} | {_fmt(row['normal_mean'])} | "
-                             f"{_fmt(row['hardcore_last'])} | {_fmt(row['normal_last'])} | {_status(row)} |")
+                             + " | ".join(_cell(per.get(str(s), [])) for s in HARDCORE_SEEDS)
+                             + f" | {_cell(row['hardcore_by_run'].values())} | {_cell(row['normal_by_run'].values())} | "
+                             f"{_cell(row['hardcore_last_by_run'].values())} | "
+                             f"{_cell(row['normal_last_by_run'].values())} | {_status(row)} |")
+        lines += ["", "How the same runs end their hardcore episodes (final evaluation), beside both returns. "
+                  + OUTCOME_NOTE, "",
+                  f"| | hardcore return | {OUTCOME_HEAD} | normal terrain | falls on normal terrain | runs |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for algo in ("dac", "airl"):
+            lines.append(f"| paper {algo.upper()} | {ref['average'][algo]:.1f} | | | | | | | |")
+            for row in (r for r in rows if r["algo"] == algo):
+                lines.append(f"| dacairl {row['arm']} | {_cell(row['hardcore_by_run'].values())} | "
+                             + " | ".join(_outcome_cells(row))
+                             + f" | {_cell(row['normal_by_run'].values())} | "
+                             f"{_cell(_outcome(row, 'fall_rate', 'normal'), 0, '%', 100.0)} | {_status(row)} |")
         lines += ["", f"**Fig. 6 (sample efficiency)**, the same runs on normal terrain: first evaluation at or above "
                       f"{REACHED_SHARE:.0%} of the expert ({REACHED_SHARE * expert:.1f}) and at or above 280:", "",
                   f"| | seed | steps to {REACHED_SHARE:.0%} of expert | steps to 280 | latest return |",
@@ -204,8 +252,9 @@ def results_section() -> str:
         lines = [f"**Fig. 2 (sanity)**: 50k expert transitions; target {REACHED_SHARE:.0%} of the shipped expert.", "",
                  "| env | algorithm | final return | % of expert | runs |", "|---|---|---|---|---|"]
         for row in final_table(sanity):
-            lines.append(f"| {row['env_id']} | {row['arm']} | {_fmt(row['normal_mean'])} | "
-                         f"{100 * row['normal_mean'] / expert_return(row['env_id']):.0f}% | {_status(row)} |")
+            lines.append(f"| {row['env_id']} | {row['arm']} | {_cell(row['normal_by_run'].values())} | "
+                         f"{_cell(row['normal_by_run'].values(), 0, '%', 100 / expert_return(row['env_id']))} | "
+                         f"{_status(row)} |")
         parts.append("\n".join(lines))
     for name, res in load_pipeline_results().items():
         c = res["config"]
@@ -291,17 +340,30 @@ def table2_block(records: list[dict], size: str = "paper") -> str:
     # the paper's scales first (also those not run yet), then any other scale the records hold
     for pair in list(AUGMENTATIONS_HARDCORE) + sorted(set(rows) - set(AUGMENTATIONS_HARDCORE)):
         label, arms = augmentation_label(*pair), rows.get(pair, {})
-        mean = {algo: arms[algo]["hardcore_mean"] if algo in arms else None
-                for algo in ("dac-airl", "airl-only", "dac")}
         if pair in AUGMENTATIONS_HARDCORE:
             for algo in ours:
-                ours[algo].append(mean[algo])
-        cells = [ref["per_augmentation"][algo].get(label) for algo in ("dac-airl", "airl-only")] + list(mean.values())
+                ours[algo].append(arms[algo]["hardcore_mean"] if algo in arms else None)
+        paper = [_fmt(ref["per_augmentation"][algo].get(label)) for algo in ("dac-airl", "airl-only")]
+        mine = [_cell(arms[algo]["hardcore_by_run"].values()) if algo in arms else "-"
+                for algo in ("dac-airl", "airl-only", "dac")]
         status = _pipeline_status(_of(records, pair)) if arms else "not run"
-        lines.append(f"| {label.replace('->', ' -> ')} | " + " | ".join(map(_fmt, cells)) + f" | {status} |")
+        lines.append(f"| {label.replace('->', ' -> ')} | " + " | ".join(paper + mine) + f" | {status} |")
     avg = {a: None if None in v else sum(v) / len(v) for a, v in ours.items()}
     lines.append(f"| average | {ref['average']['dac-airl']:.1f} | {ref['average']['airl-only']:.1f} | "
                  f"{_fmt(avg['dac-airl'])} | {_fmt(avg['airl-only'])} | | |")
+    if rows:
+        lines += ["", "The average is the mean of the three scales' means. How each arm ends its hardcore episodes "
+                  "(final evaluation), beside its normal-terrain return. " + OUTCOME_NOTE, "",
+                  f"| n -> m | arm | hardcore return | {OUTCOME_HEAD} | normal terrain | runs |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for pair in sorted(rows):
+            for algo in PIPELINE_ARMS:
+                if algo not in rows[pair]:
+                    continue
+                row = rows[pair][algo]
+                lines.append(f"| {augmentation_label(*pair).replace('->', ' -> ')} | {ALGO_NAMES[algo]} | "
+                             f"{_cell(row['hardcore_by_run'].values())} | " + " | ".join(_outcome_cells(row))
+                             + f" | {_cell(row['normal_by_run'].values())} | {_status(row)} |")
     return "\n".join(lines)
 
 
@@ -323,7 +385,7 @@ def fig8_block(records: list[dict], expert: float, size: str = "paper") -> str:
              "|---|---|---|---|---|---|---|"]
     for pair in sorted(rows):
         arms = rows[pair]
-        cells = [_fmt(arms[a]["normal_mean"]) if a in arms else "-" for a in ("dac", "dac-airl", "airl-only")]
+        cells = [_cell(arms[a]["normal_by_run"].values()) if a in arms else "-" for a in ("dac", "dac-airl", "airl-only")]
         cells += [reached("dac-airl", pair), reached("airl-only", pair), _pipeline_status(_of(records, pair))]
         lines.append(f"| {augmentation_label(*pair).replace('->', ' -> ')} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -344,20 +406,20 @@ def fig10_block(records: list[dict], size: str) -> str:
              "the row's runs hold at the project's default before (policy action in s_a: the critics' target "
              "takes the actor's action in the absorbing state, the DAC paper's rule; s_a rows in the actor loss; "
              "DAC loss 0.5 x BCE: the mean instead of the sum of the discriminator's two BCE terms); "
-             "'defaults': none." + (" Columns 3-6 average the row's seeds; 'per seed' gives each run's final "
+             "'defaults': none." + (" Columns 3-10 average the row's seeds; 'per seed' gives each run's final "
                                    "evaluations." if by_seed else ""), "",
-             f"| alpha | settings | hardcore | hardcore, last {LAST_EVALS} | normal terrain | "
+             f"| alpha | settings | hardcore | hardcore, last {LAST_EVALS} | {OUTCOME_HEAD} | normal terrain | "
              f"normal, last {LAST_EVALS} |" + (" per seed: hardcore / normal |" if by_seed else "") + " runs |",
-             "|---|---|---|---|---|---|" + ("---|" if by_seed else "") + "---|"]
+             "|---|---|---|---|---|---|---|---|---|---|" + ("---|" if by_seed else "") + "---|"]
     for row in rows:
         per_run = "; ".join(f"s{seed} {_fmt(row['hardcore_by_run'][seed])} / {_fmt(row['normal_by_run'][seed])}"
                             for seed in row["seeds"])
         settings = ", ".join(compat.rules_label(row["rules"])) or "defaults"
-        lines.append(f"| {row['alpha']:g} | {settings} | {_fmt(row['hardcore_mean'])} | "
-                     f"{_fmt(row['hardcore_last'])} | "
-                     f"{_fmt(row['normal_mean'])} | {_fmt(row['normal_last'])} |"
+        lines.append(f"| {row['alpha']:g} | {settings} | {_cell(row['hardcore_by_run'].values())} | "
+                     f"{_cell(row['hardcore_last_by_run'].values())} | " + " | ".join(_outcome_cells(row)) + " | "
+                     f"{_cell(row['normal_by_run'].values())} | {_cell(row['normal_last_by_run'].values())} |"
                      + (f" {per_run} |" if by_seed else "") + f" {_status(row)} |")
-    return "\n".join(lines)
+    return "\n".join(lines + ["", OUTCOME_NOTE + " The outcome columns read each run's final evaluation."])
 
 
 # ------------------------------------------------------------------------------------------------
@@ -368,6 +430,13 @@ REPRODUCED, PARTIAL, NOT_REPRODUCED = "reproduced", "partial", "not reproduced"
 LAB_SIZE_ONLY, NOT_YET_RUN = "lab size only", "not yet run"
 #: Fig. 10's "near -40": a mean hardcore return at or above this counts as settling there.
 FIG10_HARDCORE_BAR = -50.0
+#: The hardcore return Fig. 10's curves settle at, placed against this project's interval.
+FIG10_PAPER = -40.0
+#: AIRL-PPO at the expert on normal terrain (beyond the paper): a run's final normal-terrain return and the mean
+#: of its last ``LAST_EVALS`` evaluations must reach these, in ``AIRL_TARGET_SEEDS[0]`` of ``AIRL_TARGET_SEEDS[1]``
+#: seeds of one setting.
+AIRL_TARGET_FINAL, AIRL_TARGET_LAST = 280.0, 250.0
+AIRL_TARGET_SEEDS = (3, 4)
 
 
 @dataclass(frozen=True)
@@ -396,6 +465,10 @@ class Claim:
     """How the verdict is decided, in words (printed under the table)."""
     judge: Callable[[list[dict]], Verdict | None]
     """The rule in code: the records of one size -> a verdict (None: no finished run to judge)."""
+    decided_by: str
+    """What the verdict rests on (return, falls, distance, steps), printed beside it."""
+    algos: tuple[str, ...] | None = None
+    """Only these algorithms' records of ``experiments`` go to the rule (None: all)."""
 
 
 def _finished(records: Iterable[dict]) -> list[dict]:
@@ -432,7 +505,8 @@ def judge_sanity(records: list[dict], expert: Callable[[str], float] = expert_re
             if done:
                 share = _mean_of(done, "final_eval") / expert(env_id)
                 shares.append(share)
-                cells.append(f"{ALGO_NAMES[algo]} {share:.0%} ({_plural(len(done))}, {_budget(done)})")
+                cell = _cell([(r.get("final_eval") or {}).get("mean") for r in done], 0, "%", 100 / expert(env_id))
+                cells.append(f"{ALGO_NAMES[algo]} {cell} at {_budget(done)}")
                 continue
             running = [r for r in records if r["env_id"] == env_id and r["algo"] == algo]
             cells.append(f"{ALGO_NAMES[algo]} not finished" + "".join(
@@ -469,42 +543,72 @@ def judge_sample_efficiency(records: list[dict], expert: Callable[[str], float] 
     return Verdict(text, NOT_REPRODUCED)
 
 
-def judge_domain_shift(records: list[dict]) -> Verdict | None:
-    """Table 1: AIRL's mean hardcore return is above DAC's."""
+def _walking(records: list[dict], expert: Callable[[str], float]) -> int:
+    """How many of ``records`` end walking on normal terrain: a final return of REACHED_SHARE of the expert."""
+    return sum(((r.get("final_eval") or {}).get("mean") or -math.inf) >= REACHED_SHARE * expert(r["env_id"])
+               for r in records)
+
+
+def _falls(records: Iterable[dict], key: str = "final_hardcore_eval") -> str:
+    """'falls 100% [..] (4)' of ``records``' final evaluation ``key`` ('falls not recorded' where none says)."""
+    cell = _cell([episode_outcomes(r.get(key), r["env_id"])["fall_rate"] for r in records], 0, "%", 100.0)
+    return "falls not recorded" if cell == "-" else f"falls {cell}"
+
+
+def _returns(records: Iterable[dict], key: str) -> SeedSummary | None:
+    return _summary((r.get(key) or {}).get("mean") for r in records)
+
+
+def judge_domain_shift(records: list[dict], expert: Callable[[str], float] = expert_return) -> Verdict | None:
+    """Table 1: AIRL's mean hardcore return is above DAC's, and AIRL walks on normal terrain."""
     finished = _finished(records)
     dac = [r for r in finished if r["algo"] == "dac"]
     airl = [r for r in finished if r["algo"] == "airl"]
     if not dac or not airl:
         return None
-    mean_dac, mean_airl = _mean_of(dac, "final_hardcore_eval"), _mean_of(airl, "final_hardcore_eval")
-    text = (f"AIRL {mean_airl:.1f} ({_plural(len(airl))}), DAC {mean_dac:.1f} ({_plural(len(dac))}); "
-            f"{_budget(dac + airl)}")
-    return Verdict(text, REPRODUCED if mean_airl > mean_dac else NOT_REPRODUCED)
+    ref = EXPERIMENTS["domain-shift"].paper_reference["average"]
+    parts = []
+    for name, runs in (("AIRL", airl), ("DAC", dac)):
+        summary = _returns(runs, "final_hardcore_eval")
+        parts.append(f"{name} {summary} ({summary.versus(ref[name.lower()])}; {_falls(runs)}; walks on normal "
+                     f"terrain in {_walking(runs, expert)} of {_plural(len(runs))})")
+    text = "hardcore return " + ", ".join(parts) + f"; {_budget(dac + airl)}"
+    if _returns(airl, "final_hardcore_eval").mean <= _returns(dac, "final_hardcore_eval").mean:
+        return Verdict(text, NOT_REPRODUCED)
+    return Verdict(text, REPRODUCED if 2 * _walking(airl, expert) >= len(airl) else PARTIAL)
 
 
-def _paired(records: list[dict], pair: tuple[int, int], key: str) -> tuple[float, float, int] | None:
-    """Mean ``key`` of DAC-AIRL and of AIRL-only over the seeds where both finished at ``pair``, and how many."""
+def _paired(records: list[dict], pair: tuple[int, int]) -> list[dict[str, dict]]:
+    """{arm: record} of DAC-AIRL and AIRL-only for each seed where both finished at ``pair``."""
     arms: dict[int, dict[str, dict]] = {}
     for r in _finished(records):
         if augmentation_of(r) == pair and r["algo"] in ("dac-airl", "airl-only"):
             arms.setdefault(r["seed"], {})[r["algo"]] = r
-    both = [a for a in arms.values() if len(a) == 2]
-    if not both:
-        return None
-    return (_mean_of((a["dac-airl"] for a in both), key), _mean_of((a["airl-only"] for a in both), key), len(both))
+    return [a for a in arms.values() if len(a) == 2]
 
 
-def _judge_augmentation(records: list[dict], scales: tuple[tuple[int, int], ...], key: str) -> Verdict | None:
-    """DAC-AIRL above AIRL-only at every scale of ``scales`` (by ``key``, over seeds where both finished)."""
-    done = {pair: means for pair in scales if (means := _paired(records, pair, key)) is not None}
+def _judge_augmentation(records: list[dict], scales: tuple[tuple[int, int], ...], key: str,
+                        paper: dict[str, dict[str, float]] | None = None) -> Verdict | None:
+    """DAC-AIRL above AIRL-only at every scale of ``scales`` (mean ``key`` over seeds where both finished);
+    ``paper``: the paper's number per arm and n -> m, placed against this project's interval."""
+    done = {pair: both for pair in scales if (both := _paired(records, pair))}
     if not done:
         return None
-    text = "DAC-AIRL vs AIRL-only: " + "; ".join(
-        f"{augmentation_label(*pair)} {dac_airl:.1f} vs {airl_only:.1f} ({_plural(n)})"
-        for pair, (dac_airl, airl_only, n) in done.items())
+    parts, above = [], []
+    for pair, both in done.items():
+        label = augmentation_label(*pair)
+        summaries = {arm: _returns((a[arm] for a in both), key) for arm in ("dac-airl", "airl-only")}
+        above.append(summaries["dac-airl"].mean > summaries["airl-only"].mean)
+        text = f"{label} {summaries['dac-airl']} vs {summaries['airl-only']}"
+        if paper is not None:
+            text += " (" + "; ".join(
+                f"{ALGO_NAMES[arm]} {summaries[arm].versus(paper[arm][label])}, "
+                f"{_falls(a[arm] for a in both)}" for arm in summaries if label in paper[arm]) + ")"
+        parts.append(text)
+    text = "DAC-AIRL vs AIRL-only: " + "; ".join(parts)
     missing = [augmentation_label(*pair) for pair in scales if pair not in done]
     text += (f"; not run: {', '.join(missing)}" if missing else "") + f"; {_budget(_finished(records))}"
-    if not all(dac_airl > airl_only for dac_airl, airl_only, _ in done.values()):
+    if not all(above):
         return Verdict(text, NOT_REPRODUCED)
     return Verdict(text, PARTIAL if missing else REPRODUCED)
 
@@ -516,7 +620,8 @@ def judge_augmentation_normal(records: list[dict]) -> Verdict | None:
 
 def judge_augmentation_hardcore(records: list[dict]) -> Verdict | None:
     """Table 2: DAC-AIRL ends above AIRL-only on the hardcore seeds at every scale."""
-    return _judge_augmentation(records, AUGMENTATIONS_HARDCORE, "final_hardcore_eval")
+    return _judge_augmentation(records, AUGMENTATIONS_HARDCORE, "final_hardcore_eval",
+                               EXPERIMENTS["augmentation-hardcore"].paper_reference["per_augmentation"])
 
 
 def judge_alpha_sweep(records: list[dict], expert: Callable[[str], float] = expert_return) -> Verdict | None:
@@ -529,9 +634,12 @@ def judge_alpha_sweep(records: list[dict], expert: Callable[[str], float] = expe
     walking = [row for row in rows if (row["normal_last"] or -math.inf) >= walk]
 
     def describe(row: dict) -> str:
-        return (f"alpha {row['alpha']:g}: hardcore {row['hardcore_last']:.1f}, normal {_fmt(row['normal_last'])} "
-                f"(means of the last {LAST_EVALS} evaluations, {_plural(len(row['seeds']))}, "
-                f"{_k(row['target_steps'])} steps)")
+        hardcore = _summary(row["hardcore_last_by_run"].values())
+        falls = _cell(_outcome(row, "fall_rate"), 0, "%", 100.0)
+        return (f"alpha {row['alpha']:g}: hardcore {hardcore}, normal {_cell(row['normal_last_by_run'].values())} "
+                f"(means of the last {LAST_EVALS} evaluations, {_k(row['target_steps'])} steps; "
+                f"{hardcore.versus(FIG10_PAPER)}; final hardcore "
+                + ("falls not recorded" if falls == "-" else f"falls {falls}") + ")")
 
     if not walking:
         best = max(rows, key=lambda row: row["normal_last"] or -math.inf)
@@ -542,47 +650,105 @@ def judge_alpha_sweep(records: list[dict], expert: Callable[[str], float] = expe
                    REPRODUCED if best["hardcore_last"] >= FIG10_HARDCORE_BAR else NOT_REPRODUCED)
 
 
+def _setting(record: dict) -> tuple:
+    """The run's variant of its experiment: its spec's overrides (() for the default settings)."""
+    return tuple(tuple(kv) for kv in (record.get("spec") or {}).get("overrides") or [])
+
+
+def judge_airl_tuning(records: list[dict]) -> Verdict | None:
+    """Beyond the paper: some AIRL-PPO setting ends at the expert's return on normal terrain in most seeds.
+
+    A run meets the target when its final normal-terrain return is at least ``AIRL_TARGET_FINAL`` and the mean
+    of its last ``LAST_EVALS`` evaluations at least ``AIRL_TARGET_LAST``; the runs group by their spec's
+    overrides, the default setting's runs being ``domain-shift``'s AIRL rows. None until an ``airl-tuning``
+    run has finished."""
+    finished = [r for r in _finished(records) if r["algo"] == "airl"]
+    if not any(r.get("experiment") == "airl-tuning" for r in finished):
+        return None
+    need, of = AIRL_TARGET_SEEDS
+    settings: dict[tuple, list[dict]] = {}
+    for r in finished:
+        settings.setdefault(_setting(r), []).append(r)
+    parts, verdicts = [], []
+    for setting, runs in sorted(settings.items(), key=lambda item: (item[0] != (), repr(item[0]))):
+        hits = sum((r.get("final_eval") or {}).get("mean", -math.inf) >= AIRL_TARGET_FINAL
+                   and (published._last_evals(r, "eval/return_mean") or -math.inf) >= AIRL_TARGET_LAST
+                   for r in runs)
+        name = ", ".join(f"{k}={v}" for k, v in setting) or "default"
+        parts.append(f"{name}: {hits} of {_plural(len(runs))} at the target (final "
+                     f"{_returns(runs, 'final_eval')}, last {LAST_EVALS} "
+                     f"{_summary(published._last_evals(r, 'eval/return_mean') for r in runs)})")
+        if hits >= need:
+            verdicts.append(REPRODUCED)
+        elif hits > 0 and hits + max(of - len(runs), 0) >= need:
+            verdicts.append(PARTIAL)  # the seeds not run yet could still make it
+        else:
+            verdicts.append(NOT_REPRODUCED)
+    text = "; ".join(parts) + f"; {_budget(finished)}"
+    for verdict in (REPRODUCED, PARTIAL, NOT_REPRODUCED):
+        if verdict in verdicts:
+            return Verdict(text, verdict)
+    return None
+
+
 _T1, _T2 = EXPERIMENTS["domain-shift"].paper_reference, EXPERIMENTS["augmentation-hardcore"].paper_reference
 CLAIMS: tuple[Claim, ...] = (
     Claim("Fig. 2", "sanity: DAC and AIRL both reach the expert on InvertedPendulum and Hopper",
           "both near-perfect (curves)", ("sanity",),
           f"reproduced if DAC and AIRL each reach {REACHED_SHARE:.0%} of the shipped expert's return (final "
           "evaluation, mean over finished runs) on both tasks; not reproduced if a finished one falls short; "
-          "partial while one has no finished run", judge_sanity),
+          "partial while one has no finished run", judge_sanity,
+          decided_by="final normal return (the paper: curves only, no number to place in an interval)"),
     Claim("Fig. 6", "sample efficiency: DAC learns faster than AIRL on BipedalWalker",
           "DAC reaches ~300 in fewer steps (curves)", ("sample-efficiency", "domain-shift"),
           f"first evaluation at or above {REACHED_SHARE:.0%} of the expert's return, per finished run (the "
           "domain-shift runs, trained as this experiment): reproduced if every DAC run gets there before any AIRL "
           "run, partial if only DAC's median is earlier, else not reproduced",
-          judge_sample_efficiency),
+          judge_sample_efficiency, decided_by="steps to 90% of the expert (the paper: curves only)"),
     Claim("Table 1", "domain shift: AIRL transfers better than DAC (train normal, test hardcore)",
           f"hardcore AIRL {_T1['average']['airl']:.1f}, DAC {_T1['average']['dac']:.1f} (600k steps)",
           ("domain-shift",),
           "reproduced if the finished AIRL runs' mean final return on the hardcore terrain seeds "
-          f"{', '.join(map(str, HARDCORE_SEEDS))} is above the finished DAC runs', else not reproduced",
-          judge_domain_shift),
+          f"{', '.join(map(str, HARDCORE_SEEDS))} is above the finished DAC runs' and at least half the AIRL runs "
+          f"walk on normal terrain (final return at least {REACHED_SHARE:.0%} of the expert's: a 'transfer' that "
+          "does not walk there is not transfer); partial if the return is above but AIRL does not walk; else not "
+          "reproduced. The falls on hardcore are shown, not judged",
+          judge_domain_shift, decided_by="mean hardcore return; walking on normal terrain"),
     Claim("Fig. 8", "augmentation, normal terrain: DAC-AIRL beats AIRL on the original data at every scale",
           "DAC-AIRL converges faster and more stably at every scale (curves)", ("augmentation-normal",),
           "at each scale " + ", ".join(augmentation_label(*p) for p in AUGMENTATIONS_NORMAL) + ", over the seeds "
           "where both arms finished: DAC-AIRL's mean final normal-terrain return above AIRL-only's. Reproduced if "
           "so at every scale, partial if so at every scale run but not all are run, not reproduced if not at one",
-          judge_augmentation_normal),
+          judge_augmentation_normal, decided_by="mean final normal return (the paper: curves only)"),
     Claim("Table 2", "augmentation, domain shift: DAC-AIRL transfers better than AIRL-only at every scale",
           f"hardcore DAC-AIRL {_T2['average']['dac-airl']:.1f}, AIRL-only {_T2['average']['airl-only']:.1f} "
           "(average of 3 scales, 600k steps)", ("augmentation-hardcore",),
           "as Fig. 8, with the mean final hardcore return, at the scales "
-          + ", ".join(augmentation_label(*p) for p in AUGMENTATIONS_HARDCORE), judge_augmentation_hardcore),
+          + ", ".join(augmentation_label(*p) for p in AUGMENTATIONS_HARDCORE) + "; the falls are shown, not judged",
+          judge_augmentation_hardcore, decided_by="mean hardcore return"),
     Claim("Fig. 10", "DAC-regulated AIRL settles near -40 on hardcore", "hardcore return near -40 (curves)",
           ("alpha-sweep",),
           f"reproduced if some 0 < alpha < 1, averaged over its finished runs' last {LAST_EVALS} evaluations, has "
           f"a hardcore return of at least {FIG10_HARDCORE_BAR:g} and walks on normal terrain (at least "
           f"{REACHED_SHARE:.0%} of the expert's return: a policy that only stands scores -15 to -40 on "
-          "hardcore); else not reproduced", judge_alpha_sweep),
+          "hardcore); else not reproduced", judge_alpha_sweep,
+          decided_by="hardcore return (last 5 evaluations); walking on normal terrain"),
+    Claim("beyond", "AIRL-PPO reaches the expert on normal terrain (beyond the paper)", "(not in the paper)",
+          ("airl-tuning", "domain-shift"),
+          f"per AIRL-PPO setting (the runs of airl-tuning group by their overrides; the default's runs are "
+          f"domain-shift's AIRL rows): a run meets the target with a final normal-terrain return of at least "
+          f"{AIRL_TARGET_FINAL:g} and a mean of its last {LAST_EVALS} evaluations of at least {AIRL_TARGET_LAST:g}; "
+          f"reproduced if one setting meets it in at least {AIRL_TARGET_SEEDS[0]} of {AIRL_TARGET_SEEDS[1]} seeds, "
+          "partial if none does yet but one that meets it in some seed still could with the seeds not run yet, "
+          "else not reproduced; not yet run until an airl-tuning run has finished",
+          judge_airl_tuning, decided_by="final and last-5 normal return, seeds at the target",
+          algos=("airl",)),
 )
 
 
 def _records(claim: Claim, size: str) -> list[dict]:
-    return [r for name in claim.experiments for r in load_results(name, size)]
+    return [r for name in claim.experiments for r in load_results(name, size)
+            if claim.algos is None or r["algo"] in claim.algos]
 
 
 def _rule_sets(records: list[dict]) -> list[tuple[tuple[str, object], ...]]:
@@ -625,11 +791,17 @@ def verdict_of(claim: Claim, paper_records: list[dict], lab_records: list[dict])
 
 
 def claims_section() -> str:
-    lines = ["| paper | claim | the paper | this project | verdict |", "|---|---|---|---|---|"]
+    lines = ["| paper | claim | the paper | this project | decided by | verdict |", "|---|---|---|---|---|---|"]
     for claim in CLAIMS:
         v = verdict_of(claim, _records(claim, "paper"), _records(claim, "lab"))
-        lines.append(f"| {claim.paper} | {claim.claim} | {claim.paper_number} | {v.ours} | **{v.verdict}** |")
-    lines += ["", "Only finished runs of the paper's budget (`--size paper`) decide a verdict; where only lab-size "
+        lines.append(f"| {claim.paper} | {claim.claim} | {claim.paper_number} | {v.ours} | {claim.decided_by} | "
+                     f"**{v.verdict}** |")
+    lines += ["", "A number over several run seeds is their mean, its 95% bootstrap interval and the seed count, "
+                  "'-94.5 [-105.8, -83.5] (4)'; beside it, whether the paper's number lies inside that interval "
+                  "(with one seed there is none). Falls are the share of the final evaluation's hardcore episodes "
+                  "that end in a fall; on hardcore a policy that stands still scores about -15 to -40 and one that "
+                  "falls at the first obstacle -60 to -100, so a verdict on hardcore returns also names the falls "
+                  "and whether the runs walk on normal terrain.", "", "Only finished runs of the paper's budget (`--size paper`) decide a verdict; where only lab-size "
                   "runs have finished it is 'lab size only' (their number shown), and with none 'not yet run'. "
                   "A verdict rests on runs of one rule set (the pinned settings: the action in the absorbing state, "
                   "whether s_a rows count in the actor loss, the DAC loss; an arm of a DAC-AIRL pipeline has its "
