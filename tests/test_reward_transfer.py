@@ -95,3 +95,84 @@ def test_a_policy_trains_on_a_learned_reward_and_records_its_source(airl_reward,
     env = [row["train/reward_mean"] for row in baseline.history if "train/reward_mean" in row]
     # InvertedPendulum pays 1 per step alive (0 on the falling step); g pays something else
     assert env and all(0.0 < r <= 1.0 for r in env) and not np.allclose(learned, env)
+
+
+# ---- the CLI's `train transfer` and the reward-transfer preset -------------------------------------------
+
+
+def cli(*argv: str) -> tuple[int, str]:
+    import contextlib
+    import io
+
+    from dacairl.ui.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        code = main(list(argv))
+    return code, err.getvalue()
+
+
+def test_train_transfer_refuses_bad_rewards_in_one_line(airl_reward, dac_run, tmp_path):
+    common = ("--steps", "128", "--out", str(tmp_path / "run"), "--no-progress")
+    cases = [
+        (("train", "transfer", "--env", "Hopper-v5", "--reward", str(airl_reward)), "not on 'Hopper-v5'"),
+        (("train", "transfer", "--env", "Hopper-v5", "--reward", str(dac_run)), "not on 'Hopper-v5'"),
+        (("train", "transfer", "--env", ENV, "--reward", str(tmp_path / "missing.pt")), "does not exist"),
+        (("train", "transfer", "--env", ENV, "--reward", str(tmp_path)), "is not a run folder"),
+        (("train", "transfer", "--env", ENV, "--hardcore"), "has no hardcore terrain"),
+        (("train", "dac", "--env", ENV, "--expert", "x.npz", "--reward", str(airl_reward)),
+         "--reward is for `train transfer`"),
+        (("train", "transfer", "--env", ENV, "--expert", "x.npz"), "--expert/--expert-size are for"),
+    ]
+    for argv, needle in cases:
+        code, err = cli(*argv, *common)
+        assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, (argv, err)
+    assert not (tmp_path / "run").exists()
+
+
+def test_train_transfer_trains_resumes_and_refuses_another_reward(airl_reward, tmp_path):
+    out = tmp_path / "run"
+    args = ("train", "transfer", "--env", ENV, "--reward", str(airl_reward), "--steps", "256",
+            "--hidden", "16,16", "--eval-every", "0", "--eval-episodes", "1", "--out", str(out),
+            "--no-progress")
+    assert cli(*args)[0] == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["algo"] == "transfer" and config["transfer"]["source"] == "airl"
+    assert config["transfer"]["reward_path"] == str(airl_reward.resolve())
+    assert config["run"]["hardcore"] is False
+    code, err = cli(*args)
+    assert code == 2 and "pass --resume" in err
+    no_reward = [a for a in args if a not in ("--reward", str(airl_reward))]
+    code, err = cli(*no_reward, "--resume")
+    assert code == 2 and "reward" in err and "--reward" in err
+    steps = args.index("--steps")
+    assert cli(*args[:steps + 1], "512", *args[steps + 2:], "--resume")[0] == 0
+
+
+def test_reward_transfer_preset_runs_records_and_names_the_missing_dac_run(tmp_path):
+    from dacairl.lab.experiments import TRANSFER_AIRL_REWARD, TransferSpec, dac_source_command, grid
+    from dacairl.lab.sweep import run_sweep
+
+    specs = grid("reward-transfer", "quick")
+    assert [s.arm for s in specs] == ["airl-g", "dac-d", "env"]
+    assert all(isinstance(s, TransferSpec) for s in specs)
+    assert all(s.hardcore and s.eval_hardcore and s.env_id == "BipedalWalker-v3" for s in specs)
+    assert specs[0].reward == TRANSFER_AIRL_REWARD
+    assert specs[1].reward.startswith("domain-shift_quick_dac-td3_BipedalWalker-v3_x2k_t2k_s0_")
+    with pytest.raises(FileNotFoundError) as exc:
+        run_sweep("reward-transfer", "quick", tmp_path / "rt", progress=False)
+    assert dac_source_command("quick") in str(exc.value) and "--reuse-from" in str(exc.value)
+    assert not (tmp_path / "rt" / "runs").exists()
+    report = run_sweep("reward-transfer", "quick", tmp_path / "rt", progress=False,
+                       select=lambda s: s.algo in ("airl-g", "env"))
+    records = {r["algo"]: r for r in report.records}
+    assert set(records) == {"airl-g", "env"} and len(report.ran) == 2
+    for arm, record in records.items():
+        assert record["final_hardcore_eval"]["seeds"] == [42, 1126, 1140, 37], record["final_hardcore_eval"]
+        assert record["run"]["hardcore"] is True and record["steps"] >= 1024 and record["learner"] == "ppo"
+        assert record["transfer"]["source"] == {"airl-g": "airl", "env": "env"}[arm]
+    assert records["airl-g"]["transfer"]["reward_path"].endswith(TRANSFER_AIRL_REWARD)
+    assert records["env"]["transfer"]["reward_path"] is None
+    again = run_sweep("reward-transfer", "quick", tmp_path / "rt", progress=False,
+                      select=lambda s: s.algo in ("airl-g", "env"))
+    assert again.ran == [] and len(again.skipped) == 2

@@ -375,8 +375,6 @@ class TransferSpec:
     overrides: tuple[Override, ...] = ()
     """Further PPO settings as (dotted key, value) pairs under ``ppo.``, e.g. ``("ppo.n_steps", 512)``."""
 
-    algo = "transfer"
-    """What runs: PPO on a given reward (``python -m dacairl train transfer``)."""
     learner = "ppo"
     """The policy optimiser."""
     expert_size = 0
@@ -403,6 +401,12 @@ class TransferSpec:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         self.ppo_config()  # every override must name a PPO setting
+
+    @property
+    def algo(self) -> str:
+        """The arm: what its record's ``algo`` is and what ``sweep --algo`` selects (each arm is PPO on a given
+        reward, ``python -m dacairl train transfer``)."""
+        return self.arm
 
     @property
     def source(self) -> str:
@@ -432,7 +436,7 @@ class TransferSpec:
         """A stable, file-name-safe id, e.g.
         ``reward-transfer_paper_airl-g-ppo_BipedalWalker-v3_hc_t600k_s0_1a2b3c4d`` (hc: trained on hardcore)."""
         terrain = "_hc" if self.hardcore else ""
-        return (f"{self.experiment}_{self.size}_{self.arm}-{self.learner}_{self.env_id}{terrain}"
+        return (f"{self.experiment}_{self.size}_{self.algo}-{self.learner}_{self.env_id}{terrain}"
                 f"_t{size_label(self.steps)}_s{self.seed}_{self.digest[:8]}")
 
     @property
@@ -570,7 +574,7 @@ class Experiment:
     budgets: dict[str, dict[str, Budget | PipelineBudget | TransferBudget]]
     """size -> environment -> ``Budget`` (training runs), ``PipelineBudget`` (DAC-AIRL pipelines, with
     ``algos`` ``(("dac-airl", airl_learner),)``) or ``TransferBudget`` (reward transfer, with ``algos``
-    ``(("transfer", "ppo"),)``)."""
+    its arms ``(("airl-g", "ppo"), ("dac-d", "ppo"), ("env", "ppo"))``)."""
     metric: str
     """The figure of merit and how to read it off the records."""
     paper_claim: str
@@ -849,11 +853,11 @@ EXPERIMENTS: dict[str, Experiment] = {
                     "--reuse-from) or on the env's reward (the ceiling); every evaluation on the hardcore seeds "
                     "42, 1126, 1140, 37 with the true return. Paper size: 600k PPO steps per run, about 18 "
                     "minutes of training on a free core, 6 runs",
-        envs=("BipedalWalker-v3",), algos=(("transfer", "ppo"),),
+        envs=("BipedalWalker-v3",), algos=tuple((arm, "ppo") for arm in TRANSFER_ARMS),
         budgets={
             "quick": {"BipedalWalker-v3": TransferBudget(steps=1_024, seeds=(0,), eval_every=0, eval_episodes=1,
                                                          hidden=(32, 32), overrides=(("ppo.n_steps", 512),))},
-            "lab": {"BipedalWalker-v3": TransferBudget(steps=150_000, seeds=(0,), eval_every=25_000,
+            "lab": {"BipedalWalker-v3": TransferBudget(steps=100_000, seeds=(0,), eval_every=25_000,
                                                        eval_episodes=3)},
             "paper": {"BipedalWalker-v3": TransferBudget(steps=600_000, seeds=(0, 1), eval_every=25_000,
                                                          eval_episodes=5)},
