@@ -209,7 +209,7 @@ def main() -> None:
                      "dac": "DACConfig(learner='sac'): SAC 256x256, batch 256, D 100x100 tanh, "
                             "disc batch 256",
                      "mix": "MixedConfig(alpha=0.5): SAC 256x256 with two twin critics, batch 256, "
-                            "DAC's D 100x100 tanh, AIRL's g and h 256x256 ReLU with gradient penalty, "
+                            "DAC's D 100x100 tanh, AIRL's g and h 32x32 ReLU with gradient penalty, "
                             "disc batch 256"},
         "target": {"mix_vs_dac_env_steps_per_s": 0.5},
         "runs": runs,

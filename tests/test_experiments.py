@@ -95,7 +95,8 @@ def test_other_experiments_keep_their_run_ids():
         spec = grid(name, size)[i]
         assert dict(spec.overrides)["absorbing_action"] == "zero" and spec.run_id != run_id
         assert spec.algorithm_config().absorbing_action == "zero"
-        old = replace(spec, overrides=compat.unpinned(spec.algo, spec.learner, spec.overrides)[-1])
+        kept = EXPERIMENTS[name].set_keys(size, spec.env_id, spec.algo)
+        old = replace(spec, overrides=compat.unpinned(spec.algo, spec.learner, spec.overrides, kept)[-1])
         assert old.run_id == run_id and old.algorithm_config().absorbing_action == "policy"
 
 
@@ -723,14 +724,14 @@ def test_pipeline_sweep_publishes_and_reports(aug_swept, tiny, tmp_path):
         assert row["hardcore_mean"] == pytest.approx(by_algo[row["algo"]]["final_hardcore_eval"]["mean"])
         assert set(row["hardcore_per_seed"]) == {"42", "1126", "1140", "37"}
     block = report.table2_block(published)
-    fmt = {a: f"{by_algo[a]['final_hardcore_eval']['mean']:.1f}" for a in PIPELINE_ARMS}
+    fmt = {a: f"{by_algo[a]['final_hardcore_eval']['mean']:.1f} (1 seed)" for a in PIPELINE_ARMS}
     assert (f"| 300 -> 1500 | - | - | {fmt['dac-airl']} | {fmt['airl-only']} | {fmt['dac']} | 1 seed, finished |"
             in block)
     assert "| 5k -> 100k | -59.8 | -62.1 | - | - | - | not run |" in block
     assert "| average | -52.5 | -60.0 | - | - | | |" in block  # the paper's scales are not all run
     # Fig. 8's block reads the same kind of records (normal-terrain finals per n -> m)
     fig8 = report.fig8_block(published, expert=300.0)
-    normal = {a: f"{by_algo[a]['final_eval']['mean']:.1f}" for a in PIPELINE_ARMS}
+    normal = {a: f"{by_algo[a]['final_eval']['mean']:.1f} (1 seed)" for a in PIPELINE_ARMS}
     assert f"| 300 -> 1500 | {normal['dac']} | {normal['dac-airl']} | {normal['airl-only']} | not within 1,024 | " \
            f"not within 1,024 | 1 seed, finished |" in fig8
 
@@ -745,3 +746,19 @@ def test_cli_sweep_of_an_augmentation_experiment(aug_swept, tiny):
     assert code == 0 and "1 runs, 1 already recorded" in stdout
     code, _, err = cli(["sweep", "augmentation-hardcore", "--algo", "dac", "--out", out])
     one_line_error(code, err, "leaves no run of 'augmentation-hardcore'")
+
+
+def test_the_mix_pins_the_reference_size_of_airls_discriminator_and_old_runs_keep_theirs():
+    """New mixed runs pin g and h at 32x32 (inverse_rl's size); a run recorded before the pin rebuilds at 256x256,
+    while a budget that sets the size itself (quick) keeps it when its spec is unpinned."""
+    paper = next(s for s in grid("alpha-sweep", "paper") if s.algo == "mixed")
+    assert dict(paper.overrides)["airl_disc.reward_hidden"] == (32, 32)
+    assert paper.algorithm_config().airl_disc.potential_hidden == (32, 32)
+    kept = EXPERIMENTS["alpha-sweep"].set_keys("paper", paper.env_id, "mixed")
+    old = replace(paper, overrides=compat.unpinned("mixed", "sac", paper.overrides, kept)[-1])
+    assert old.algorithm_config().airl_disc.reward_hidden == (256, 256)
+    quick = next(s for s in grid("alpha-sweep", "quick") if s.algo == "mixed")
+    kept = EXPERIMENTS["alpha-sweep"].set_keys("quick", quick.env_id, "mixed")
+    assert "airl_disc.reward_hidden" in kept
+    for before in compat.unpinned("mixed", "sac", quick.overrides, kept):
+        assert dict(before)["airl_disc.reward_hidden"] == (32, 32)

@@ -14,7 +14,7 @@ from torch.distributions import Normal
 from dacairl import load_policy
 from dacairl.evaluate import evaluate
 from dacairl.io import read_metrics, safe_torch_load
-from dacairl.learners.offpolicy import AgentPolicy, RunConfig, seed_everything
+from dacairl.learners.run import AgentPolicy, RunConfig, seed_everything
 from dacairl.learners.ppo import (
     PPO,
     PPOConfig,

@@ -8,7 +8,8 @@ import math
 import pytest
 import torch
 
-from dacairl.learners.offpolicy import RunConfig, seed_everything, train_off_policy
+from dacairl.learners.offpolicy import train_off_policy
+from dacairl.learners.run import RunConfig, seed_everything
 from dacairl.learners.replay import Batch, ReplayBuffer
 from dacairl.learners.sac import SAC, SACConfig
 

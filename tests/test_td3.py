@@ -10,7 +10,8 @@ import pytest
 import torch
 
 from dacairl import load_policy
-from dacairl.learners.offpolicy import RunConfig, seed_everything, train_off_policy
+from dacairl.learners.offpolicy import train_off_policy
+from dacairl.learners.run import RunConfig, seed_everything
 from dacairl.learners.replay import Batch, ReplayBuffer
 from dacairl.learners.td3 import TD3, TD3Config
 

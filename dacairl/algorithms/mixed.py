@@ -101,8 +101,11 @@ class MixedConfig(AdversarialConfig):
     """SAC settings of the actor, the temperature and both twin critics (same sizes and learning rates)."""
     dac_disc: DACDiscriminatorConfig = field(default_factory=DACDiscriminatorConfig)
     """DAC's discriminator D(s, a): network, learning rate, gradient penalty."""
-    airl_disc: AIRLDiscriminatorConfig = field(default_factory=AIRLDiscriminatorConfig)
-    """AIRL's discriminator: g (state-only by default) and h networks, learning rate, optional penalty."""
+    airl_disc: AIRLDiscriminatorConfig = field(default_factory=lambda: AIRLDiscriminatorConfig(
+        reward_hidden=(32, 32), potential_hidden=(32, 32)))
+    """AIRL's discriminator: g (state-only by default) and h networks, learning rate, optional penalty. g and h
+    are 32x32, the reference's size (inverse_rl ``models/architectures.py``, ``relu_net``: two layers of 32, for
+    both reward and value); at 256x256 its step alone costs 1.7 DAC updates (docs/findings/mixed-speed.md)."""
     airl_temperature: float = 1.0
     """The entropy weight of the AIRL half (its critic's soft backup and ``L_AIRL``), fixed: AIRL's
     objective has weight 1 (``airl.AIRLConfig.sac_temperature``). DAC's half uses SAC's tuned temperature."""

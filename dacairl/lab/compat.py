@@ -34,13 +34,18 @@ class Pin:
     """The value every run recorded without it ran with."""
     era: int
     """When it was pinned, in order: a spec recorded before era k lacks every pin of era k or later."""
-    pipeline_field: str
-    """The ``PipelineConfig`` setting that holds it for the pipeline's stages (also its name in ``rule_set``)."""
+    pipeline_field: str | None
+    """The ``PipelineConfig`` setting that holds it for the pipeline's stages (None: no stage has it)."""
     label: str
     """How a table names a run that holds the value ``before`` (a run with the value ``now`` goes unnamed)."""
 
     def applies(self, algo: str, learner: str) -> bool:
         return algo in self.algos and learner in self.learners
+
+    @property
+    def name(self) -> str:
+        """Its name in ``rule_set``: the pipeline field if it has one, else the config key."""
+        return self.pipeline_field or self.key
 
 
 PINS: tuple[Pin, ...] = (
@@ -51,13 +56,17 @@ PINS: tuple[Pin, ...] = (
     Pin("disc.bce_weight", ("dac",), OFF_POLICY_LEARNERS, 1.0, 0.5, 2, "dac_bce_weight", "DAC loss 0.5 x BCE"),
     Pin("dac_disc.bce_weight", ("mixed",), OFF_POLICY_LEARNERS, 1.0, 0.5, 2, "dac_bce_weight",
         "DAC loss 0.5 x BCE"),
+    Pin("airl_disc.reward_hidden", ("mixed",), OFF_POLICY_LEARNERS, (32, 32), (256, 256), 3, None,
+        "AIRL D 256x256"),
+    Pin("airl_disc.potential_hidden", ("mixed",), OFF_POLICY_LEARNERS, (32, 32), (256, 256), 3, None,
+        "AIRL D 256x256"),
 )
 #: ``absorbing_action`` of every run recorded without it: the actor's action in the absorbing state.
 ABSORBING_ACTION_BEFORE = PINS[0].before
 #: The algorithm each arm of a DAC-AIRL pipeline record trained (its ``algo`` is the arm's name).
 STAGE_ALGOS: dict[str, str] = {"dac-airl": "airl", "airl-only": "airl"}
 #: ``PipelineConfig`` settings that hold pins, and the value a pipeline recorded without one ran with.
-PIPELINE_BEFORE: dict[str, Any] = {p.pipeline_field: p.before for p in PINS}
+PIPELINE_BEFORE: dict[str, Any] = {p.pipeline_field: p.before for p in PINS if p.pipeline_field}
 
 
 def pins_for(algo: str, learner: str) -> tuple[Pin, ...]:
@@ -82,10 +91,13 @@ def with_before(config: Any, algo: str, learner: str, overrides: Iterable[Overri
     return config
 
 
-def unpinned(algo: str, learner: str, overrides: tuple[Override, ...]) -> list[tuple[Override, ...]]:
+def unpinned(algo: str, learner: str, overrides: tuple[Override, ...],
+             kept: Iterable[str] = ()) -> list[tuple[Override, ...]]:
     """The overrides a spec with ``overrides`` had when recorded before each era of its pins, latest era
-    first: the pins of that era and later left out (where they hold their value now)."""
-    pins = pins_for(algo, learner)
+    first: the pins of that era and later left out (where they hold their value now). ``kept``: keys that the
+    experiment's budget or variant sets itself (``Experiment.set_keys``), which a pin never added."""
+    kept = set(kept)
+    pins = [p for p in pins_for(algo, learner) if p.key not in kept]
     out = []
     for era in sorted({p.era for p in pins}, reverse=True):
         dropped = {(p.key, p.now) for p in pins if p.era >= era}
@@ -99,8 +111,8 @@ def unpinned_pipeline(settings: dict[str, Any]) -> list[dict[str, Any]]:
     """The ``PipelineConfig`` settings a pipeline with ``settings`` had when recorded before each era of the
     pins, latest era first: the settings of that era and later at their value before."""
     out = []
-    for era in sorted({p.era for p in PINS}, reverse=True):
-        before = {**settings, **{p.pipeline_field: p.before for p in PINS if p.era >= era}}
+    for era in sorted({p.era for p in PINS if p.pipeline_field}, reverse=True):
+        before = {**settings, **{p.pipeline_field: p.before for p in PINS if p.era >= era and p.pipeline_field}}
         if before != settings and before not in out:
             out.append(before)
     return out
@@ -144,9 +156,9 @@ def record_rules(record: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
     for p in pins_for(algo, learner):
         found, value = _lookup(algorithm, p.key)
         if not found:
-            value = (overrides.get(p.key, p.before) if pipeline is None
+            value = (overrides.get(p.key, p.before) if pipeline is None or p.pipeline_field is None
                      else pipeline.get(p.pipeline_field, p.before))
-        out.append((p.key, value))
+        out.append((p.key, tuple(value) if isinstance(value, list) else value))  # JSON lists: hidden sizes
     return tuple(out)
 
 
@@ -157,7 +169,7 @@ def rule_set(record: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
     pipeline = (record.get("spec") or {}).get("pipeline")
     if pipeline is not None:
         return tuple(sorted((f, pipeline.get(f, before)) for f, before in PIPELINE_BEFORE.items()))
-    field = {p.key: p.pipeline_field for p in PINS}
+    field = {p.key: p.name for p in PINS}
     return tuple(sorted((field[key], value) for key, value in record_rules(record)))
 
 
@@ -166,7 +178,7 @@ def rules_label(rules: Iterable[tuple[str, Any]]) -> tuple[str, ...]:
     value now: a pin's ``label`` for its value before, 'key=value' for any other; () for today's rules."""
     out = []
     for key, value in rules:
-        p = next(p for p in PINS if key in (p.key, p.pipeline_field))
+        p = next(p for p in PINS if key in (p.key, p.name))
         if value != p.now:
             text = p.label if value == p.before else f"{key}={value}"
             if text not in out:
@@ -178,8 +190,8 @@ def rules_age(rules: Iterable[tuple[str, Any]]) -> tuple[bool, ...]:
     """A sort key of rule sets (``rule_set``), today's first: for each pin, latest era first, whether ``rules``
     holds another value than its value now."""
     given = dict(rules)
-    order = sorted({p.pipeline_field: p for p in PINS}.values(), key=lambda p: -p.era)
-    return tuple(p.pipeline_field in given and given[p.pipeline_field] != p.now for p in order)
+    order = sorted({p.name: p for p in PINS}.values(), key=lambda p: -p.era)
+    return tuple(p.name in given and given[p.name] != p.now for p in order)
 
 
 def _lookup(d: dict[str, Any], key: str) -> tuple[bool, Any]:

@@ -634,6 +634,13 @@ class Experiment:
             specs.append(PipelineSpec(experiment=self.name, size=size, config=config))
         return specs
 
+    def set_keys(self, size: str, env_id: str, algo: str) -> frozenset[str]:
+        """The settings that this experiment's budget and variants set for ``algo``'s runs (a pin never adds
+        these, even where it holds the same value)."""
+        budget_overrides = getattr(self.budgets[size][env_id], "overrides", {})
+        given = budget_overrides.get(algo, ()) if isinstance(budget_overrides, dict) else budget_overrides
+        return frozenset(k for k, _ in given) | frozenset(k for variant in self.variants for k, _ in variant)
+
     def run_counts(self) -> dict[str, int]:
         """Number of runs per size."""
         return {size: len(self.grid(size)) for size in SIZES}

@@ -74,8 +74,9 @@ def spec_for(run_id: str) -> Spec | None:
                     before = tuple(replace(spec, config=PipelineConfig.from_dict(d))
                                    for d in compat.unpinned_pipeline(spec.config.settings()))
                 else:
+                    kept = experiment.set_keys(size, spec.env_id, spec.algo)
                     before = tuple(replace(spec, overrides=o)
-                                   for o in compat.unpinned(spec.algo, spec.learner, spec.overrides))
+                                   for o in compat.unpinned(spec.algo, spec.learner, spec.overrides, kept))
                 for candidate in (spec, *before):
                     if candidate.run_id == run_id:
                         return candidate

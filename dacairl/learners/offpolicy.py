@@ -22,7 +22,6 @@ from dacairl.evaluate import train_reset_seed
 from dacairl.io import MetricsCSV, atomic_torch_save, safe_torch_load
 from dacairl.learners.replay import ReplayBuffer
 from dacairl.learners.run import AgentPolicy, RunConfig, TrainResult, evaluation_row, finish_run, write_config
-from dacairl.learners.run import seed_everything  # noqa: F401  (imported from here by dacairl.algorithms.adversarial)
 from dacairl.policy import save_policy
 
 

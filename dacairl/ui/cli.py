@@ -31,6 +31,7 @@ from dacairl.learners.replay import ReplayBuffer
 from dacairl.learners.run import RunConfig, seed_everything
 from dacairl.policy import load_policy
 from dacairl.ui.demo import run_demo
+from dacairl.ui.explorer import make_filmstrips, unfilmed_policies
 from dacairl.ui.labs import build_student_notebooks
 from dacairl.ui.notebooks import NOTEBOOKS_DIR, execute_all
 from dacairl.ui.plots import save_comparison_figure
@@ -783,10 +784,8 @@ def cmd_results(args) -> dict:
                           policies=not args.no_policies)
     except FileNotFoundError as exc:
         raise CLIError(str(exc)) from None
-    unfilmed = [] if args.no_policies else _unfilmed_policies()
+    unfilmed = [] if args.no_policies else unfilmed_policies()
     if args.frames and unfilmed:
-        from dacairl.ui.explorer import make_filmstrips
-
         wanted = set(unfilmed)
         make_filmstrips(only=lambda record: record["run_id"] in wanted, progress=not args.json)
         unfilmed = []
@@ -799,25 +798,7 @@ def cmd_results(args) -> dict:
     return {"written": written, "unfilmed": unfilmed}
 
 
-def _unfilmed_policies() -> list[str]:
-    """Run ids of shipped policies whose filmstrip in assets/results/frames/ is missing or of another policy."""
-    import hashlib
-
-    from dacairl.lab.results import RESULTS_DIR
-    from dacairl.ui.explorer import frames_path, read_filmstrip, shipped_records
-
-    out = []
-    for record in shipped_records():
-        frames = frames_path(record["run_id"])
-        sha = hashlib.sha256((RESULTS_DIR / record["shipped"]["policy"]).read_bytes()).hexdigest()
-        if not frames.exists() or read_filmstrip(frames)[1].get("policy_sha256") != sha:
-            out.append(record["run_id"])
-    return out
-
-
 def cmd_frames(args) -> dict:
-    from dacairl.ui.explorer import make_filmstrips
-
     done = make_filmstrips(force=args.force, progress=not args.no_progress and not args.json)
     if not args.json:
         made = sum(v == "made" for v in done.values())

@@ -563,6 +563,18 @@ def explorer(results_dir: str | os.PathLike | None = None, experiment: str = "do
     return Explorer(results_dir, experiment, size)
 
 
+def unfilmed_policies() -> list[str]:
+    """Run ids of shipped policies whose filmstrip in assets/results/frames/ is missing or of another policy."""
+    out = []
+    for record in shipped_records():
+        frames = frames_path(record["run_id"])
+        sha = hashlib.sha256((RESULTS_DIR / record["shipped"]["policy"]).read_bytes()).hexdigest()
+        if not frames.exists() or read_filmstrip(frames)[1].get("policy_sha256") != sha:
+            out.append(record["run_id"])
+    return out
+
+
 __all__ = ["Explorer", "ResultsIndex", "PointView", "explorer", "make_filmstrips", "film_episode", "frames_path",
            "read_filmstrip", "shipped_records", "sweep_command", "publish_command", "paper_number", "returns_table",
-           "curves_png", "record_point", "spec_point", "TERRAINS", "FILMSTRIP_SEED", "FILMSTRIP_COMMAND"]
+           "curves_png", "record_point", "spec_point", "TERRAINS", "FILMSTRIP_SEED", "FILMSTRIP_COMMAND",
+           "unfilmed_policies"]

@@ -691,6 +691,30 @@ def judge_airl_tuning(records: list[dict]) -> Verdict | None:
     return None
 
 
+def airl_tuning_section() -> str:
+    """One row per AIRL-PPO run at the paper's budget: the default's (domain-shift's AIRL rows) and each
+    airl-tuning setting's, with the target of the "beyond the paper" claim."""
+    records = [r for name in ("domain-shift", "airl-tuning") for r in load_results(name, "paper")
+               if r["algo"] == "airl"]
+    if not records:
+        return "_No AIRL-PPO run at the paper's budget is published yet._"
+    lines = ["| setting | seed | steps | final normal | last 5 normal | final hardcore | falls on hardcore | "
+             "at the target |", "|---|---|---|---|---|---|---|---|"]
+    for r in sorted(records, key=lambda r: (_setting(r) != (), repr(_setting(r)), r["seed"])):
+        final = (r.get("final_eval") or {}).get("mean")
+        last = published._last_evals(r, "eval/return_mean")
+        hardcore = (r.get("final_hardcore_eval") or {}).get("mean")
+        fell = episode_outcomes(r.get("final_hardcore_eval"), r["env_id"]).get("fall_rate")
+        hit = (r.get("complete") and final is not None and last is not None
+               and final >= AIRL_TARGET_FINAL and last >= AIRL_TARGET_LAST)
+        name = ", ".join(f"{k}={v}" for k, v in _setting(r)) or "default"
+        lines.append(f"| {name} | {r['seed']} | {_k(r['steps'])}{'' if r.get('complete') else ' (training)'} | "
+                     f"{_fmt(final)} | {_fmt(last)} | {_fmt(hardcore)} | "
+                     f"{'-' if fell is None else f'{fell:.0%}'} | {'yes' if hit else 'no'} |")
+    return "\n".join(lines + ["", f"Target: final normal return at least {AIRL_TARGET_FINAL:g} and the mean of the "
+                                   f"last {LAST_EVALS} evaluations at least {AIRL_TARGET_LAST:g}."])
+
+
 _T1, _T2 = EXPERIMENTS["domain-shift"].paper_reference, EXPERIMENTS["augmentation-hardcore"].paper_reference
 CLAIMS: tuple[Claim, ...] = (
     Claim("Fig. 2", "sanity: DAC and AIRL both reach the expert on InvertedPendulum and Hopper",
@@ -846,11 +870,12 @@ def cli_section(parser: argparse.ArgumentParser) -> str:
 #: The blocks written from ``assets/`` alone; ``cli`` is written from the command line's parser.
 SECTIONS: dict[str, Callable[[], str]] = {
     "claims": claims_section, "experts": experts_section, "results": results_section, "speed": speed_section,
-    "imitation-speed": imitation_speed_section}
+    "imitation-speed": imitation_speed_section, "airl-tuning": airl_tuning_section}
 #: Each generated file and the blocks it holds.
 GENERATED: dict[Path, tuple[str, ...]] = {
     README: ("claims",), DOCS / "results.md": ("experts", "results"),
-    DOCS / "benchmarks.md": ("speed", "imitation-speed"), DOCS / "cli.md": ("cli",)}
+    DOCS / "benchmarks.md": ("speed", "imitation-speed"), DOCS / "cli.md": ("cli",),
+    DOCS / "findings" / "airl-tuning.md": ("airl-tuning",)}
 
 
 def render(text: str, names: Iterable[str], parser: argparse.ArgumentParser | None = None) -> str:
