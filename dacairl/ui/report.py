@@ -106,6 +106,29 @@ def speed_section() -> str:
     )
 
 
+def mix_speed_section() -> str:
+    """DAC-regulated AIRL against DAC on SAC, from ``benchmarks/mixed_throughput.py``'s record."""
+    path = ASSETS / "results" / "mixed_speed.json"
+    if not path.exists():
+        return "No record yet: run `python benchmarks/mixed_throughput.py --out assets/results/mixed_speed.json`."
+    r = json.loads(path.read_text())
+    med, share, flops = r["median_env_steps_per_s"], r["share_of_ceiling"], r["update_flops_analytic"]
+    m, s = r["provenance"]["machine"], r["settings"]
+    return (
+        f"DAC-regulated AIRL (alpha 0.5) against DAC on SAC, the same settings ({s['total_steps']} steps, "
+        f"{s['learning_starts']} of warm-up, {s['expert_size']:,} expert transitions, {s['threads']} torch thread(s)), "
+        f"median of {s['reps']} alternating runs each (`python benchmarks/mixed_throughput.py`, record "
+        f"`assets/results/mixed_speed.json`), measured on {m['cpu']} ({m['cores']} cores), load average after each "
+        f"run {r['loadavg_1min_after_each']}; the ceiling is a 256x256 float32 matmul on the same machine in the "
+        f"same run ({r['matmul_ceiling_gflops_256']['median']:.1f} GFLOP/s):\n\n"
+        "| learner | env-steps/s | GFLOP per update | share of the matmul ceiling |\n|---|---|---|---|\n"
+        f"| DAC on SAC | {med['dac']:.1f} | {sum(flops['dac'].values()) / 1e9:.3f} | {share['dac']:.2f} |\n"
+        f"| mix, alpha 0.5 | {med['mix']:.1f} | {sum(flops['mix'].values()) / 1e9:.3f} | {share['mix']:.2f} |\n\n"
+        f"The mix runs at **{r['mix_vs_dac']:.2f}x** DAC's env-steps/s (target "
+        f"{r['target']['mix_vs_dac_env_steps_per_s']:g}x); see docs/findings/mixed-speed.md."
+    )
+
+
 def _update_profile_line(r: dict) -> str:
     """Where one of our SAC updates spends its time, beside the budget a 2x ratio would leave."""
     prof = r.get("update_profile")
@@ -870,11 +893,11 @@ def cli_section(parser: argparse.ArgumentParser) -> str:
 #: The blocks written from ``assets/`` alone; ``cli`` is written from the command line's parser.
 SECTIONS: dict[str, Callable[[], str]] = {
     "claims": claims_section, "experts": experts_section, "results": results_section, "speed": speed_section,
-    "imitation-speed": imitation_speed_section, "airl-tuning": airl_tuning_section}
+    "imitation-speed": imitation_speed_section, "mix-speed": mix_speed_section, "airl-tuning": airl_tuning_section}
 #: Each generated file and the blocks it holds.
 GENERATED: dict[Path, tuple[str, ...]] = {
     README: ("claims",), DOCS / "results.md": ("experts", "results"),
-    DOCS / "benchmarks.md": ("speed", "imitation-speed"), DOCS / "cli.md": ("cli",),
+    DOCS / "benchmarks.md": ("speed", "imitation-speed", "mix-speed"), DOCS / "cli.md": ("cli",),
     DOCS / "findings" / "airl-tuning.md": ("airl-tuning",)}
 
 
