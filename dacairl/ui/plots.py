@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -107,16 +108,17 @@ def record_panels(
     if not values:
         raise ValueError("record_panels needs at least one record")
     plt = _plt()
-    fig, axes = plt.subplots(1, len(values), figsize=(3.0 * len(values) + 1.0, 3.6), sharey=True, squeeze=False)
+    fig, axes = plt.subplots(1, len(values), figsize=(3.0 * len(values) + 1.0, 3.6), sharey=True, squeeze=False,
+                             layout="constrained")  # long legend labels (a run's old settings) fit without warnings
     for ax, value in zip(axes[0], values):
         record_curves([r for r in records if panel_of(r) == value], key=key, ax=ax, title=panel_title(value),
                       lines=lines)
-        ax.legend(loc="best", fontsize=6)
+        handles, labels = ax.get_legend_handles_labels()  # a run's old settings make long labels: wrap them
+        ax.legend(handles, [textwrap.fill(label, 34) for label in labels], loc="best", fontsize=6)
         if ax is not axes[0][0]:
             ax.set_ylabel("")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
     return axes[0]
 
 
