@@ -437,9 +437,10 @@ class Explorer(widgets.VBox):
             "env": widgets.Dropdown(description="env", layout=layout),
             "alpha": widgets.Dropdown(description="alpha"),
             "n": widgets.Dropdown(description="expert n"),
-            "m": widgets.Dropdown(description="augmented m"),
+            "m": widgets.Dropdown(description="augmented m", style={"description_width": "initial"}),
             "seed": widgets.Dropdown(description="seed"),
-            "terrain": widgets.ToggleButtons(options=list(TERRAINS), value="hardcore", description="terrain"),
+            "terrain": widgets.ToggleButtons(options=list(TERRAINS), value="hardcore", description="terrain",
+                                              style={"description_width": "initial"}),
         }
         self.header = widgets.HTML()
         self.figure = widgets.Image(format="png")
