@@ -296,8 +296,8 @@ def absorbing_png(shift: float, absorbing: bool, n_states: int = 8, time_limit: 
                "time limit": f"walks until the time limit of {time_limit} steps (a truncation: the learner "
                              f"bootstraps through it, so no value changes)"}[ending]
     caption = (f"{'With' if absorbing else 'Without'} the absorbing state, at a reward shift of {shift:+g}, the "
-               f"greedy policy {episode}. With no absorbing state a termination is worth 0 whatever the reward, so a shift "
-               f"that makes every reward negative makes falling best (termination bias) and one that makes every "
+               f"greedy policy {episode}. With no absorbing state a termination is worth 0 whatever the reward, "
+               f"so a shift that makes every reward negative makes falling best (termination bias) and one that makes every "
                f"reward positive makes living long best (survival bias); with it, the shift moves every value "
                f"alike and the choice stays the reward's.")
     return _png(fig), caption
