@@ -436,3 +436,12 @@ def test_airl_tuning_verdict_counts_seeds_at_the_target_per_setting():
     assert report.judge_airl_tuning(default + missed).verdict == report.NOT_REPRODUCED
     claim = next(c for c in report.CLAIMS if c.paper == "beyond")
     assert report.verdict_of(claim, default, []).verdict == report.NOT_YET_RUN
+
+
+def test_airl_tuning_settings_with_list_values_group_and_the_findings_table_marks_the_target():
+    """Overrides read from JSON hold lists (hidden sizes): they must group as one setting."""
+    small = (("disc.reward_hidden", [32, 32]),)
+    runs = [_tuning(small, s, 290.0, 270.0) for s in (0, 1)] + [_tuning((), 0, 100.0, 90.0, "domain-shift")]
+    v = report.judge_airl_tuning(runs)
+    assert "disc.reward_hidden=(32, 32): 2 of 2 seeds at the target" in v.ours
+    assert report._setting(runs[0]) == report._setting(runs[1]) == (("disc.reward_hidden", (32, 32)),)

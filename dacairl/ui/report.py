@@ -675,7 +675,8 @@ def judge_alpha_sweep(records: list[dict], expert: Callable[[str], float] = expe
 
 def _setting(record: dict) -> tuple:
     """The run's variant of its experiment: its spec's overrides (() for the default settings)."""
-    return tuple(tuple(kv) for kv in (record.get("spec") or {}).get("overrides") or [])
+    return tuple((k, tuple(v) if isinstance(v, list) else v)  # JSON lists (hidden sizes) as tuples: hashable
+                 for k, v in (record.get("spec") or {}).get("overrides") or [])
 
 
 def judge_airl_tuning(records: list[dict]) -> Verdict | None:
