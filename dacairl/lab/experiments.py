@@ -104,8 +104,31 @@ def augmentation_label(expert_size: int, augmented_size: int) -> str:
     return f"{size_label(expert_size)}->{size_label(augmented_size)}"
 
 
+class _FieldSpec:
+    """Identity shared by the specs that are plain dataclass fields (``RunSpec``, ``TransferSpec``): the fields
+    as JSON, read back with unknown keys refused, and a digest of every field."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as plain JSON values (tuples as lists); ``from_dict`` reads it back."""
+        return json.loads(json.dumps(asdict(self)))
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]):
+        """A spec from ``to_dict()`` (e.g. a record's ``spec``); unknown keys are refused."""
+        unknown = set(d) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"not {cls.__name__} fields: {', '.join(sorted(unknown))}")
+        return cls(**{k: _freeze(v) if k == "overrides" else v for k, v in d.items()})
+
+    @property
+    def digest(self) -> str:
+        """SHA-1 of every field (sorted JSON): the part of ``run_id`` that changes with any setting."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha1(text.encode()).hexdigest()
+
+
 @dataclass(frozen=True)
-class RunSpec:
+class RunSpec(_FieldSpec):
     """One training run of an experiment grid: algorithm, environment, budgets, seed, settings.
 
     Everything that changes what a run computes is a field, so ``run_id`` (readable fields and a
@@ -171,29 +194,10 @@ class RunSpec:
 
     # ---- identity ---------------------------------------------------------------------------------
 
-    def to_dict(self) -> dict[str, Any]:
-        """The fields as plain JSON values (tuples as lists); ``RunSpec.from_dict`` reads it back."""
-        return json.loads(json.dumps(asdict(self)))
-
     @property
     def record_ids(self) -> tuple[str, ...]:
         """The ``run_id`` of each record this run yields: its own."""
         return (self.run_id,)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> RunSpec:
-        """A spec from ``to_dict()`` (e.g. a record's ``spec``); unknown keys are refused."""
-        names = {f.name for f in fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"not RunSpec fields: {', '.join(sorted(unknown))}")
-        return cls(**{k: _freeze(v) if k == "overrides" else v for k, v in d.items()})
-
-    @property
-    def digest(self) -> str:
-        """SHA-1 of every field (sorted JSON): the part of ``run_id`` that changes with any setting."""
-        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha1(text.encode()).hexdigest()
 
     @property
     def run_id(self) -> str:
@@ -339,7 +343,7 @@ TRANSFER_DAC_SEED = 0
 
 
 @dataclass(frozen=True)
-class TransferSpec:
+class TransferSpec(_FieldSpec):
     """One reward-transfer run of an experiment grid (``dacairl.algorithms.reward_transfer.train_on_reward``):
     a fresh PPO policy trained in the target domain on one arm's reward, evaluated with the env's true return.
 
@@ -412,24 +416,6 @@ class TransferSpec:
     def source(self) -> str:
         """The reward source of ``dacairl.algorithms.reward_transfer``: 'airl', 'dac' or 'env'."""
         return TRANSFER_ARMS[self.arm]
-
-    def to_dict(self) -> dict[str, Any]:
-        """The fields as plain JSON values (tuples as lists); ``TransferSpec.from_dict`` reads it back."""
-        return json.loads(json.dumps(asdict(self)))
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> TransferSpec:
-        """A spec from ``to_dict()`` (e.g. a record's ``spec``); unknown keys are refused."""
-        unknown = set(d) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ValueError(f"not TransferSpec fields: {', '.join(sorted(unknown))}")
-        return cls(**{k: _freeze(v) if k == "overrides" else v for k, v in d.items()})
-
-    @property
-    def digest(self) -> str:
-        """SHA-1 of every field (sorted JSON): the part of ``run_id`` that changes with any setting."""
-        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha1(text.encode()).hexdigest()
 
     @property
     def run_id(self) -> str:
