@@ -818,7 +818,7 @@ EXPERIMENTS: dict[str, Experiment] = {
                     "domain-shift's AIRL rows",
         envs=("BipedalWalker-v3",), algos=(("airl", "ppo"),),
         budgets={**_bipedal_budgets(), "paper": {"BipedalWalker-v3": Budget(
-            steps=600_000, seeds=(0, 1), expert_size=30_000, eval_every=10_000, eval_episodes=10)}},
+            steps=600_000, seeds=_PAPER_SEEDS, expert_size=30_000, eval_every=10_000, eval_episodes=10)}},
         eval_hardcore=True, variants=AIRL_TUNING,
         metric="normal-terrain return at 600k steps and the mean of the last 5 evaluations (target: >= 280 and "
                ">= 250 in most seeds), and the hardcore return",

@@ -122,6 +122,28 @@ def _augmentation(text: str) -> tuple[int, int]:
     return n, m
 
 
+def _variant(text: str) -> tuple[tuple[str, object], ...]:
+    """'entropy_weight=0.1' or 'a=1;b=[32,32]' -> sorted (key, value) pairs; values read as JSON where they can."""
+    pairs = []
+    for part in filter(None, (p.strip() for p in text.split(";"))):
+        key, sep, raw = part.partition("=")
+        if not sep or not key.strip():
+            raise argparse.ArgumentTypeError(f"expected KEY=VALUE pairs separated by ';', got {text!r}")
+        try:
+            value = json.loads(raw)
+        except ValueError:
+            value = raw.strip()
+        pairs.append((key.strip(), tuple(value) if isinstance(value, list) else value))
+    if not pairs:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE pairs separated by ';', got {text!r}")
+    return tuple(sorted(pairs))
+
+
+def _variant_text(pairs) -> str:
+    """The ``--variant`` spelling of (key, value) pairs (what ``_variant`` reads back)."""
+    return ";".join(f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}" for k, v in pairs)
+
+
 def _hidden(text: str) -> tuple[int, ...]:
     try:
         sizes = tuple(int(x) for x in text.split(","))
@@ -405,6 +427,10 @@ def _add_sweep(sub) -> None:
     p.add_argument("--alpha", type=_unit_interval, action="append", default=None, dest="alphas", metavar="A",
                    help="only the DAC-regulated AIRL runs with this alpha (repeatable; alpha-sweep), e.g. "
                         "one alpha per core")
+    p.add_argument("--variant", type=_variant, action="append", default=None, dest="variants", metavar="SETTINGS",
+                   help="only the runs of this variant of the experiment, its settings as KEY=VALUE separated by "
+                        "';' (repeatable; quote it in a shell), e.g. --variant entropy_weight=0.1 for airl-tuning; "
+                        "`python -m dacairl experiments --json` lists each experiment's variants")
     p.add_argument("--augmentation", type=_augmentation, action="append", default=None, dest="augmentations",
                    metavar="N->M", help="only the DAC-AIRL pipelines of this augmentation scale, e.g. 30k->300k "
                                         "(repeatable; quote it in a shell: '30k->300k')")
@@ -749,13 +775,25 @@ def cmd_experiments(args) -> dict:
 
 
 def cmd_sweep(args) -> dict:
-    get_experiment(args.experiment)  # an unknown name fails before anything else
+    experiment = get_experiment(args.experiment)  # an unknown name fails before anything else
+    variants = [tuple(sorted(v)) for v in experiment.variants]
+    for wanted in args.variants or ():
+        if wanted not in variants:
+            listed = ", ".join(repr(_variant_text(v)) for v in variants) or "none"
+            raise CLIError(f"--variant {_variant_text(wanted)!r}: not a variant of {args.experiment} "
+                           f"(its variants: {listed})")
+
+    def variant_of(spec) -> tuple:
+        """The largest of the experiment's variants whose settings the spec's overrides hold."""
+        held = set(getattr(spec, "overrides", ()))
+        return max((v for v in variants if set(v) <= held), key=len, default=())
     for folder in args.reuse_from:
         if not (folder / "runs").is_dir():
             raise CLIError(f"--reuse-from {folder}: not a sweep folder (no runs/)")
     def select(spec) -> bool:
         return ((args.algo is None or spec.algo in args.algo or getattr(spec, "arm", None) in args.algo)
                 and (args.seeds is None or spec.seed in args.seeds)
+                and (args.variants is None or variant_of(spec) in args.variants)
                 and (args.alphas is None or (spec.algo == "mixed" and spec.algorithm_config().alpha in args.alphas))
                 and (args.augmentations is None
                      or (spec.algo == PIPELINE_ALGO
