@@ -56,6 +56,42 @@ SUPPORTED_ENVS: dict[str, EnvInfo] = {
     "InvertedPendulum-v5": EnvInfo("InvertedPendulum-v5", 4, 1, 1000, False, "mujoco"),
 }
 
+@dataclass(frozen=True)
+class PhysicsShift:
+    """A change of a MuJoCo task's physics: a domain shift that trains in minutes (BipedalWalker's is its
+    hardcore terrain). Each factor multiplies the model's value; 1.0 leaves it as it is."""
+
+    body_mass: tuple[tuple[str, float], ...] = ()
+    """(body name, factor) pairs: that body's mass and inertia scaled (same shape, denser material)."""
+    actuator_gain: float = 1.0
+    """Factor on every actuator's gear: the same action pushes this much harder."""
+    gravity: float = 1.0
+    """Factor on gravity."""
+
+    def apply(self, env: gym.Env) -> gym.Env:
+        """Change ``env``'s MuJoCo model in place (and return ``env``); an unknown body raises ``ValueError``."""
+        import mujoco
+
+        model = env.unwrapped.model
+        for body, factor in self.body_mass:
+            i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+            if i < 0:
+                names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, k) for k in range(1, model.nbody)]
+                raise ValueError(f"PhysicsShift: no body {body!r} in this model (its bodies: {', '.join(names)})")
+            model.body_mass[i] *= factor
+            model.body_inertia[i] *= factor
+        model.actuator_gear[:, 0] *= self.actuator_gain
+        model.opt.gravity[:] *= self.gravity
+        return env
+
+    def label(self) -> str:
+        """'pole mass x3, gain x0.5' ('as trained' for no change)."""
+        parts = [f"{body} mass x{factor:g}" for body, factor in self.body_mass if factor != 1.0]
+        parts += [f"gain x{self.actuator_gain:g}"] if self.actuator_gain != 1.0 else []
+        parts += [f"gravity x{self.gravity:g}"] if self.gravity != 1.0 else []
+        return ", ".join(parts) or "as trained"
+
+
 #: gymnasium's BipedalWalkerHardcore-v3 time limit (normal terrain: 1600).
 HARDCORE_MAX_EPISODE_STEPS = 2000
 
@@ -73,7 +109,8 @@ def env_info(env_id: str) -> EnvInfo:
         ) from None
 
 
-def make_env(env_id: str, hardcore: bool = False, seed: int | None = None, render: bool = False) -> gym.Env:
+def make_env(env_id: str, hardcore: bool = False, seed: int | None = None, render: bool = False,
+             shift: PhysicsShift | None = None) -> gym.Env:
     """Make a supported environment.
 
     | argument | meaning |
@@ -82,10 +119,14 @@ def make_env(env_id: str, hardcore: bool = False, seed: int | None = None, rende
     | hardcore | BipedalWalker only: stumps, pits and stairs (the paper's shifted domain) |
     | seed     | seeds the first ``reset`` and the action space; later resets continue that stream |
     | render   | ``render_mode="rgb_array"`` so ``env.render()`` returns frames |
+    | shift    | MuJoCo envs only: a ``PhysicsShift`` of the model (a heavier pole, a weaker motor, ...) |
     """
     info = env_info(env_id)
     if hardcore and not info.has_hardcore:
         raise ValueError(f"{env_id} has no hardcore variant (only BipedalWalker-v3 does)")
+    if shift is not None and info.engine != "mujoco":
+        raise ValueError(f"a PhysicsShift changes a MuJoCo model; {env_id} is {info.engine} "
+                         f"(its shifted domain is hardcore=True)")
     kwargs: dict = {"render_mode": "rgb_array"} if render else {}
     if info.engine == "mujoco" and render:
         os.environ.setdefault("MUJOCO_GL", "egl")
@@ -95,6 +136,8 @@ def make_env(env_id: str, hardcore: bool = False, seed: int | None = None, rende
         if hardcore:
             kwargs["max_episode_steps"] = HARDCORE_MAX_EPISODE_STEPS
     env = gym.make(env_id, **kwargs)
+    if shift is not None:
+        shift.apply(env)
     if seed is not None:
         env.reset(seed=seed)
         env.action_space.seed(seed)

@@ -29,7 +29,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from dacairl.envs import HARDCORE_SEEDS, make_env
+from dacairl.envs import HARDCORE_SEEDS, PhysicsShift, make_env
 
 #: Default first evaluation seed: far from every training seed range.
 EVAL_SEED_BASE = 10_000_000
@@ -96,6 +96,7 @@ def evaluate(
     seed: int = EVAL_SEED_BASE,
     seeds: Sequence[int] | None = None,
     deterministic: bool = True,
+    shift: PhysicsShift | None = None,
 ) -> EvalResult:
     """Run ``episodes`` episodes of ``policy`` and return their returns and lengths.
 
@@ -108,6 +109,7 @@ def evaluate(
     | seed          | episode ``i`` resets with ``seed + i`` |
     | seeds         | explicit reset seeds, one episode each |
     | deterministic | use the policy's mean action (the paper's protocol) |
+    | shift         | MuJoCo envs: evaluate under this ``PhysicsShift`` of the model |
     """
     if seeds is None:
         if episodes < 1:
@@ -116,7 +118,7 @@ def evaluate(
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("evaluate: seeds is empty; give at least one episode seed")
-    envs = [make_env(env_id, hardcore=hardcore) for _ in seeds]
+    envs = [make_env(env_id, hardcore=hardcore, shift=shift) for _ in seeds]
     obs = np.stack([env.reset(seed=s)[0] for env, s in zip(envs, seeds)]).astype(np.float32)
     start_x = np.array([body_x(env) for env in envs])
     returns = np.zeros(len(envs))

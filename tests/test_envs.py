@@ -8,6 +8,7 @@ import pytest
 from dacairl.envs import (
     HARDCORE_SEEDS,
     SUPPORTED_ENVS,
+    PhysicsShift,
     absorbing_state,
     add_indicator,
     env_info,
@@ -244,3 +245,36 @@ def test_rollout_frames_runs_to_episode_end():
                                    seed=42, every=50)
     assert total < -50  # the -100 of a fall
     assert 2 <= len(frames) < 2000 // 50
+
+
+def test_physics_shift_scales_the_model_and_leaves_others_alone():
+    base = make_env("InvertedPendulum-v5").unwrapped.model
+    shift = PhysicsShift(body_mass=(("pole", 3.0),), actuator_gain=0.5, gravity=2.0)
+    model = make_env("InvertedPendulum-v5", shift=shift).unwrapped.model
+    pole, cart = 2, 1
+    assert model.body_mass[pole] == pytest.approx(3.0 * base.body_mass[pole])
+    np.testing.assert_allclose(model.body_inertia[pole], 3.0 * base.body_inertia[pole])
+    assert model.body_mass[cart] == base.body_mass[cart]
+    assert model.actuator_gear[0, 0] == pytest.approx(0.5 * base.actuator_gear[0, 0])
+    np.testing.assert_allclose(model.opt.gravity, 2.0 * base.opt.gravity)
+    assert make_env("InvertedPendulum-v5").unwrapped.model.actuator_gear[0, 0] == base.actuator_gear[0, 0]
+    assert shift.label() == "pole mass x3, gain x0.5, gravity x2"
+    assert PhysicsShift().label() == "as trained"
+
+
+def test_physics_shift_changes_the_dynamics():
+    """The same action pushes the cart half as hard with half the gain."""
+    def cart_velocity(shift):
+        env = make_env("InvertedPendulum-v5", seed=0, shift=shift)
+        for _ in range(3):
+            obs, *_ = env.step(np.array([1.0], dtype=np.float32))
+        return obs[2]
+    full, half = cart_velocity(None), cart_velocity(PhysicsShift(actuator_gain=0.5))
+    assert 0 < half < 0.75 * full
+
+
+def test_physics_shift_errors():
+    with pytest.raises(ValueError, match="no body 'mast'.*cart, pole"):
+        make_env("InvertedPendulum-v5", shift=PhysicsShift(body_mass=(("mast", 2.0),)))
+    with pytest.raises(ValueError, match="MuJoCo model.*hardcore=True"):
+        make_env("BipedalWalker-v3", shift=PhysicsShift(gravity=2.0))

@@ -61,7 +61,7 @@ from dacairl.data import (
 )
 from dacairl.algorithms.discriminators import DACDiscriminator, DACDiscriminatorConfig
 from dacairl.envs import env_info
-from dacairl.io import safe_torch_load
+from dacairl.io import atomic_torch_save, safe_torch_load
 from dacairl.policy import Policy, load_policy
 
 #: First reset seed of augmentation rollouts (see the module docstring).
@@ -94,9 +94,34 @@ class DACScore:
         return torch.cat([self.disc.score(x[k:k + self.chunk]) for k in range(0, len(x), self.chunk)]).numpy()
 
 
+#: Header of a DAC discriminator file (``save_dac_discriminator``).
+DISC_FORMAT = "dacairl-dac-discriminator"
+
+
+def save_dac_discriminator(run_dir: str | os.PathLike, path: str | os.PathLike) -> Path:
+    """Write the final discriminator of a DAC run folder to one small file (atomically): its settings and weights,
+    without the run's learner and optimisers; ``load_dac_score(path)`` reads it back."""
+    score = load_dac_score(run_dir)
+    cfg = score.disc.config
+    return atomic_torch_save(path, {
+        "format": DISC_FORMAT, "env_id": score.env_id, "hidden": [int(h) for h in cfg.hidden],
+        "activation": cfg.activation, "state_dict": {k: v.detach().clone() for k, v in score.disc.state_dict().items()},
+        "source": str(run_dir)})
+
+
 def load_dac_score(run_dir: str | os.PathLike) -> DACScore:
-    """The final discriminator of a DAC run folder (``config.json`` + ``checkpoint.pt``) as a ``DACScore``."""
+    """The final discriminator of a DAC run folder (``config.json`` + ``checkpoint.pt``), or of a file written by
+    ``save_dac_discriminator``, as a ``DACScore``."""
     run_dir = Path(run_dir)
+    if run_dir.is_file():
+        payload = safe_torch_load(run_dir)
+        if not isinstance(payload, dict) or payload.get("format") != DISC_FORMAT:
+            raise ValueError(f"{run_dir} is not a DAC discriminator file (no '{DISC_FORMAT}' header)")
+        info = env_info(payload["env_id"])
+        cfg = DACDiscriminatorConfig(hidden=tuple(payload["hidden"]), activation=payload["activation"])
+        disc = DACDiscriminator(info.obs_dim + 1, info.act_dim, cfg)
+        disc.load_state_dict(payload["state_dict"])
+        return DACScore(disc, payload["env_id"])
     try:
         config = json.loads((run_dir / "config.json").read_text())
     except OSError:

@@ -32,8 +32,9 @@ import numpy as np
 import torch
 
 from dacairl.algorithms.airl import AIRLReward, load_reward
-from dacairl.algorithms.augment import DACScore, load_dac_score
+from dacairl.algorithms.augment import DISC_FORMAT, DACScore, load_dac_score
 from dacairl.envs import env_info, make_env
+from dacairl.io import safe_torch_load
 from dacairl.learners.ppo import PPO, PPOConfig, Rollout, train_ppo
 from dacairl.learners.run import RunConfig, TrainResult, seed_everything
 
@@ -72,7 +73,8 @@ Reward = AIRLReward | DACReward
 
 
 def load_transfer_reward(path: str | os.PathLike, env_id: str) -> Reward:
-    """The learned reward at ``path`` for ``env_id``: an AIRL reward file, or a DAC run folder.
+    """The learned reward at ``path`` for ``env_id``: an AIRL reward file, a DAC run folder, or a DAC
+    discriminator file (``augment.save_dac_discriminator``).
 
     A reward learned on another environment is refused (``ValueError``); a missing path raises
     ``FileNotFoundError``."""
@@ -80,12 +82,18 @@ def load_transfer_reward(path: str | os.PathLike, env_id: str) -> Reward:
     if not path.exists():
         raise FileNotFoundError(f"{path} does not exist: give an AIRL reward file (reward_g.pt) or a DAC run "
                                 "folder (with config.json and checkpoint.pt)")
-    if path.is_dir():
+    if path.is_dir() or _header(path) == DISC_FORMAT:
         reward = DACReward(load_dac_score(path))
         if reward.env_id != env_id:
-            raise ValueError(f"{path} is a DAC run on {reward.env_id!r}, not on {env_id!r}")
+            raise ValueError(f"{path} is a DAC discriminator learned on {reward.env_id!r}, not on {env_id!r}")
         return reward
     return load_reward(path, env_id=env_id)
+
+
+def _header(path: Path) -> str | None:
+    """The ``format`` header of a dacairl torch file (None where it has none)."""
+    payload = safe_torch_load(path)
+    return payload.get("format") if isinstance(payload, dict) else None
 
 
 def source_of(reward: Reward | None) -> str:

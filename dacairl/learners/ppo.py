@@ -500,7 +500,7 @@ def train_ppo(
             "extra": extra_state[0]() if extra_state else {},
         })
 
-    collector = RolloutCollector([make_env(run.env_id, hardcore=run.hardcore) for _ in range(cfg.n_envs)],
+    collector = RolloutCollector([make_env(run.env_id, hardcore=run.hardcore, shift=run.shift) for _ in range(cfg.n_envs)],
                                  run.seed, resets)
     policy = AgentPolicy(agent, absorbing=False)
     history: list[dict[str, Any]] = list(metrics.rows) if metrics else []

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from dacairl.envs import HARDCORE_SEEDS, env_info
+from dacairl.envs import HARDCORE_SEEDS, PhysicsShift, env_info
 from dacairl.evaluate import EVAL_SEED_BASE, evaluate
 from dacairl.io import atomic_write_json, provenance
 
@@ -37,6 +37,10 @@ class RunConfig:
     """Episodes per evaluation (seeds disjoint from training episodes); 0 disables evaluation."""
     eval_hardcore: bool = False
     """Also evaluate on the hardcore terrain seeds of the paper's Table 1 (BipedalWalker only)."""
+    shift: PhysicsShift | None = None
+    """MuJoCo envs: train and evaluate under this change of the model's physics (``dacairl.envs.PhysicsShift``)."""
+    eval_shift: PhysicsShift | None = None
+    """MuJoCo envs: also evaluate under this change of physics, the minutes-scale domain shift (``eval/shifted_*``)."""
     checkpoint_every: int = 25_000
     """Write a resumable checkpoint every this many env steps (needs a run directory)."""
     log_every: int = 1_000
@@ -83,15 +87,20 @@ def evaluation_row(policy, run: RunConfig) -> tuple[dict[str, float], dict[str, 
     """Evaluate ``policy`` as the training loops do: ``eval/*`` metrics and the full result record.
 
     Normal terrain on ``run.eval_episodes`` evaluation seeds; with ``run.eval_hardcore`` (BipedalWalker)
-    also the paper's four hardcore terrain seeds.
+    also the paper's four hardcore terrain seeds; with ``run.eval_shift`` (MuJoCo) also the same episode seeds
+    under that change of physics.
     """
-    ev = evaluate(policy, run.env_id, episodes=run.eval_episodes, seed=EVAL_SEED_BASE)
+    ev = evaluate(policy, run.env_id, episodes=run.eval_episodes, seed=EVAL_SEED_BASE, shift=run.shift)
     row = {"eval/return_mean": ev.mean, "eval/return_std": ev.std, "eval/length_mean": ev.mean_length}
     record = ev.to_dict()
     if run.eval_hardcore and env_info(run.env_id).has_hardcore:
         hc = evaluate(policy, run.env_id, hardcore=True, seeds=HARDCORE_SEEDS)
         row["eval/hardcore_return_mean"] = hc.mean
         record["hardcore"] = hc.to_dict()
+    if run.eval_shift is not None:
+        sh = evaluate(policy, run.env_id, episodes=run.eval_episodes, seed=EVAL_SEED_BASE, shift=run.eval_shift)
+        row["eval/shifted_return_mean"] = sh.mean
+        record["shifted"] = {**sh.to_dict(), "shift": run.eval_shift.label()}
     return row, record
 
 

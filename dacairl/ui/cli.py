@@ -21,6 +21,7 @@ from dacairl.algorithms.reward_transfer import load_transfer_reward, train_on_re
 from dacairl.data import collect_expert_dataset, load_dataset
 from dacairl.envs import HARDCORE_SEEDS, SUPPORTED_ENVS, env_info, make_env
 from dacairl.evaluate import evaluate
+from dacairl.lab.live import BUDGETS as LIVE_BUDGETS, LESSONS, publish_live, run_lesson
 from dacairl.lab.experiments import ALGO_NAMES, EXPERIMENTS, PIPELINE_ALGO, SIZES, get_experiment
 from dacairl.lab.pipeline import STAGES, PipelineConfig, PipelineError, run_pipeline
 from dacairl.lab.results import publish
@@ -533,6 +534,24 @@ def _add_pipeline(sub) -> None:
     _common(p)
 
 
+def _add_live(sub) -> None:
+    """The ``live`` command."""
+    p = sub.add_parser("live", help="run the labs' live lessons on InvertedPendulum (minutes each) and publish "
+                                    "their lab-size records",
+                       description="Run a lab's live lesson (dacairl.lab.live) at a size: lab is what a lab runs "
+                                   "on one core in about 3 minutes, quick what CI runs. --publish writes the "
+                                   "lab-size record (curves, wall times, provenance) to "
+                                   "assets/results/live/LESSON.json, the figure each lab shows beside its live run.",
+                       epilog="lessons: " + ", ".join(LESSONS) + " (reward-transfer trains dac-vs-airl's runs first "
+                              "when OUT/reward-transfer/sources has none)")
+    p.add_argument("lessons", nargs="*", metavar="LESSON", help="lessons to run (default: all, in order)")
+    p.add_argument("--size", choices=list(LIVE_BUDGETS), default="lab", help="default lab")
+    p.add_argument("--out", type=Path, default=Path("runs/live"), help="folder of the run folders (default runs/live)")
+    p.add_argument("--publish", action="store_true", help="write each lab-size record to assets/results/live/")
+    p.add_argument("--threads", type=_positive(), default=1, help="torch threads (default 1: one core)")
+    _common(p)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m dacairl",
@@ -542,7 +561,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in (_add_demo, _add_expert, _add_evaluate, _add_notebooks, _add_labs, _add_report, _add_train, _add_experiments,
-                _add_sweep, _add_results, _add_frames, _add_pipeline):
+                _add_sweep, _add_results, _add_frames, _add_pipeline, _add_live):
         add(sub)
     return parser
 
@@ -870,9 +889,31 @@ def cmd_pipeline(args) -> dict[str, Any]:
     return {"out": result.out_dir, "done": result.done, "ran": result.ran, "copied": result.copied,
             "results": result.results}
 
+def cmd_live(args) -> dict:
+    unknown = [name for name in args.lessons if name not in LESSONS]
+    if unknown:
+        raise CLIError(f"unknown lesson(s) {', '.join(unknown)}; lessons: {', '.join(LESSONS)}")
+    if args.publish and args.size != "lab":
+        raise CLIError("--publish writes lab-size records only; use --size lab")
+    torch.set_num_threads(args.threads)
+    out = {}
+    for lesson in args.lessons or LESSONS:
+        record = run_lesson(lesson, size=args.size, seed=args.seed, out=args.out / lesson,
+                            progress=not args.no_progress)
+        out[lesson] = {"wall_time_s": record["wall_time_s"],
+                       "published": str(publish_live(record)) if args.publish else None}
+        if not args.json:
+            finals = "; ".join(f"{name} {run['final_eval']['mean']:.0f}" for name, run in record["runs"].items()
+                               if run.get("final_eval"))
+            print(f"{lesson}: {record['wall_time_s']:.0f} s" + (f"; final return {finals}" if finals else "")
+                  + (f"; wrote {out[lesson]['published']}" if args.publish else ""))
+    return out
+
+
 COMMANDS = {"demo": cmd_demo, "expert": cmd_expert, "evaluate": cmd_evaluate, "notebooks": cmd_notebooks,
             "labs": cmd_labs, "report": cmd_report, "train": cmd_train, "experiments": cmd_experiments, "sweep": cmd_sweep,
-            "results": cmd_results, "frames": cmd_frames, "pipeline": cmd_pipeline}
+            "results": cmd_results, "frames": cmd_frames, "pipeline": cmd_pipeline,
+            "live": cmd_live}
 
 
 def _strict_json(x: Any) -> Any:

@@ -195,6 +195,74 @@ def augmentation_bars(
     return ax
 
 
+def live_panels(record: Mapping[str, Any], title: str | None = None, shifted: bool = True):
+    """A live record (``dacairl.lab.live``) in two or three panels: return against env steps, against wall-clock
+    seconds of one core, and (``shifted``, where recorded) the return under the record's physics shift."""
+    plt = _plt()
+    runs = record["runs"]
+    has_shift = shifted and any(any(v is not None for v in r["curve"].get("eval/shifted_return_mean", []))
+                                for r in runs.values())
+    fig, axes = plt.subplots(1, 3 if has_shift else 2, figsize=(13 if has_shift else 10, 3.6))
+    for name, run in runs.items():
+        c = run["curve"]
+        step = np.asarray(c["step"], dtype=float)
+        wall = np.asarray([np.nan if v is None else v for v in c["time/wall_s"]], dtype=float)
+        ret = np.asarray([np.nan if v is None else v for v in c["eval/return_mean"]], dtype=float)
+        line, = axes[0].plot(step, ret, marker="o", markersize=3, label=name)
+        axes[1].plot(wall, ret, marker="o", markersize=3, color=line.get_color(), label=name)
+        if has_shift:
+            sh = np.asarray([np.nan if v is None else v for v in c["eval/shifted_return_mean"]], dtype=float)
+            axes[2].plot(step, sh, marker="o", markersize=3, color=line.get_color(), label=name)
+    axes[0].set_xlabel("environment steps")
+    axes[1].set_xlabel("seconds of training (one core)")
+    axes[0].set_ylabel("return (motor as trained)")
+    if has_shift:
+        axes[2].set_xlabel("environment steps")
+        axes[2].set_ylabel(f"return ({record.get('shift', 'shifted')})")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    prov = record.get("provenance", {})
+    fig.suptitle((title or f"live lesson {record['lesson']!r}") + f": {record['size']} size, seed {record['seed']}, "
+                 f"{record['wall_time_s'] / 60:.1f} min in all (commit {str(prov.get('commit', '?'))[:8]})",
+                 fontsize=10)
+    fig.tight_layout()
+    return axes
+
+
+def shift_curve(curve: Mapping[str, Any], ax=None, title: str | None = None):
+    """Return against the motor's gain (``dacairl.lab.live.shift_curve``): 1.0 is the pendulum as trained."""
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 3.6))
+    for name, values in curve["returns"].items():
+        ax.plot(curve["gains"], values, marker="o", label=name, linestyle="--" if name == "expert" else "-")
+    ax.set_xlabel("motor gain (1.0 = as trained)")
+    ax.set_ylabel(f"return (mean of {curve['episodes']} episodes)")
+    ax.invert_xaxis()
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or "the trained policies on a weaker motor")
+    return ax
+
+
+def reward_surface(grid: Mapping[str, Any], ax=None, title: str | None = None):
+    """AIRL's recovered reward g over the pole's angle and angular velocity (``dacairl.lab.live.reward_grid``)."""
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4))
+    g = np.asarray(grid["g"], dtype=float)
+    a, v = grid["angles"], grid["velocities"]
+    mesh = ax.pcolormesh(a, v, g, shading="auto", cmap="viridis")
+    ax.figure.colorbar(mesh, ax=ax, label="g(s)")
+    ax.set_xlabel("pole angle (rad)")
+    ax.set_ylabel("pole angular velocity (rad/s)")
+    absorbing = grid.get("absorbing")
+    ax.set_title(title or "AIRL's recovered reward g(s), cart at rest"
+                 + ("" if absorbing is None else f"; after a fall g(s_a) = {absorbing:.2f}"), fontsize=9)
+    return ax
+
+
 def show_frames(frames: Sequence[np.ndarray], n: int = 5, title: str | None = None, ax=None):
     """``n`` evenly spaced frames of an episode as one strip."""
     plt = _plt()
