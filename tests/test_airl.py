@@ -94,13 +94,14 @@ def test_logit_is_f_minus_log_pi_of_the_current_policy_on_normalised_obs(expert)
 
 def test_rollout_is_read_through_the_same_normaliser(expert):
     airl = ready(expert, entropy_from_learner=False)
+    assert airl.config.entropy_weight == 0.1  # PPO's default: reward f - 0.1 log pi
     rollout = fake_rollout(terminated=[0, 0, 0, 0], truncated=[0, 0, 0, 0])
     reward = airl.learner.reward_fn(rollout)
     assert reward.shape == (4, 1)
     norm = airl.learner.normalize
     obs, next_obs, actions = rollout.obs[:, 0], rollout.next_obs[:, 0], rollout.actions[:, 0]
     log_pi = airl.learner.actor.log_prob(norm(obs), actions).detach()
-    expected = hand_f(airl.disc, norm(obs), norm(next_obs), torch.zeros(4)) - log_pi
+    expected = hand_f(airl.disc, norm(obs), norm(next_obs), torch.zeros(4)) - 0.1 * log_pi
     torch.testing.assert_close(reward[:, 0], expected)
 
 
@@ -145,9 +146,11 @@ def test_expert_terminated_flags_are_true_terminations_only(falling):
 def test_reward_conventions_and_per_learner_defaults(expert):
     ppo = AIRLConfig()
     assert ppo.learner == "ppo" and not ppo.entropy_from_learner and ppo.disc_updates_per_round == 16
-    assert ppo.ppo.ent_coef == 0.0  # the reward carries -log pi: no second entropy bonus
+    assert ppo.ppo.ent_coef == 0.0  # the reward carries -0.1 log pi: no second entropy bonus
+    assert ppo.entropy_weight == 0.1 and AIRLConfig(entropy_weight=1.0).entropy_weight == 1.0
     sac = AIRLConfig(learner="sac")  # SAC's soft backup carries -log pi: the reward is f
     assert sac.entropy_from_learner is True and sac.disc_updates_per_round == 1
+    assert sac.entropy_weight == 1.0  # read only with entropy_from_learner=False, as before
     # ... at AIRL's entropy weight 1, fixed, whatever SACConfig it was given
     assert not sac.sac.autotune and sac.sac.init_temperature == 1.0
     given = AIRLConfig(learner="sac", sac=SACConfig(learning_starts=7, autotune=True), sac_temperature=0.5)
@@ -161,9 +164,11 @@ def test_reward_conventions_and_per_learner_defaults(expert):
 
     batch = DiscBatch(torch.as_tensor(expert.obs[:8]), torch.as_tensor(expert.actions[:8]),
                       torch.as_tensor(expert.next_obs[:8]), torch.zeros(8))
-    f_only, exact = ready(expert, entropy_from_learner=True), ready(expert)
+    f_only, default, exact = (ready(expert, entropy_from_learner=True), ready(expert),
+                              ready(expert, entropy_weight=1.0))
     prep = f_only.prepare(batch)
     torch.testing.assert_close(f_only.reward(batch), f_only.disc.f(prep).detach())
+    torch.testing.assert_close(default.reward(batch), default.disc.f(prep).detach() - 0.1 * prep.log_prob)
     torch.testing.assert_close(exact.reward(batch), exact.disc.f(prep).detach() - prep.log_prob)
     d = torch.sigmoid(exact.disc.logits(prep)).detach()
     torch.testing.assert_close(exact.reward(batch), torch.log(d) - torch.log(1 - d))
@@ -382,7 +387,7 @@ def test_absorbing_termination_earns_the_absorbing_states_discounted_future(expe
     with torch.no_grad():
         r_abs = (disc.g(s_a) + (gamma - 1.0) * disc.h(s_a)).squeeze()
         step = airl.disc.reward(airl.prepare(DiscBatch(obs[:, 0], rollout.actions[:, 0], rollout.next_obs[:, 0],
-                                                       terminated[:, 0])))
+                                                       terminated[:, 0])), entropy_weight=0.1)  # PPO's default
     torch.testing.assert_close(r[:, 0], step + terminated[:, 0] * gamma * r_abs / (1 - gamma))
     torch.testing.assert_close(airl.absorbing_reward(), r_abs)
 

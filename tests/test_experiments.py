@@ -36,7 +36,7 @@ RUN_COUNTS = {"sanity": {"quick": 4, "lab": 4, "paper": 16},
               "domain-shift": {"quick": 2, "lab": 2, "paper": 8},
               "augmentation-normal": {"quick": 3, "lab": 3, "paper": 12},
               "augmentation-hardcore": {"quick": 3, "lab": 3, "paper": 12},
-              "airl-tuning": {"quick": 4, "lab": 4, "paper": 8},
+              "airl-tuning": {"quick": 4, "lab": 4, "paper": 16},
               "alpha-sweep": {"quick": 5, "lab": 10, "paper": 20},
               "reward-transfer": {"quick": 3, "lab": 3, "paper": 6}}
 #: Run ids of the commit before the augmentation experiments: adding them must not change any other run's id.
@@ -111,7 +111,62 @@ def test_only_off_policy_runs_pin_the_absorbing_action():
                 pinned = "absorbing_action" in dict(spec.overrides)
                 assert pinned == (spec.learner != "ppo"), spec.run_id
     ppo = next(s for s in grid("domain-shift", "paper") if s.learner == "ppo")
-    assert ppo.run_id == "domain-shift_paper_airl-ppo_BipedalWalker-v3_x30k_t600k_s0_319eca68"
+    old = replace(ppo, overrides=compat.unpinned("airl", "ppo", ppo.overrides)[-1])  # its entropy weight only
+    assert old.run_id == "domain-shift_paper_airl-ppo_BipedalWalker-v3_x30k_t600k_s0_319eca68"
+
+
+def test_airl_ppo_pins_its_entropy_weight_and_old_runs_keep_theirs():
+    """New AIRL-PPO grid runs name entropy_weight=0.1 (where their experiment does not set it itself); a spec
+    without it is a run of before, which ran 1.0."""
+    for name, experiment in EXPERIMENTS.items():
+        for size in SIZES:
+            for spec in grid(name, size):
+                if not isinstance(spec, RunSpec):
+                    continue
+                weights = [v for k, v in spec.overrides if k == "entropy_weight"]
+                if (spec.algo, spec.learner) != ("airl", "ppo"):
+                    assert weights == [], spec.run_id
+                elif "entropy_weight" not in experiment.set_keys(size, spec.env_id, spec.algo):
+                    assert weights == [0.1], spec.run_id
+                else:  # airl-tuning's variants: their own value or none, never a second one
+                    assert len(weights) <= 1, spec.run_id
+    ppo = next(s for s in grid("domain-shift", "paper") if s.algo == "airl")
+    assert ppo.algorithm_config().entropy_weight == 0.1
+    kept = EXPERIMENTS["domain-shift"].set_keys("paper", ppo.env_id, "airl")
+    (old,) = compat.unpinned("airl", "ppo", ppo.overrides, kept)
+    assert old == () and replace(ppo, overrides=old).algorithm_config().entropy_weight == 1.0
+    assert compat.pin("airl", "ppo", ()) == (("entropy_weight", 0.1),)
+    assert compat.pin("airl", "ppo", (("entropy_weight", 1.0),)) == (("entropy_weight", 1.0),)  # no second value
+    assert compat.pin("airl", "ppo", (), kept={"entropy_weight"}) == ()
+    assert "entropy_weight" not in dict(compat.pin("airl", "sac", ()))  # SAC's reward is f: nothing to pin
+
+
+def test_airl_tuning_keeps_its_published_run_ids_and_its_variants_entropy_weights():
+    """airl-tuning sets the entropy weight in some variants: no run of it gets the pin, every published record is
+    a run of its grid, and the variants that leave the weight out run 1.0, the value they were compared at."""
+    specs = grid("airl-tuning", "paper")
+    from dacairl.lab.results import RESULTS_DIR
+
+    published = read_records(RESULTS_DIR / "airl-tuning-paper.jsonl")
+    assert published and {r["run_id"] for r in published} <= {s.run_id for s in specs}
+    for r in published:
+        assert spec_from_dict(r["spec"]) in specs
+    for spec in specs:
+        given = [v for k, v in spec.overrides if k == "entropy_weight"]
+        assert given in ([], [0.1]), spec.run_id  # the variant's own value, never a second one
+        assert spec.algorithm_config().entropy_weight == (given[0] if given else 1.0)
+
+
+def test_airl_tunings_entropy_weight_runs_train_as_domain_shifts_airl_runs_do_now():
+    """Its entropy_weight=0.1 runs are domain-shift's AIRL runs of today's default but for the experiment's name:
+    the same run and algorithm configs (budget, data, evaluation, settings); another setting's are not."""
+    domain = {s.seed: s for s in grid("domain-shift", "paper") if s.algo == "airl"}
+    for spec in grid("airl-tuning", "paper"):
+        twin = domain[spec.seed]
+        same = spec.run_config() == twin.run_config() and spec.algorithm_config() == twin.algorithm_config()
+        assert same == (spec.overrides == (("entropy_weight", 0.1),)), spec.overrides
+        assert same == (replace(spec, experiment="domain-shift") == twin)
+        assert (spec.expert_size, spec.data_seed) == (twin.expert_size, twin.data_seed)
 
 
 def test_paper_size_has_the_papers_budgets():

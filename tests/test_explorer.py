@@ -93,8 +93,7 @@ def test_sweep_command_selects_exactly_its_grid_point(monkeypatch, capsys):
                 assert captured["out"] == f"runs/sweeps/{name}-{size}"
                 assert spec in chosen
                 if len(experiment.variants) > 1 and "alpha" not in dict(experiment.variants[0]):
-                    # variants no flag selects (airl-tuning): the command runs all of the seed's variants
-                    assert {(s.algo, s.seed) for s in chosen} == {(spec.algo, spec.seed)}
+                    assert chosen == [spec], command  # airl-tuning: --variant picks the one setting
                 else:
                     assert [ex.spec_point(s) for s in chosen] == [ex.spec_point(spec)], command
 
@@ -109,8 +108,9 @@ def test_unpublished_run_says_not_run_with_its_command(tmp_path):
     explorer.show(ex.record_point(keep), "hardcore")
     view = explorer.index.view(ex.record_point(keep))
     assert [r["run_id"] for r in view.records] == [keep["run_id"]]
+    # missing: the seed's DAC run, and its AIRL run with today's default (the published one holds the old reward)
     dac = [s for s in view.missing if s.algo == "dac"]
-    assert len(dac) == 1 and view.missing == dac
+    assert len(dac) == 1 and sorted(s.algo for s in view.missing) == ["airl", "dac"]
     assert "not run" in explorer.missing.value
     assert f"--algo dac --seed {keep['seed']}" in explorer.missing.value
     assert "python -m dacairl results publish runs/sweeps/domain-shift-paper" in explorer.missing.value

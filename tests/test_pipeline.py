@@ -360,6 +360,7 @@ def test_not_a_pipeline_folder(tmp_path):
     ({"dac_hidden": (0,)}, "dac_hidden"),
     ({"seed": -1}, "seed must be >= 0"),
     ({"absorbing_action": "none"}, "absorbing_action must be 'policy' or 'zero'"),
+    ({"airl_entropy_weight": -1.0}, "entropy_weight must be >= 0"),
 ])
 def test_config_errors(changes, message):
     with pytest.raises(ValueError, match=message):
@@ -383,6 +384,24 @@ def test_absorbing_action_reaches_dac_and_old_settings_read_as_policy():
     assert not same_stage_inputs(TINY, policy, "dac")
     sac = replace(TINY, airl_learner="sac")
     assert not same_stage_inputs(sac, replace(sac, absorbing_action="policy"), "airl-only")
+
+
+def test_airl_entropy_weight_reaches_the_airl_stages_and_old_settings_read_as_one():
+    assert TINY.airl_entropy_weight == 0.1 and TINY.airl_config().entropy_weight == 0.1
+    assert TINY.to_dict()["airl_entropy_weight"] == 0.1  # new pipelines name it: new ids
+    recorded_before = {k: v for k, v in TINY.to_dict().items() if k != "airl_entropy_weight"}
+    old = PipelineConfig.from_dict(recorded_before)
+    assert old == replace(TINY, airl_entropy_weight=1.0) and old.airl_config().entropy_weight == 1.0
+    assert old.to_dict() == recorded_before  # a pipeline recorded before keeps its id
+    # DAC, and the augmentation that rolls out its policy, read no AIRL entropy weight: those stages are shared
+    for stage in ("expert", "dac", "augment"):
+        assert same_stage_inputs(TINY, old, stage), stage
+    for stage in ("dac-airl", "airl-only", "evaluate"):
+        assert not same_stage_inputs(TINY, old, stage), stage
+    # with SAC the AIRL stages keep AIRL's own default (reward f): the setting is not read
+    sac = replace(TINY, airl_learner="sac")
+    assert {c.airl_config().entropy_weight for c in (sac, replace(sac, airl_entropy_weight=1.0))} == {1.0}
+    assert same_stage_inputs(sac, replace(sac, airl_entropy_weight=1.0), "airl-only")
 
 
 # ---- command line ----------------------------------------------------------------------------------------

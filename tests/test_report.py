@@ -108,10 +108,15 @@ def _expert(env_id):
     return {"BipedalWalker-v3": 300.0, "Hopper-v5": 3000.0, "InvertedPendulum-v5": 1000.0}[env_id]
 
 
+#: config.json's algorithm sections of today's defaults: DAC's, and AIRL-PPO's entropy weight.
+TODAYS_DAC = {"name": "dac", "absorbing_action": "zero", "absorbing_in_actor_loss": False, "disc": {"bce_weight": 1.0}}
+TODAYS_AIRL = {"name": "airl", "entropy_weight": 0.1}
+
+
 def test_a_verdict_rests_on_the_runs_of_one_rule_set_and_names_it():
-    today = {"name": "dac", "absorbing_action": "zero", "absorbing_in_actor_loss": False, "disc": {"bce_weight": 1.0}}
+    today = TODAYS_DAC
     before = {"name": "dac", "absorbing_action": "policy", "absorbing_in_actor_loss": True, "disc": {"bce_weight": 0.5}}
-    airl = [_run("airl", seed=s, hardcore=-55.0, normal=300.0) for s in (0, 1)]  # PPO: no pin applies
+    airl = [_run("airl", seed=s, hardcore=-55.0, normal=300.0, algorithm=TODAYS_AIRL) for s in (0, 1)]
     old = [_run("dac", seed=s, hardcore=-90.0, normal=300.0, algorithm=before) for s in (0, 1)]
     claim = next(c for c in report.CLAIMS if c.paper == "Table 1")
     v = report.verdict_of(claim, airl + old, [])
@@ -125,6 +130,22 @@ def test_a_verdict_rests_on_the_runs_of_one_rule_set_and_names_it():
     assert v.ours.endswith("600k steps; runs of today's defaults")
     unfinished = [dict(new[0], complete=False)]  # no finished run of today's rules: the earlier set decides
     assert report.verdict_of(claim, airl + old + unfinished, []).verdict == report.REPRODUCED
+
+
+def test_table1_verdict_judges_todays_airl_runs_and_names_the_old_ones():
+    """AIRL-PPO's runs of the entropy weight before (1.0) and of today's (0.1) never pool; today's decide once
+    one has finished, against the DAC runs of their latest rule set."""
+    claim = next(c for c in report.CLAIMS if c.paper == "Table 1")
+    dac = [_run("dac", seed=s, hardcore=-60.0, normal=300.0, algorithm=TODAYS_DAC) for s in (0, 1)]
+    old = [_run("airl", seed=s, hardcore=-90.0, normal=300.0) for s in (0, 1)]  # no entropy weight recorded: 1.0
+    v = report.verdict_of(claim, dac + old, [])
+    assert v.verdict == report.NOT_REPRODUCED and "AIRL -90.0 [-90.0, -90.0] (2)" in v.ours
+    assert v.ours.endswith("600k steps; runs with AIRL reward f - log pi")
+    new = [_run("airl", seed=0, hardcore=-50.0, normal=300.0, algorithm=TODAYS_AIRL)]
+    v = report.verdict_of(claim, dac + old + new, [])
+    assert v.verdict == report.REPRODUCED and "AIRL -50.0 (1 seed)" in v.ours  # never pooled with the -90s
+    assert v.ours.endswith("600k steps; runs of today's defaults")
+    assert report.verdict_of(claim, dac + old + [dict(new[0], complete=False)], []).verdict == report.NOT_REPRODUCED
 
 
 def _hardcore(mean, final_rewards):
@@ -338,6 +359,11 @@ def test_each_size_of_augmentation_results_has_its_block_naming_its_budget(monke
     assert "DAC with policy action in s_a (the project's defaults before" in report._pipeline_budget(
         [{**a, "spec": old} for a in paper.arms()], "paper")
     assert "s_a" not in report._pipeline_budget(paper.arms(), "paper")
+    # one from before AIRL's entropy weight 0.1 ran 1.0: named as AIRL's, not as DAC's
+    old = {**paper.to_dict(), "pipeline": {k: v for k, v in paper.to_dict()["pipeline"].items()
+                                           if k != "airl_entropy_weight"}}
+    assert report._pipeline_budget([{**a, "spec": old} for a in paper.arms()], "paper").endswith(
+        "600k; AIRL reward f - log pi (the project's defaults before; see docs/findings/)")
 
 
 def test_table2_average_over_the_papers_scales(monkeypatch, tmp_path):
@@ -429,7 +455,10 @@ def test_airl_tuning_verdict_counts_seeds_at_the_target_per_setting():
     two = [_tuning(tuned, s, 290.0, 270.0) for s in (0, 1)]
     v = report.judge_airl_tuning(default + two)
     assert v.verdict == report.PARTIAL  # 2 of 2 at the target: seeds 2 and 3 could still make 3 of 4
-    assert "default: 0 of 4 seeds at the target" in v.ours and "entropy_weight=0.1: 2 of 2 seeds" in v.ours
+    assert v.ours.startswith("entropy_weight=0.1 (today's default): 2 of 2 seeds at the target")
+    assert "entropy_weight=1.0 (the default before): 0 of 4 seeds at the target" in v.ours
+    claim = next(c for c in report.CLAIMS if c.paper == "beyond")
+    assert report.verdict_of(claim, default + two, []) == v  # the claim compares the entropy weights itself
     three = two + [_tuning(tuned, 2, 285.0, 260.0), _tuning(tuned, 3, 100.0, 100.0)]
     assert report.judge_airl_tuning(default + three).verdict == report.REPRODUCED
     missed = [_tuning(tuned, s, 290.0 if s == 0 else 100.0, 270.0) for s in range(4)]
@@ -443,5 +472,53 @@ def test_airl_tuning_settings_with_list_values_group_and_the_findings_table_mark
     small = (("disc.reward_hidden", [32, 32]),)
     runs = [_tuning(small, s, 290.0, 270.0) for s in (0, 1)] + [_tuning((), 0, 100.0, 90.0, "domain-shift")]
     v = report.judge_airl_tuning(runs)
-    assert "disc.reward_hidden=(32, 32): 2 of 2 seeds at the target" in v.ours
-    assert report._setting(runs[0]) == report._setting(runs[1]) == (("disc.reward_hidden", (32, 32)),)
+    # a variant that leaves the entropy weight out ran with 1.0, the default before, and says so
+    assert "disc.reward_hidden=(32, 32), entropy_weight=1.0: 2 of 2 seeds at the target" in v.ours
+    assert report._setting(runs[0]) == report._setting(runs[1]) == (("disc.reward_hidden", (32, 32)),
+                                                                      ("entropy_weight", 1.0))
+
+
+def test_table1_airl_row_of_todays_default_holds_the_airl_tuning_runs_that_train_as_domain_shifts(monkeypatch,
+                                                                                                  tmp_path):
+    """airl-tuning's entropy_weight=0.1 runs train exactly as domain-shift's AIRL runs do now: they are Table 1's
+    AIRL (ppo) row (and its verdict's AIRL runs), beside domain-shift's own runs of the entropy weight before; a
+    run of another airl-tuning setting (the 32x32 discriminator) is not."""
+    from dataclasses import replace
+
+    from dacairl.lab import compat, results
+
+    def record(spec, hardcore, normal=300.0):
+        return json.dumps({
+            "run_id": spec.run_id, "experiment": spec.experiment, "size": "paper", "algo": spec.algo,
+            "learner": spec.learner, "env_id": spec.env_id, "seed": spec.seed, "spec": spec.to_dict(),
+            "steps": 600_000, "complete": True, "target_steps": 600_000, "final_eval": {"mean": normal},
+            "final_hardcore_eval": {"mean": hardcore, "seeds": [42], "returns": [hardcore]},
+            "curve": {"step": [600_000], "eval/return_mean": [normal]}}) + "\n"
+
+    domain = grid("domain-shift", "paper")
+    dac, airl = (next(s for s in domain if s.algo == algo and s.seed == 0) for algo in ("dac", "airl"))
+    old = replace(airl, overrides=compat.unpinned("airl", "ppo", airl.overrides)[-1])  # before the pin: 1.0
+    tuning = {s.overrides: s for s in grid("airl-tuning", "paper") if s.seed == 0}
+    tuned, small = tuning[(("entropy_weight", 0.1),)], tuning[(("disc.potential_hidden", (32, 32)),
+                                                               ("disc.reward_hidden", (32, 32)),
+                                                               ("entropy_weight", 0.1))]
+    (tmp_path / "domain-shift-paper.jsonl").write_text(record(dac, -60.0) + record(old, -91.0))
+    (tmp_path / "airl-tuning-paper.jsonl").write_text(record(tuned, -42.0) + record(small, -77.7))
+    monkeypatch.setattr(results, "RESULTS_DIR", tmp_path)
+    text = report.results_section()
+    assert "| dacairl AIRL (ppo) | -42.0 (1 seed) |" in text
+    assert "| dacairl AIRL (ppo, AIRL reward f - log pi) | -91.0 (1 seed) |" in text
+    assert text.index("| dacairl AIRL (ppo) |") < text.index("| dacairl AIRL (ppo, AIRL reward f - log pi) |")
+    assert "-77.7" not in text  # another setting than today's default
+    assert ("The AIRL (ppo) rows hold airl-tuning's `entropy_weight=0.1` runs (seed 0; "
+            "`assets/results/airl-tuning-paper.jsonl`)") in text
+    assert "`python -m dacairl sweep domain-shift --size paper --algo airl` would train them in domain-shift" in text
+    claim = next(c for c in report.CLAIMS if c.paper == "Table 1")
+    v = report.verdict_of(claim, report._records(claim, "paper"), [])
+    assert v.verdict == report.REPRODUCED and v.ours.startswith("hardcore return AIRL -42.0 (1 seed)")
+    # once domain-shift has its own run of that spec, it is the row's run, not airl-tuning's
+    with open(tmp_path / "domain-shift-paper.jsonl", "a") as f:
+        f.write(record(airl, -55.5))
+    text = report.results_section()
+    assert "| dacairl AIRL (ppo) | -55.5 (1 seed) |" in text and "-42.0" not in text
+    assert "airl-tuning's" not in text

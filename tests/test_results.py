@@ -13,7 +13,7 @@ from dacairl.lab.experiments import grid
 from dacairl.lab.records import append_record, read_records
 from dacairl.lab import compat
 from dacairl.lab.results import (arm_of, augmentation_of, final_table, load_results, progress_records, publish,
-                             shipped_policy, spec_for, steps_to)
+                             shipped_policy, spec_for, steps_to, twin_records)
 
 
 def _record(spec, steps, final, hardcore=None, curve=None):
@@ -150,6 +150,31 @@ def test_final_table_keeps_runs_of_each_absorbing_action_apart(specs):
     ppo = [dict(_record(airl, 2000, 50.0), complete=True, algorithm={"name": "airl", **extra})
            for extra in ({}, {"absorbing_action": "policy"}, {"absorbing_action": "zero"})]
     assert [(r["arm"], r["absorbing_action"], len(r["seeds"])) for r in final_table(ppo)] == [("AIRL (ppo)", None, 3)]
+
+
+def test_twin_records_are_other_experiments_runs_of_a_grid_spec_not_yet_published_there(tmp_path):
+    """airl-tuning's entropy_weight=0.1 runs are domain-shift's AIRL runs of today's default; its other settings'
+    runs are not, and a run domain-shift has published itself takes the place of its twin."""
+    tuning = grid("airl-tuning", "paper")
+    for spec in tuning[:8]:  # seeds 0 and 1 of every setting
+        append_record(tmp_path / "airl-tuning-paper.jsonl", dict(_record(spec, 600_000, 1.0), complete=True))
+    twins = twin_records("domain-shift", "paper", ("airl-tuning",), tmp_path)
+    assert [(r["seed"], r["spec"]["overrides"]) for r in twins] == [(0, [["entropy_weight", 0.1]]),
+                                                                     (1, [["entropy_weight", 0.1]])]
+    assert arm_of(twins[0]) == "AIRL (ppo)"  # today's rules: an unnamed row
+    own = next(s for s in grid("domain-shift", "paper") if s.algo == "airl" and s.seed == 1)
+    append_record(tmp_path / "domain-shift-paper.jsonl", dict(_record(own, 600_000, 2.0), complete=True))
+    assert [r["seed"] for r in twin_records("domain-shift", "paper", ("airl-tuning",), tmp_path)] == [0]
+    assert twin_records("sample-efficiency", "paper", ("airl-tuning",), tmp_path) == []  # no hardcore evaluations
+
+
+def test_an_airl_ppo_run_of_the_entropy_weight_before_is_a_row_of_its_own(specs):
+    airl = next(s for s in specs if s.algo == "airl")
+    old = replace(airl, overrides=compat.unpinned("airl", "ppo", airl.overrides)[-1])
+    recs = [dict(_record(spec, 2000, final), complete=True) for spec, final in ((old, 10.0), (airl, 30.0))]
+    assert compat.record_rules(recs[0]) == (("entropy_weight", 1.0),)
+    assert [(r["arm"], r["normal_mean"]) for r in final_table(recs)] == [
+        ("AIRL (ppo)", 30.0), ("AIRL (ppo, AIRL reward f - log pi)", 10.0)]  # today's first
 
 
 def test_final_table_last_columns_average_the_last_evaluations(specs):

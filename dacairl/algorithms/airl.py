@@ -11,10 +11,10 @@ potential-based shaping, which leaves the optimal policy unchanged. Pseudocode w
             read through PPO's observation normaliser      # raw vs normalised is told apart by scale alone
             with log pi(a|s) of the CURRENT policy          # a stored log pi scores a policy that is gone
             loss: BCE of the concatenated batch (the mean of the two halves, as ``imitation``)
-        rewards from the D just trained: r = f - w log pi   (w = entropy_weight; 1 is log D - log(1 - D))
+        rewards from the D just trained: r = f - w log pi   (w = entropy_weight: 0.1; 1 is log D - log(1 - D))
             at a true termination also gamma r(s_a) / (1 - gamma), r(s_a) = g(s_a) + (gamma - 1) h(s_a),
             the absorbing state's discounted future        # PPO does not bootstrap at a termination
-        PPO update on r (ent_coef 0: r already pays -log pi)
+        PPO update on r (ent_coef 0: r already pays -w log pi)
 
 With SAC, D takes one step per env step on expert vs replay minibatches, the learner acts on wrapped
 observations (as DAC's does), its reward is f (SAC's soft backup pays ``-temp log pi`` at the policy's own
@@ -25,7 +25,8 @@ actions) at a temperature fixed at 1 (``sac_temperature``), and D has a gradient
   squashing, with expert actions clipped ``1e-6`` inside the box before the ``atanh``. In the self-loop
   ``(s_a, 0, s_a)`` log pi is 0: the policy has no choice there.
 - Only a true termination ends the task; a time-limit truncation keeps ``gamma h(s')``.
-- Reward convention: ``f - log pi`` with PPO, f with SAC (``entropy_from_learner``). See
+- Reward convention: ``f - 0.1 log pi`` with PPO (``entropy_weight``, inverse_rl's 0.1; see
+  docs/findings/airl-tuning.md), f with SAC (``entropy_from_learner``). See
   docs/findings/airl-reward-convention.md.
 - Absorbing states remove the termination bias of rewards that are mostly negative. See
   docs/findings/airl-termination-bias.md.
@@ -93,10 +94,12 @@ class AIRLConfig(AdversarialConfig):
     """SAC only: the discriminator's policy transitions come from the last N replay transitions (None: the
     whole replay). Its logit scores them with the *current* policy's log pi, which fits the actions of
     recent policies better than those of old ones."""
-    entropy_weight: float = 1.0
+    entropy_weight: float | None = None
     """Weight w of the entropy term in the learner's reward ``f - w log pi`` (``entropy_from_learner``
-    False). 1 is ``log D - log(1 - D)`` exactly; inverse_rl's AIRL weighs it 0.1. The discriminator's logit
-    keeps ``f - log pi`` whatever w is."""
+    False); the discriminator's logit keeps ``f - log pi`` whatever w is, and w = 1 is ``log D - log(1 - D)``
+    exactly. None: 0.1 with PPO, inverse_rl's entropy weight and the best setting that airl-tuning measured
+    (docs/findings/airl-tuning.md); 1.0 with SAC, whose reward is f by default (its temperature,
+    ``sac_temperature``, weighs log pi) and which reads w only with ``entropy_from_learner`` False."""
     absorbing: bool | None = None
     """A true termination leads to an absorbing state that the discriminator scores and the return
     keeps, with PPO and SAC alike; False: h(s') is dropped and nothing follows (Fu et al.). None: True."""
@@ -109,6 +112,8 @@ class AIRLConfig(AdversarialConfig):
             self.absorbing = True
         if self.entropy_from_learner is None:
             self.entropy_from_learner = self.learner != "ppo"
+        if self.entropy_weight is None:
+            self.entropy_weight = 0.1 if self.learner == "ppo" else 1.0
         if not self.entropy_weight >= 0:
             raise ValueError(f"entropy_weight must be >= 0, got {self.entropy_weight}")
         if self.sac_temperature is not None:

@@ -4,8 +4,9 @@ A run id hashes a run's spec, not the config defaults, so a changed default alon
 spec rebuild as a run it never was. Each such setting is a ``Pin`` of ``PINS``: every new grid run it
 applies to names it in its overrides (``pin``), with the value it has now, so new runs get new ids; a
 spec, record or pipeline setting without it was recorded before and is read with the value it ran with
-(``with_before``, ``PipelineConfig.from_dict``, ``fill_before``). The history of each default is in
-``docs/findings/`` (absorbing-action.md, dac-loss-weighting.md).
+(``with_before``, ``PipelineConfig.from_dict``, ``fill_before``). An experiment whose budget or variants set
+a pin's key itself (airl-tuning's entropy weight) never has the pin added to any of its runs. The history of
+each default is in ``docs/findings/`` (absorbing-action.md, dac-loss-weighting.md, airl-tuning.md).
 """
 
 from __future__ import annotations
@@ -60,6 +61,8 @@ PINS: tuple[Pin, ...] = (
         "AIRL D 256x256"),
     Pin("airl_disc.potential_hidden", ("mixed",), OFF_POLICY_LEARNERS, (32, 32), (256, 256), 3, None,
         "AIRL D 256x256"),
+    # AIRL's with PPO only: with SAC (reward f) its default stays 1.0
+    Pin("entropy_weight", ("airl",), ("ppo",), 0.1, 1.0, 4, "airl_entropy_weight", "AIRL reward f - log pi"),
 )
 #: ``absorbing_action`` of every run recorded without it: the actor's action in the absorbing state.
 ABSORBING_ACTION_BEFORE = PINS[0].before
@@ -74,10 +77,13 @@ def pins_for(algo: str, learner: str) -> tuple[Pin, ...]:
     return tuple(p for p in PINS if p.applies(algo, learner))
 
 
-def pin(algo: str, learner: str, overrides: tuple[Override, ...]) -> tuple[Override, ...]:
+def pin(algo: str, learner: str, overrides: tuple[Override, ...],
+        kept: Iterable[str] = ()) -> tuple[Override, ...]:
     """``overrides`` of a new grid run with every pin that applies and that it does not set added, at its
-    value now."""
-    given = dict(overrides)
+    value now. ``kept``: keys that the run's experiment sets itself in its budget or any variant
+    (``Experiment.set_keys``); no pin adds them, so a variant that leaves such a key out runs with the value
+    the experiment's other runs are compared against, its value before (``with_before``)."""
+    given = set(dict(overrides)) | set(kept)
     return overrides + tuple((p.key, p.now) for p in pins_for(algo, learner) if p.key not in given)
 
 
@@ -164,8 +170,8 @@ def record_rules(record: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
 
 def rule_set(record: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
     """The pinned settings a published record's result depends on, named by their ``PipelineConfig`` field and
-    sorted: ``record_rules`` of a training run (() where no pin applies, as AIRL-PPO); every arm of a DAC-AIRL
-    pipeline has its pipeline's (DAC-AIRL trains on the rollouts of the pipeline's DAC stage)."""
+    sorted: ``record_rules`` of a training run (() where no pin applies); every arm of a DAC-AIRL pipeline has
+    its pipeline's (DAC-AIRL trains on the rollouts of the pipeline's DAC stage)."""
     pipeline = (record.get("spec") or {}).get("pipeline")
     if pipeline is not None:
         return tuple(sorted((f, pipeline.get(f, before)) for f, before in PIPELINE_BEFORE.items()))

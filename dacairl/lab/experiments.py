@@ -56,7 +56,7 @@ import json
 import os
 from dataclasses import asdict, dataclass, field, fields
 from itertools import product
-from typing import Any
+from typing import Any, Iterable
 
 from dacairl.algorithms.adversarial import AdversarialConfig, AdversarialTrainer
 from dacairl.algorithms.registry import algorithm_config, get_algorithm, learner_config, make_trainer, set_setting
@@ -92,6 +92,11 @@ def _freeze(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return tuple(_freeze(v) for v in value)
     return value
+
+
+def variant_text(pairs: Iterable[Override]) -> str:
+    """How ``sweep --variant`` spells a variant's settings: 'entropy_weight=0.1;disc.reward_hidden=[32, 32]'."""
+    return ";".join(f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}" for k, v in pairs)
 
 
 def size_label(n: int) -> str:
@@ -599,7 +604,8 @@ class Experiment:
                               for arm, source in TRANSFER_ARMS.items()]
                     continue
                 for (algo, learner), variant in product(self.algos, self.variants):
-                    overrides = compat.pin(algo, learner, b.overrides.get(algo, ()) + variant)
+                    overrides = compat.pin(algo, learner, b.overrides.get(algo, ()) + variant,
+                                           self.set_keys(size, env_id, algo))
                     specs.append(RunSpec(
                         experiment=self.name, size=size, algo=algo, learner=learner, env_id=env_id,
                         expert_size=b.expert_size, steps=b.steps, seed=seed, eval_every=b.eval_every,
@@ -619,6 +625,20 @@ class Experiment:
                                     **{**b.settings, **dict(variant)})
             specs.append(PipelineSpec(experiment=self.name, size=size, config=config))
         return specs
+
+    def variant_of(self, spec: Any) -> tuple[Override, ...] | None:
+        """The variant of this experiment (its settings, sorted) that the training run ``spec`` runs: the one
+        whose budget, variant and pins give the spec's overrides; None for a pipeline, a transfer run or a spec
+        of no variant."""
+        if not isinstance(spec, RunSpec) or spec.size not in self.budgets or spec.env_id not in self.budgets[spec.size]:
+            return None
+        given = getattr(self.budgets[spec.size][spec.env_id], "overrides", {}).get(spec.algo, ())
+        keys = self.set_keys(spec.size, spec.env_id, spec.algo)
+        for variant in self.variants:
+            pinned = compat.pin(spec.algo, spec.learner, given + variant, keys)
+            if tuple(sorted((str(k), _freeze(v)) for k, v in pinned)) == spec.overrides:
+                return tuple(sorted(variant))
+        return None
 
     def set_keys(self, size: str, env_id: str, algo: str) -> frozenset[str]:
         """The settings that this experiment's budget and variants set for ``algo``'s runs (a pin never adds
@@ -750,8 +770,14 @@ EXPERIMENTS: dict[str, Experiment] = {
         envs=("InvertedPendulum-v5", "Hopper-v5"), algos=_DAC_VS_AIRL,
         budgets={
             "quick": {"InvertedPendulum-v5": _quick(1_000), "Hopper-v5": _quick(1_000)},
-            "lab": {"InvertedPendulum-v5": Budget(steps=20_000, seeds=(0,), expert_size=50_000, eval_every=2_000,
-                                                  eval_episodes=5),
+            # lab: the live lessons' pendulum settings (dacairl.lab.live): four expert episodes, 64x64 networks,
+            # minibatches of 128, DAC's discriminator 64x64 and AIRL's 32x32; a few minutes on one core.
+            "lab": {"InvertedPendulum-v5": Budget(
+                steps=22_000, seeds=(0,), expert_size=4_000, eval_every=2_000, eval_episodes=5, hidden=(64, 64),
+                learning_starts=1_000,
+                overrides={"dac": (("td3.batch_size", 128), ("disc.hidden", (64, 64)), ("disc_batch_size", 128)),
+                           "airl": (("ppo.n_steps", 1_024), ("disc.reward_hidden", (32, 32)),
+                                    ("disc.potential_hidden", (32, 32)), ("entropy_weight", 1.0))}),
                     "Hopper-v5": Budget(steps=30_000, seeds=(0,), expert_size=50_000, eval_every=5_000,
                                         eval_episodes=5)},
             "paper": {"InvertedPendulum-v5": Budget(steps=100_000, seeds=_PAPER_SEEDS, expert_size=50_000,

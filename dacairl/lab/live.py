@@ -89,6 +89,10 @@ class LiveBudget:
     """The workflow's expert transitions (its point: DAC makes up for too few of them)."""
     workflow_augmented_size: int
     """The workflow's augmented data set size (expert plus DAC rollouts)."""
+    workflow_dac_steps: int
+    """Env steps of the workflow's DAC stage."""
+    workflow_airl_steps: int
+    """Env steps of each of the workflow's AIRL stages (DAC-AIRL and AIRL-only)."""
     shift_episodes: int
     """Episodes per motor gain of the shift curve."""
 
@@ -97,11 +101,13 @@ BUDGETS: dict[str, LiveBudget] = {
     # CI and nbval: seconds; learns nothing yet.
     "quick": LiveBudget(expert_size=1_000, dac_steps=600, mixed_steps=600, airl_steps=1_024, eval_every=300, eval_episodes=1,
                         hidden=(32, 32), learning_starts=200, ppo_n_steps=512, workflow_expert_size=200,
-                        workflow_augmented_size=1_000, shift_episodes=1),
+                        workflow_augmented_size=1_000, workflow_dac_steps=300, workflow_airl_steps=1_024,
+                        shift_episodes=1),
     # A lab: each lesson in about 3 minutes of one core (the measured times are in assets/results/live/).
-    "lab": LiveBudget(expert_size=4_000, dac_steps=25_000, mixed_steps=8_000, airl_steps=49_152, eval_every=2_500, eval_episodes=5,
+    "lab": LiveBudget(expert_size=4_000, dac_steps=22_000, mixed_steps=6_000, airl_steps=40_960, eval_every=2_000, eval_episodes=5,
                       hidden=(64, 64), learning_starts=1_000, ppo_n_steps=2_048, workflow_expert_size=200,
-                      workflow_augmented_size=5_000, shift_episodes=5),
+                      workflow_augmented_size=5_000, workflow_dac_steps=5_000, workflow_airl_steps=16_384,
+                      shift_episodes=3),
 }
 
 
@@ -116,24 +122,28 @@ def budget(size: str) -> LiveBudget:
 # ---- the algorithms at live size -------------------------------------------------------------------------
 
 def dac_config(size: str) -> DACConfig:
-    """DAC (TD3) at live size: small networks and minibatches, so that one step costs about 5 ms of one core."""
+    """DAC (TD3) at live size: 64x64 networks and minibatches of 128, so that one step costs about 7 ms of one
+    core (with 256x256 and 256 it is about 30 ms, and the pendulum takes as many steps)."""
     b = budget(size)
-    return DACConfig(td3=TD3Config(hidden=b.hidden, batch_size=64, learning_starts=b.learning_starts),
-                     disc=DACDiscriminatorConfig(hidden=(64,)), disc_batch_size=128)
+    return DACConfig(td3=TD3Config(hidden=b.hidden, batch_size=128, learning_starts=b.learning_starts),
+                     disc=DACDiscriminatorConfig(hidden=b.hidden), disc_batch_size=128)
 
 
 def airl_config(size: str) -> AIRLConfig:
-    """AIRL (PPO) at live size: the reference's 32x32 discriminator (inverse_rl ``relu_net``)."""
+    """AIRL (PPO) at live size: the reference's 32x32 discriminator (inverse_rl ``relu_net``) and the reward
+    ``log D - log(1 - D)`` (entropy weight 1). On the pendulum the weight 1 reached 1000 in both seeds measured, the
+    default 0.1 (BipedalWalker's best) in one of two (docs/findings/live-lessons.md)."""
     b = budget(size)
-    return AIRLConfig(ppo=PPOConfig(n_steps=b.ppo_n_steps),
+    return AIRLConfig(ppo=PPOConfig(n_steps=b.ppo_n_steps), entropy_weight=1.0,
                       disc=AIRLDiscriminatorConfig(reward_hidden=(32, 32), potential_hidden=(32, 32)))
 
 
 def mixed_config(size: str, alpha: float) -> MixedConfig:
-    """DAC-regulated AIRL (SAC) at live size, the mixing weight ``alpha``."""
+    """DAC-regulated AIRL (SAC) at live size, the mixing weight ``alpha``: 64x64 networks, minibatches of 64 and
+    TD3's learning rates (1e-3; SAC's 3e-4 learns the pendulum more slowly)."""
     b = budget(size)
-    return MixedConfig(alpha=alpha, sac=SACConfig(hidden=b.hidden, batch_size=64, learning_starts=b.learning_starts),
-                       dac_disc=DACDiscriminatorConfig(hidden=(64,)), disc_batch_size=128)
+    sac = SACConfig(hidden=b.hidden, batch_size=64, learning_starts=b.learning_starts, actor_lr=1e-3, critic_lr=1e-3)
+    return MixedConfig(alpha=alpha, sac=sac, dac_disc=DACDiscriminatorConfig(hidden=(64,)), disc_batch_size=128)
 
 
 def run_config(size: str, seed: int, steps: int, shift: PhysicsShift | None = None) -> RunConfig:
@@ -241,11 +251,18 @@ def workflow_config(size: str, seed: int) -> PipelineConfig:
     b = budget(size)
     return PipelineConfig(
         env_id=LIVE_ENV, expert_size=b.workflow_expert_size, augmented_size=b.workflow_augmented_size,
-        dac_steps=b.dac_steps // 5, airl_steps=b.airl_steps // 3, eval_episodes=b.eval_episodes,
+        dac_steps=b.workflow_dac_steps, airl_steps=b.workflow_airl_steps, eval_episodes=b.eval_episodes,
         eval_every=b.eval_every, seed=seed, dac_learner="sac", dac_hidden=b.hidden, dac_disc_hidden=(64,),
         airl_disc_hidden=(32,), airl_disc_updates=8, disc_batch_size=128, batch_size=64,
-        ppo_n_steps=min(b.ppo_n_steps, 1_024), learning_starts=min(b.learning_starts, 500),
-        checkpoint_every=b.dac_steps)
+        ppo_n_steps=min(b.ppo_n_steps, 1_024), learning_starts=min(b.learning_starts, 500), airl_entropy_weight=1.0,
+        checkpoint_every=b.workflow_dac_steps)
+
+
+def read_rows(run_dir: str | os.PathLike) -> list[dict[str, float]]:
+    """The metrics rows of a run folder's metrics.csv, each with the columns that row has (no NaN)."""
+    columns = read_metrics(Path(run_dir) / "metrics.csv")
+    n = len(next(iter(columns.values()), []))
+    return [{k: v[i] for k, v in columns.items() if not np.isnan(v[i])} for i in range(n)]
 
 
 def _read_history(run_dir: Path) -> dict[str, list]:

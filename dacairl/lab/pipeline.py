@@ -169,6 +169,10 @@ class PipelineConfig:
     dac_bce_weight: float = 1.0
     """Weight of each BCE mean in DAC's discriminator loss (``DACDiscriminatorConfig.bce_weight``); settings
     recorded without it read as 0.5, what they ran."""
+    airl_entropy_weight: float = 0.1
+    """Weight w of -log pi in the reward ``f - w log pi`` of the AIRL stages with PPO
+    (``AIRLConfig.entropy_weight``; with SAC they keep AIRL's default); settings recorded without it read as
+    1.0, what they ran."""
     threads: int = 1
     """torch threads (may change between a run and its resumption)."""
 
@@ -249,6 +253,7 @@ class PipelineConfig:
             learner_settings=self._learner_settings(self.airl_learner), disc_batch_size=self.disc_batch_size,
             disc_updates_per_round=self.airl_disc_updates, absorbing_action=self.absorbing_action,
             absorbing_in_actor_loss=self.absorbing_in_actor_loss,
+            entropy_weight=self.airl_entropy_weight if self.airl_learner == "ppo" else None,
             overrides=(("disc.reward_hidden", self.airl_disc_hidden),
                        ("disc.potential_hidden", self.airl_disc_hidden)))
 
@@ -392,12 +397,14 @@ def _stage_entries(stage: str) -> list[str]:
 
 def same_stage_inputs(a: PipelineConfig, b: PipelineConfig, stage: str) -> bool:
     """Whether stage ``stage`` computes the same thing under settings ``a`` and ``b``: every setting equal
-    but ``RESUMABLE_CHANGES``, and for ``SHAREABLE_STAGES`` also but ``AUGMENTATION_SETTINGS``; the expert stage
-    and AIRL-only ignore the pinned settings (``dacairl.lab.compat``) that their algorithm and learner do not read."""
+    but ``RESUMABLE_CHANGES``, and for ``SHAREABLE_STAGES`` also but ``AUGMENTATION_SETTINGS``; the expert stage,
+    DAC and the augmentation (which rolls out DAC's policy), and AIRL-only ignore the pinned settings
+    (``dacairl.lab.compat``) that their algorithm and learner do not read (DAC: AIRL's entropy weight)."""
     ignored = set(RESUMABLE_CHANGES) | (set(AUGMENTATION_SETTINGS) if stage in SHAREABLE_STAGES else set())
-    if stage in ("expert", "airl-only"):
-        read = () if stage == "expert" else pins_for("airl", a.airl_learner)
-        ignored |= set(PIPELINE_BEFORE) - {p.pipeline_field for p in read}
+    reads = {"expert": (), "dac": pins_for("dac", a.dac_learner), "augment": pins_for("dac", a.dac_learner),
+             "airl-only": pins_for("airl", a.airl_learner)}
+    if stage in reads:
+        ignored |= set(PIPELINE_BEFORE) - {p.pipeline_field for p in reads[stage]}
     da, db = a.settings(), b.settings()
     return all(da[k] == db[k] for k in da if k not in ignored)
 

@@ -40,8 +40,8 @@ import numpy as np
 
 from dacairl.io import atomic_write_bytes, provenance
 from dacairl.lab import compat
-from dacairl.lab.experiments import (ALGO_NAMES, EXPERIMENTS, PIPELINE_ARMS, SIZES, PipelineSpec, Spec,
-                                     augmentation_label)
+from dacairl.lab.experiments import (ALGO_NAMES, EXPERIMENTS, PIPELINE_ARMS, SIZES, PipelineSpec, RunSpec, Spec,
+                                     augmentation_label, spec_from_dict)
 from dacairl.lab.pipeline import STAGES, PipelineConfig, done_stages
 from dacairl.lab.records import curve, finite, read_records
 from dacairl.policy import load_policy
@@ -81,6 +81,29 @@ def spec_for(run_id: str) -> Spec | None:
                     if candidate.run_id == run_id:
                         return candidate
     return None
+
+
+def twin_records(experiment: str, size: str, sources: Iterable[str],
+                 results_dir: str | os.PathLike | None = None) -> list[dict[str, Any]]:
+    """The published records of the experiments ``sources`` at ``size`` whose run trains exactly as a run of
+    ``experiment``'s grid at ``size`` does now, and that ``experiment`` has not published itself: the same
+    ``RunSpec`` but for the experiment's name (algorithm, settings, expert data, budget, seed, evaluation). E.g.
+    airl-tuning's ``entropy_weight=0.1`` runs are domain-shift's AIRL runs of today's default."""
+    grid = {s for s in EXPERIMENTS[experiment].grid(size) if isinstance(s, RunSpec)}
+    own = {r["run_id"] for r in load_results(experiment, size, results_dir)}
+    out = []
+    for source in sources:
+        for r in load_results(source, size, results_dir):
+            try:
+                spec = spec_from_dict(r["spec"])
+            except (KeyError, TypeError, ValueError):  # no spec, or not one of a grid's runs
+                continue
+            if not isinstance(spec, RunSpec):
+                continue
+            twin = replace(spec, experiment=experiment)
+            if twin in grid and twin.run_id not in own:
+                out.append(r)
+    return out
 
 
 def progress_records(run_dir: str | os.PathLike) -> list[dict[str, Any]]:
@@ -324,7 +347,7 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     """One row per (env, algorithm, learner, alpha, n -> m, pinned settings (``compat.record_rules``: the absorbing
     action, ...), finished or not): seeds, steps,
     and the final returns averaged over seeds. Finished and running runs never share a row (an average over both would
-    mix budgets); a row of finished runs comes first.
+    mix budgets); a row of finished runs comes first, and of otherwise equal rows one of today's rules.
 
     | column | meaning |
     |---|---|
@@ -387,5 +410,5 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
         })
     return sorted(rows, key=lambda row: (row["env_id"], *_arm_order(row["algo"], row["augmentation"]),
                                          row["alpha"] or 0.0, row["absorbing_action"] == compat.ABSORBING_ACTION_BEFORE,
-                                         row["complete"] == 0))
+                                         row["complete"] == 0, bool(compat.rules_label(row["rules"]))))
 

@@ -22,7 +22,7 @@ from dacairl.data import collect_expert_dataset, load_dataset
 from dacairl.envs import HARDCORE_SEEDS, SUPPORTED_ENVS, env_info, make_env
 from dacairl.evaluate import evaluate
 from dacairl.lab.live import BUDGETS as LIVE_BUDGETS, LESSONS, publish_live, run_lesson
-from dacairl.lab.experiments import ALGO_NAMES, EXPERIMENTS, PIPELINE_ALGO, SIZES, get_experiment
+from dacairl.lab.experiments import ALGO_NAMES, EXPERIMENTS, PIPELINE_ALGO, SIZES, get_experiment, variant_text
 from dacairl.lab.pipeline import STAGES, PipelineConfig, PipelineError, run_pipeline
 from dacairl.lab.results import publish
 from dacairl.lab.sweep import SweepError, run_sweep
@@ -138,11 +138,6 @@ def _variant(text: str) -> tuple[tuple[str, object], ...]:
     if not pairs:
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE pairs separated by ';', got {text!r}")
     return tuple(sorted(pairs))
-
-
-def _variant_text(pairs) -> str:
-    """The ``--variant`` spelling of (key, value) pairs (what ``_variant`` reads back)."""
-    return ";".join(f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}" for k, v in pairs)
 
 
 def _hidden(text: str) -> tuple[int, ...]:
@@ -798,21 +793,16 @@ def cmd_sweep(args) -> dict:
     variants = [tuple(sorted(v)) for v in experiment.variants]
     for wanted in args.variants or ():
         if wanted not in variants:
-            listed = ", ".join(repr(_variant_text(v)) for v in variants) or "none"
-            raise CLIError(f"--variant {_variant_text(wanted)!r}: not a variant of {args.experiment} "
+            listed = ", ".join(repr(variant_text(v)) for v in variants) or "none"
+            raise CLIError(f"--variant {variant_text(wanted)!r}: not a variant of {args.experiment} "
                            f"(its variants: {listed})")
-
-    def variant_of(spec) -> tuple:
-        """The largest of the experiment's variants whose settings the spec's overrides hold."""
-        held = set(getattr(spec, "overrides", ()))
-        return max((v for v in variants if set(v) <= held), key=len, default=())
     for folder in args.reuse_from:
         if not (folder / "runs").is_dir():
             raise CLIError(f"--reuse-from {folder}: not a sweep folder (no runs/)")
     def select(spec) -> bool:
         return ((args.algo is None or spec.algo in args.algo or getattr(spec, "arm", None) in args.algo)
                 and (args.seeds is None or spec.seed in args.seeds)
-                and (args.variants is None or variant_of(spec) in args.variants)
+                and (args.variants is None or experiment.variant_of(spec) in args.variants)
                 and (args.alphas is None or (spec.algo == "mixed" and spec.algorithm_config().alpha in args.alphas))
                 and (args.augmentations is None
                      or (spec.algo == PIPELINE_ALGO

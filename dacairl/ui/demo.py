@@ -34,12 +34,14 @@ FALL_REWARD = -100.0
 #: The parts of the demo, in the order they run.
 PARTS = ("expert", "workflow")
 #: Part 2: the DAC-AIRL workflow at demo size (about a minute of one core). DAC learns with SAC, which learns
-#: the pendulum faster than TD3; networks and rollouts are small so that every stage takes seconds.
+#: the pendulum faster than TD3; networks and rollouts are small so that every stage takes seconds. AIRL's reward
+#: is log D - log(1 - D) (entropy weight 1), which learns the pendulum more reliably than the default 0.1
+#: (docs/findings/live-lessons.md).
 DEMO_WORKFLOW = PipelineConfig(
     env_id="InvertedPendulum-v5", expert_size=200, augmented_size=5_000, dac_steps=5_000, airl_steps=16_384,
     eval_episodes=5, eval_every=2_048, dac_learner="sac", dac_hidden=(64, 64), dac_disc_hidden=(64,),
     airl_disc_hidden=(32,), airl_disc_updates=8, disc_batch_size=128, batch_size=64, ppo_n_steps=1024,
-    learning_starts=500, checkpoint_every=2_500)
+    learning_starts=500, checkpoint_every=2_500, airl_entropy_weight=1.0)
 
 
 def run_demo(episodes: int = 5, out: str | Path = "demo-output", video: bool = True, seed: int = 0,

@@ -31,6 +31,7 @@ import hashlib
 import html
 import io
 import os
+import shlex
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +43,8 @@ from matplotlib.figure import Figure
 
 from dacairl.envs import HARDCORE_SEEDS, env_info, filmstrip, make_env
 from dacairl.io import atomic_write_bytes
-from dacairl.lab.experiments import EXPERIMENTS, SIZES, TABLE1, TABLE2, PipelineSpec, Spec, augmentation_label
+from dacairl.lab.experiments import (EXPERIMENTS, SIZES, TABLE1, TABLE2, PipelineSpec, Spec, augmentation_label,
+                                     variant_text)
 from dacairl.lab.records import read_records
 from dacairl.lab.results import RESULTS_DIR, alpha_of, arm_of, results_path
 from dacairl.policy import load_policy
@@ -215,8 +217,7 @@ def record_point(record: dict[str, Any]) -> Point:
 
 
 def sweep_command(spec: Spec, out: str | None = None) -> str:
-    """The ``python -m dacairl sweep`` command that runs ``spec`` (and nothing else of its grid, except the
-    other variants of an experiment whose variants no flag selects, such as airl-tuning's)."""
+    """The ``python -m dacairl sweep`` command that runs ``spec`` and nothing else of its grid."""
     experiment = EXPERIMENTS[spec.experiment]
     parts = ["python -m dacairl sweep", spec.experiment, "--size", spec.size]
     if len(experiment.envs) > 1:
@@ -227,6 +228,8 @@ def sweep_command(spec: Spec, out: str | None = None) -> str:
     alpha = _spec_alpha(spec)
     if alpha is not None:
         parts += ["--alpha", f"{alpha:g}"]
+    elif len(experiment.variants) > 1:
+        parts += ["--variant", shlex.quote(variant_text(experiment.variant_of(spec)))]
     if isinstance(spec, PipelineSpec):
         parts += ["--augmentation", f"'{augmentation_label(spec.expert_size, spec.augmented_size)}'"]
     parts += ["--out", out or f"runs/sweeps/{spec.experiment}-{spec.size}"]

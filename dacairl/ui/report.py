@@ -25,6 +25,7 @@ import math
 import re
 import statistics
 from dataclasses import dataclass
+from itertools import product
 from pathlib import Path
 from typing import Callable, Iterable
 
@@ -34,6 +35,7 @@ from dacairl.lab import results as published
 from dacairl.lab import compat
 from dacairl.lab.experiments import (ALGO_NAMES, AUGMENTATIONS_HARDCORE, AUGMENTATIONS_NORMAL, EXPERIMENTS,
                                      PIPELINE_ARMS, augmentation_label)
+from dacairl.lab.live import LESSONS, first_at, load_live
 from dacairl.lab.pipeline import REACHED_SHARE
 from dacairl.lab.results import (LAST_EVALS, alpha_of, arm_of, augmentation_of, episode_outcomes, final_table,
                                  load_pipeline_results, load_results, steps_to)
@@ -214,9 +216,39 @@ def _status(row: dict) -> str:
     return f"{_plural(n)}, {row['complete']} finished; at {row['steps'] // 1000}k of {row['target_steps'] // 1000}k steps"
 
 
+#: Experiments whose runs stand in for another's where they train exactly as its grid's runs do now
+#: (``results.twin_records``): (source, the experiment whose tables and verdicts they join).
+STAND_INS: tuple[tuple[str, str], ...] = (("airl-tuning", "domain-shift"),)
+
+
+def _stand_ins(experiment: str, size: str) -> list[dict]:
+    """The records of ``STAND_INS`` that count as ``experiment``'s runs at ``size``."""
+    return [r for source, target in STAND_INS if target == experiment
+            for r in published.twin_records(target, size, (source,))]
+
+
+def _stand_in_note(twins: list[dict], experiment: str, size: str) -> str:
+    """One sentence under a table: which of its rows hold runs of another experiment (``_stand_ins``), why they
+    count, and the command that would train them in ``experiment``."""
+    groups: dict[tuple[str, str, str, str], list[int]] = {}
+    for r in twins:
+        setting = ", ".join(f"{k}={v}" for k, v in _overrides(r)) or "default"
+        groups.setdefault((arm_of(r), r["experiment"], setting, r["algo"]), []).append(r["seed"])
+    parts = [f"the {arm} rows hold {source}'s `{setting}` runs ({'seed' if len(seeds) == 1 else 'seeds'} "
+             f"{', '.join(map(str, sorted(seeds)))}; "
+             f"`assets/results/{source}-{size}.jsonl`), which train exactly as {experiment}'s {ALGO_NAMES[algo]} "
+             f"runs do now (the same run spec but for the experiment's name); `python -m dacairl sweep "
+             f"{experiment} --size {size} --algo {algo}` would train them in {experiment}"
+             for (arm, source, setting, algo), seeds in groups.items()]
+    text = ("; ".join(parts) + ". A row that names a setting ran it at the project's default before "
+            "(see docs/findings/).")
+    return text[0].upper() + text[1:]
+
+
 def results_section() -> str:
     parts = []
-    ds = load_results("domain-shift", "paper")
+    twins = _stand_ins("domain-shift", "paper")
+    ds = load_results("domain-shift", "paper") + twins
     ref = EXPERIMENTS["domain-shift"].paper_reference
     expert = expert_return("BipedalWalker-v3")
     if ds:
@@ -242,6 +274,8 @@ def results_section() -> str:
                              + f" | {_cell(row['hardcore_by_run'].values())} | {_cell(row['normal_by_run'].values())} | "
                              f"{_cell(row['hardcore_last_by_run'].values())} | "
                              f"{_cell(row['normal_last_by_run'].values())} | {_status(row)} |")
+        if twins:
+            lines += ["", _stand_in_note(twins, "domain-shift", "paper")]
         lines += ["", "How the same runs end their hardcore episodes (final evaluation), beside both returns. "
                   + OUTCOME_NOTE, "",
                   f"| | hardcore return | {OUTCOME_HEAD} | normal terrain | falls on normal terrain | runs |",
@@ -257,7 +291,8 @@ def results_section() -> str:
                       f"{REACHED_SHARE:.0%} of the expert ({REACHED_SHARE * expert:.1f}) and at or above 280:", "",
                   f"| | seed | steps to {REACHED_SHARE:.0%} of expert | steps to 280 | latest return |",
                   "|---|---|---|---|---|"]
-        for r in sorted(ds, key=lambda r: (r["algo"], r["seed"])):
+        today_first = lambda r: bool(compat.rules_label(compat.record_rules(r)))  # noqa: E731
+        for r in sorted(ds, key=lambda r: (r["algo"], today_first(r), r["seed"])):
             def at(t, r=r):
                 v = steps_to(r, t)
                 return f"{v:,}" if v is not None else f"not within {r['steps']:,}"
@@ -341,8 +376,14 @@ def _pipeline_budget(records: list[dict], size: str) -> str:
     rules = {compat.rule_set(r) for r in records if r["algo"] == "dac"}
     if len(rules) > 1:
         text += "; DAC runs of " + _plural(len(rules), "rule set") + " (pinned settings)"
-    elif rules and (labels := compat.rules_label(rules.pop())):
-        text += f"; DAC with {', '.join(labels)} (the project's defaults before; see docs/findings/)"
+    elif rules:
+        dac = {p.name for p in compat.PINS if "dac" in p.algos}  # the others' labels name their algorithm
+        rules = rules.pop()
+        labels = compat.rules_label([(k, v) for k, v in rules if k in dac])
+        parts = [f"DAC with {', '.join(labels)}"] if labels else []
+        parts += compat.rules_label([(k, v) for k, v in rules if k not in dac])
+        if parts:
+            text += f"; {'; '.join(parts)} (the project's defaults before; see docs/findings/)"
     return text
 
 
@@ -492,6 +533,11 @@ class Claim:
     """What the verdict rests on (return, falls, distance, steps), printed beside it."""
     algos: tuple[str, ...] | None = None
     """Only these algorithms' records of ``experiments`` go to the rule (None: all)."""
+    stand_ins: bool = False
+    """The runs of ``STAND_INS`` that train exactly as runs of ``experiments`` go to the rule as theirs."""
+    compares: tuple[str, ...] = ()
+    """Pinned settings (``compat.Pin.name``) whose values the rule compares itself: runs that differ there are
+    judged together, not as runs of two rule sets."""
 
 
 def _finished(records: Iterable[dict]) -> list[dict]:
@@ -673,19 +719,47 @@ def judge_alpha_sweep(records: list[dict], expert: Callable[[str], float] = expe
                    REPRODUCED if best["hardcore_last"] >= FIG10_HARDCORE_BAR else NOT_REPRODUCED)
 
 
-def _setting(record: dict) -> tuple:
-    """The run's variant of its experiment: its spec's overrides (() for the default settings)."""
+def _overrides(record: dict) -> tuple:
+    """The overrides of the record's spec (() for none)."""
     return tuple((k, tuple(v) if isinstance(v, list) else v)  # JSON lists (hidden sizes) as tuples: hashable
                  for k, v in (record.get("spec") or {}).get("overrides") or [])
+
+
+def _setting(record: dict) -> tuple:
+    """The run's setting, by key: its spec's overrides, and each pinned setting (``compat.record_rules``) they
+    leave out at the value the run had where that is not today's (domain-shift's AIRL rows and airl-tuning's
+    variants without an entropy weight ran ``entropy_weight=1.0``, the default before it was pinned)."""
+    given = dict(_overrides(record))
+    pins = {p.key: p for p in compat.PINS}
+    given.update((k, v) for k, v in compat.record_rules(record) if k not in given and v != pins[k].now)
+    return tuple(sorted(given.items(), key=lambda kv: kv[0]))
+
+
+def _setting_rank(setting: tuple) -> int:
+    """0: today's defaults (nothing but pins at their value now), 1: the defaults before (pins at their value
+    before), 2: any other setting."""
+    pins = {p.key: p for p in compat.PINS}
+    if all(k in pins and v == pins[k].now for k, v in setting):
+        return 0
+    return 1 if all(k in pins and v == pins[k].before for k, v in setting) else 2
+
+
+def _setting_name(setting: tuple) -> str:
+    """'entropy_weight=0.1 (today's default)', 'entropy_weight=1.0 (the default before)', or the settings."""
+    text = ", ".join(f"{k}={v}" for k, v in setting) or "default"
+    rank = _setting_rank(setting)
+    if rank == 0 and setting:
+        return text + " (today's default)"
+    return text + (" (the default before)" if rank == 1 else "")
 
 
 def judge_airl_tuning(records: list[dict]) -> Verdict | None:
     """Beyond the paper: some AIRL-PPO setting ends at the expert's return on normal terrain in most seeds.
 
     A run meets the target when its final normal-terrain return is at least ``AIRL_TARGET_FINAL`` and the mean
-    of its last ``LAST_EVALS`` evaluations at least ``AIRL_TARGET_LAST``; the runs group by their spec's
-    overrides, the default setting's runs being ``domain-shift``'s AIRL rows. None until an ``airl-tuning``
-    run has finished."""
+    of its last ``LAST_EVALS`` evaluations at least ``AIRL_TARGET_LAST``; the runs group by their setting
+    (``_setting``: the overrides and the entropy weight they ran with), domain-shift's AIRL rows being the
+    default before's. None until an ``airl-tuning`` run has finished."""
     finished = [r for r in _finished(records) if r["algo"] == "airl"]
     if not any(r.get("experiment") == "airl-tuning" for r in finished):
         return None
@@ -694,12 +768,11 @@ def judge_airl_tuning(records: list[dict]) -> Verdict | None:
     for r in finished:
         settings.setdefault(_setting(r), []).append(r)
     parts, verdicts = [], []
-    for setting, runs in sorted(settings.items(), key=lambda item: (item[0] != (), repr(item[0]))):
+    for setting, runs in sorted(settings.items(), key=lambda item: (_setting_rank(item[0]), repr(item[0]))):
         hits = sum((r.get("final_eval") or {}).get("mean", -math.inf) >= AIRL_TARGET_FINAL
                    and (published._last_evals(r, "eval/return_mean") or -math.inf) >= AIRL_TARGET_LAST
                    for r in runs)
-        name = ", ".join(f"{k}={v}" for k, v in setting) or "default"
-        parts.append(f"{name}: {hits} of {_plural(len(runs))} at the target (final "
+        parts.append(f"{_setting_name(setting)}: {hits} of {_plural(len(runs))} at the target (final "
                      f"{_returns(runs, 'final_eval')}, last {LAST_EVALS} "
                      f"{_summary(published._last_evals(r, 'eval/return_mean') for r in runs)})")
         if hits >= need:
@@ -716,25 +789,24 @@ def judge_airl_tuning(records: list[dict]) -> Verdict | None:
 
 
 def airl_tuning_section() -> str:
-    """One row per AIRL-PPO run at the paper's budget: the default's (domain-shift's AIRL rows) and each
-    airl-tuning setting's, with the target of the "beyond the paper" claim."""
+    """One row per AIRL-PPO run at the paper's budget: domain-shift's AIRL rows (the default before, or today's)
+    and each airl-tuning setting's, with the target of the "beyond the paper" claim."""
     records = [r for name in ("domain-shift", "airl-tuning") for r in load_results(name, "paper")
                if r["algo"] == "airl"]
     if not records:
         return "_No AIRL-PPO run at the paper's budget is published yet._"
     lines = ["| setting | seed | steps | final normal | last 5 normal | final hardcore | falls on hardcore | "
              "at the target |", "|---|---|---|---|---|---|---|---|"]
-    for r in sorted(records, key=lambda r: (_setting(r) != (), repr(_setting(r)), r["seed"])):
+    for r in sorted(records, key=lambda r: (_setting_rank(_setting(r)), repr(_setting(r)), r["seed"])):
         final = (r.get("final_eval") or {}).get("mean")
         last = published._last_evals(r, "eval/return_mean")
         hardcore = (r.get("final_hardcore_eval") or {}).get("mean")
         fell = episode_outcomes(r.get("final_hardcore_eval"), r["env_id"]).get("fall_rate")
         hit = (r.get("complete") and final is not None and last is not None
                and final >= AIRL_TARGET_FINAL and last >= AIRL_TARGET_LAST)
-        name = ", ".join(f"{k}={v}" for k, v in _setting(r)) or "default"
-        lines.append(f"| {name} | {r['seed']} | {_k(r['steps'])}{'' if r.get('complete') else ' (training)'} | "
-                     f"{_fmt(final)} | {_fmt(last)} | {_fmt(hardcore)} | "
-                     f"{'-' if fell is None else f'{fell:.0%}'} | {'yes' if hit else 'no'} |")
+        steps = _k(r["steps"]) + ("" if r.get("complete") else " (training)")
+        lines.append(f"| {_setting_name(_setting(r))} | {r['seed']} | {steps} | {_fmt(final)} | {_fmt(last)} | "
+                     f"{_fmt(hardcore)} | {'-' if fell is None else f'{fell:.0%}'} | {'yes' if hit else 'no'} |")
     return "\n".join(lines + ["", f"Target: final normal return at least {AIRL_TARGET_FINAL:g} and the mean of the "
                                    f"last {LAST_EVALS} evaluations at least {AIRL_TARGET_LAST:g}."])
 
@@ -750,9 +822,11 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("Fig. 6", "sample efficiency: DAC learns faster than AIRL on BipedalWalker",
           "DAC reaches ~300 in fewer steps (curves)", ("sample-efficiency", "domain-shift"),
           f"first evaluation at or above {REACHED_SHARE:.0%} of the expert's return, per finished run (the "
-          "domain-shift runs, trained as this experiment): reproduced if every DAC run gets there before any AIRL "
-          "run, partial if only DAC's median is earlier, else not reproduced",
-          judge_sample_efficiency, decided_by="steps to 90% of the expert (the paper: curves only)"),
+          "domain-shift runs, trained as this experiment, with the runs of other experiments that train exactly "
+          "as domain-shift's do now): reproduced if every DAC run gets there before any AIRL run, partial if "
+          "only DAC's median is earlier, else not reproduced",
+          judge_sample_efficiency, decided_by="steps to 90% of the expert (the paper: curves only)",
+          stand_ins=True),
     Claim("Table 1", "domain shift: AIRL transfers better than DAC (train normal, test hardcore)",
           f"hardcore AIRL {_T1['average']['airl']:.1f}, DAC {_T1['average']['dac']:.1f} (600k steps)",
           ("domain-shift",),
@@ -760,8 +834,10 @@ CLAIMS: tuple[Claim, ...] = (
           f"{', '.join(map(str, HARDCORE_SEEDS))} is above the finished DAC runs' and at least half the AIRL runs "
           f"walk on normal terrain (final return at least {REACHED_SHARE:.0%} of the expert's: a 'transfer' that "
           "does not walk there is not transfer); partial if the return is above but AIRL does not walk; else not "
-          "reproduced. The falls on hardcore are shown, not judged",
-          judge_domain_shift, decided_by="mean hardcore return; walking on normal terrain"),
+          "reproduced. The runs of other experiments that train exactly as domain-shift's do now count as its "
+          "runs (airl-tuning's entropy_weight=0.1 runs: AIRL's of today's default). The falls on hardcore are "
+          "shown, not judged",
+          judge_domain_shift, decided_by="mean hardcore return; walking on normal terrain", stand_ins=True),
     Claim("Fig. 8", "augmentation, normal terrain: DAC-AIRL beats AIRL on the original data at every scale",
           "DAC-AIRL converges faster and more stably at every scale (curves)", ("augmentation-normal",),
           "at each scale " + ", ".join(augmentation_label(*p) for p in AUGMENTATIONS_NORMAL) + ", over the seeds "
@@ -783,42 +859,63 @@ CLAIMS: tuple[Claim, ...] = (
           decided_by="hardcore return (last 5 evaluations); walking on normal terrain"),
     Claim("beyond", "AIRL-PPO reaches the expert on normal terrain (beyond the paper)", "(not in the paper)",
           ("airl-tuning", "domain-shift"),
-          f"per AIRL-PPO setting (the runs of airl-tuning group by their overrides; the default's runs are "
-          f"domain-shift's AIRL rows): a run meets the target with a final normal-terrain return of at least "
+          f"per AIRL-PPO setting (runs group by their overrides and the entropy weight they ran with, whatever "
+          f"the rule set; domain-shift's AIRL runs made before 0.1 became the default ran 1.0): a run meets the "
+          f"target with a final normal-terrain return of at least "
           f"{AIRL_TARGET_FINAL:g} and a mean of its last {LAST_EVALS} evaluations of at least {AIRL_TARGET_LAST:g}; "
           f"reproduced if one setting meets it in at least {AIRL_TARGET_SEEDS[0]} of {AIRL_TARGET_SEEDS[1]} seeds, "
           "partial if none does yet but one that meets it in some seed still could with the seeds not run yet, "
           "else not reproduced; not yet run until an airl-tuning run has finished",
           judge_airl_tuning, decided_by="final and last-5 normal return, seeds at the target",
-          algos=("airl",)),
+          algos=("airl",), compares=("airl_entropy_weight",)),
 )
 
 
 def _records(claim: Claim, size: str) -> list[dict]:
-    return [r for name in claim.experiments for r in load_results(name, size)
-            if claim.algos is None or r["algo"] in claim.algos]
+    records = [r for name in claim.experiments for r in load_results(name, size)]
+    if claim.stand_ins:
+        records += [r for name in claim.experiments for r in _stand_ins(name, size)]
+    return [r for r in records if claim.algos is None or r["algo"] in claim.algos]
 
 
-def _rule_sets(records: list[dict]) -> list[tuple[tuple[str, object], ...]]:
-    """The rule sets (``compat.rule_set``) of ``records``, today's first, then by era (``compat.rules_age``)."""
-    found = {compat.rule_set(r) for r in records} - {()}
-    return sorted(found, key=lambda rules: (compat.rules_age(rules), repr(rules)))
+def _rules(record: dict, ignored: Iterable[str] = ()) -> tuple[tuple[str, object], ...]:
+    """``compat.rule_set`` of ``record`` without the pins named in ``ignored``."""
+    return tuple((k, v) for k, v in compat.rule_set(record) if k not in ignored)
 
 
-def _of_rules(records: list[dict], rules: tuple) -> list[dict]:
-    """The records of ``rules``, with those no pin applies to (AIRL-PPO: the same run under every rule set)."""
+def _rule_sets(records: list[dict], ignored: Iterable[str] = ()) -> list[tuple[tuple[str, object], ...]]:
+    """The rule sets a verdict on ``records`` may rest on, today's first, then by era (``compat.rules_age``):
+    one rule set (``_rules``) of each kind of run (runs that hold different pins, as DAC's and AIRL-PPO's)
+    merged into one, where they agree on the pins they share."""
+    kinds: dict[frozenset, set] = {}
+    for r in records:
+        if rules := _rules(r, ignored):
+            kinds.setdefault(frozenset(k for k, _ in rules), set()).add(rules)
+    if not kinds:
+        return []
+    merged = set()
+    for combo in product(*kinds.values()):
+        rules: dict[str, object] = {}
+        if all(rules.setdefault(k, v) == v for one in combo for k, v in one):
+            merged.add(tuple(sorted(rules.items())))
+    return sorted(merged, key=lambda rules: (compat.rules_age(rules), repr(rules)))
+
+
+def _of_rules(records: list[dict], rules: tuple, ignored: Iterable[str] = ()) -> list[dict]:
+    """The records of ``rules``, with those no pin applies to (the same run under every rule set)."""
     wanted = dict(rules)
-    return [r for r in records if all(wanted.get(k, v) == v for k, v in compat.rule_set(r))]
+    return [r for r in records if all(wanted.get(k, v) == v for k, v in _rules(r, ignored))]
 
 
 def judge_by_rule_set(claim: Claim, records: list[dict]) -> Verdict | None:
     """The claim's rule on the runs of one rule set: the first in ``_rule_sets`` order on whose runs it has a
-    verdict (runs of two rule sets never pool); the verdict says which, where it is not today's."""
-    candidates = _rule_sets(records)
+    verdict (runs of two rule sets never pool, but where they differ in ``claim.compares``); the verdict says
+    which, where it is not today's."""
+    candidates = _rule_sets(records, claim.compares)
     if not candidates:
         return claim.judge(records)
     for rules in candidates:
-        verdict = claim.judge(_of_rules(records, rules))
+        verdict = claim.judge(_of_rules(records, rules, claim.compares))
         if verdict is not None:
             labels = compat.rules_label(rules)
             which = f"runs with {', '.join(labels)}" if labels else "runs of today's defaults"
@@ -852,9 +949,9 @@ def claims_section() -> str:
                   "and whether the runs walk on normal terrain.", "", "Only finished runs of the paper's budget (`--size paper`) decide a verdict; where only lab-size "
                   "runs have finished it is 'lab size only' (their number shown), and with none 'not yet run'. "
                   "A verdict rests on runs of one rule set (the pinned settings: the action in the absorbing state, "
-                  "whether s_a rows count in the actor loss, the DAC loss; an arm of a DAC-AIRL pipeline has its "
-                  "pipeline's): today's defaults where such runs decide it, else the latest earlier set that does, "
-                  "named beside the number. The rules:", ""]
+                  "whether s_a rows count in the actor loss, the DAC loss, AIRL-PPO's entropy weight; an arm of "
+                  "a DAC-AIRL pipeline has its pipeline's): today's defaults where such runs decide it, else the "
+                  "latest earlier set that does, named beside the number. The rules:", ""]
     lines += [f"- {claim.paper}: {claim.rule}." for claim in CLAIMS]
     return "\n".join(lines)
 
@@ -892,14 +989,50 @@ def cli_section(parser: argparse.ArgumentParser) -> str:
 # ------------------------------------------------------------------------------------------------
 
 #: The blocks written from ``assets/`` alone; ``cli`` is written from the command line's parser.
+def live_section() -> str:
+    """docs/findings/live-lessons.md: what each published lab-size live lesson gave (``assets/results/live/``)."""
+    parts = []
+    for lesson in LESSONS:
+        record = load_live(lesson)
+        if record is None:
+            parts.append(f"**{lesson}**: not published yet (`python -m dacairl live {lesson} --publish`).")
+            continue
+        cpu = record["provenance"].get("machine", {}).get("cpu", "?")
+        where = (f"; trained and evaluated on the pendulum at {record['shift']}" if lesson == "reward-transfer"
+                 else "")
+        lines = [f"**{lesson}** (seed {record['seed']}, {record['wall_time_s'] / 60:.1f} min in all on one core of "
+                 f"{cpu}, commit {str(record['provenance'].get('commit', '?'))[:10]}{where}):", "",
+                 "| run | env steps | minutes | final return | first at 1000: step | minutes | "
+                 f"final return, {record['shift']} |", "|---|---|---|---|---|---|---|"]
+        for name, run in record["runs"].items():
+            reached = first_at(run, 1000.0)
+            final = run.get("final_eval") or {}
+            shifted = (final.get("shifted") or {}).get("mean")
+            steps = run.get("steps", run["curve"]["step"][-1] if run["curve"]["step"] else 0)
+            wall = run.get("wall_time_s")
+            lines.append(f"| {name} | {steps:,} | {_fmt(None if wall is None else wall / 60)} | "
+                         f"{_fmt(final.get('mean', run['curve']['eval/return_mean'][-1] if run['curve']['eval/return_mean'] else None))} | "
+                         + ("never | - | " if reached is None else f"{reached[0]:,} | {reached[1] / 60:.1f} | ")
+                         + f"{_fmt(shifted)} |")
+        if "shift_curve" in record:
+            c = record["shift_curve"]
+            lines += ["", f"Return with the motor's gain scaled (mean of {c['episodes']} episodes; 1.0 as trained):", "",
+                      "| policy | " + " | ".join(f"gain {g:g}" for g in c["gains"]) + " |",
+                      "|---|" + "---|" * len(c["gains"])]
+            lines += [f"| {name} | " + " | ".join(_fmt(v) for v in values) + " |" for name, values in c["returns"].items()]
+        parts.append("\n".join(lines))
+    return "\n\n".join(parts)
+
+
 SECTIONS: dict[str, Callable[[], str]] = {
     "claims": claims_section, "experts": experts_section, "results": results_section, "speed": speed_section,
-    "imitation-speed": imitation_speed_section, "mix-speed": mix_speed_section, "airl-tuning": airl_tuning_section}
+    "imitation-speed": imitation_speed_section, "mix-speed": mix_speed_section, "airl-tuning": airl_tuning_section,
+    "live": live_section}
 #: Each generated file and the blocks it holds.
 GENERATED: dict[Path, tuple[str, ...]] = {
     README: ("claims",), DOCS / "results.md": ("experts", "results"),
     DOCS / "benchmarks.md": ("speed", "imitation-speed", "mix-speed"), DOCS / "cli.md": ("cli",),
-    DOCS / "findings" / "airl-tuning.md": ("airl-tuning",)}
+    DOCS / "findings" / "airl-tuning.md": ("airl-tuning",), DOCS / "findings" / "live-lessons.md": ("live",)}
 
 
 def render(text: str, names: Iterable[str], parser: argparse.ArgumentParser | None = None) -> str:
