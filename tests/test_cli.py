@@ -229,3 +229,20 @@ def test_cli_labs_errors_are_one_line(case, needle, monkeypatch, tmp_path, capsy
     assert code == 2 and out == ""
     assert err.startswith("error: ") and needle in err and err.count("\n") == 1
     assert not (tmp_path / "student").exists()
+
+
+def test_sweep_variant_reads_back_each_variant_and_refuses_others(capsys):
+    from dacairl.lab.experiments import EXPERIMENTS, variant_text
+    from dacairl.ui.cli import _variant
+
+    experiment = EXPERIMENTS["airl-tuning"]
+    for variant in experiment.variants:
+        assert _variant(variant_text(variant)) == tuple(sorted(variant))
+    for size in ("quick", "paper"):
+        for spec in experiment.grid(size):  # every run is of exactly one variant
+            assert [v for v in experiment.variants if tuple(sorted(v)) == experiment.variant_of(spec)]
+    assert main(["sweep", "airl-tuning", "--variant", "entropy_weight=0.2", "--out", "unused"]) == 2
+    err = capsys.readouterr().err
+    assert "not a variant of airl-tuning" in err and "'entropy_weight=0.1'" in err
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["sweep", "airl-tuning", "--variant", "novalue", "--out", "x"])

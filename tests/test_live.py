@@ -136,3 +136,19 @@ def test_cli_live_quick(tmp_path, capsys):
     assert cli.main(["live", "workflow", "--size", "quick", "--out", str(tmp_path), "--no-progress"]) == 0
     assert capsys.readouterr().out.startswith("workflow: ")
     assert (tmp_path / "workflow" / "stages" / "report.json").exists()
+
+
+def test_live_figures(lesson):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from dacairl.ui import plots
+
+    axes = plots.live_panels(lesson, title="this run")
+    assert len(axes) == 3 and axes[1].get_xlabel().startswith("seconds")
+    assert axes[0].figure._suptitle.get_text().startswith("this run: dac-vs-airl, quick size, seed 0")
+    assert len(plots.live_panels(lesson, shifted=False)) == 2
+    ax = plots.shift_curve(lesson["shift_curve"])
+    assert [line.get_label() for line in ax.get_lines()] == ["expert", "DAC (TD3)", "AIRL (PPO)"]
+    ax = plots.reward_surface(live.reward_grid(lesson["reward_path"]))
+    assert "g(s_a)" in ax.get_title()

@@ -162,8 +162,8 @@ TRAIN_ALGOS: dict[str, tuple[str, str]] = {
             "true terminations lead to an absorbing state."),
     "airl": ("Adversarial Inverse RL: imitate expert data and recover a transferable reward g(s); PPO or SAC",
              "AIRL (Fu et al. 2018): discriminator logit f(s, a, s') - log pi(a|s) with "
-             "f = g(s) + gamma h(s') - h(s); the learner maximises f - log pi (PPO, the default) or f with "
-             "SAC's own entropy term (SAC); true terminations lead to an absorbing state. "
+             "f = g(s) + gamma h(s') - h(s); the learner maximises f - 0.1 log pi (PPO, the default; the entropy "
+             "weight 0.1 is inverse_rl's and the best of airl-tuning) or f with SAC's own entropy term (SAC); true terminations lead to an absorbing state. "
              "The disentangled reward g is exported as RUN/reward_g.pt. PPO trains in whole rollouts of "
              "2048 steps, so it may run a little past --steps."),
     "mixed": ("DAC-regulated AIRL (paper 5.3): one SAC policy on alpha * L_DAC + (1 - alpha) * L_AIRL",
@@ -229,8 +229,8 @@ def _train_flags(q: argparse.ArgumentParser, algo: str) -> None:
         q.add_argument("--absorbing-action", choices=["zero", "policy"], default=None,
                        help="the action an off-policy critic's target takes in the absorbing state: the zero "
                             "action of its self-loop (zero, the default: no action the critic never saw) or the "
-                            "actor's (policy, as the DAC paper's code; one of four paper-budget DAC seeds "
-                            "diverged with it); see dacairl.algorithms.adversarial")
+                            "actor's (policy, for comparison; one of four paper-budget DAC seeds diverged with it); the zero "
+                            "action is google-research dac's rule (ddpg_td3.py); see dacairl.algorithms.adversarial")
     q.add_argument("--steps", type=_positive(), required=True, help="environment steps to train for (total, "
                    "counting those already done when resuming)")
     q.add_argument("--out", type=Path, required=True, help="run folder")
@@ -517,7 +517,11 @@ def _add_pipeline(sub) -> None:
                         f"(default {defaults.learning_starts})")
     p.add_argument("--absorbing-action", choices=["zero", "policy"], default=defaults.absorbing_action,
                    help="the action DAC's critic target takes in the absorbing state: the zero action of its "
-                        "self-loop (zero, the default) or the actor's (policy, as the DAC paper's code)")
+                        "self-loop (zero, the default, as google-research dac's ddpg_td3.py) or the actor's (policy, "
+                        "for comparison)")
+    p.add_argument("--airl-entropy-weight", type=float, default=defaults.airl_entropy_weight, metavar="W",
+                   help=f"AIRL (PPO) stages: weight of -log pi in the reward f - w log pi (default "
+                        f"{defaults.airl_entropy_weight:g}; 1 is log D - log(1 - D))")
     p.add_argument("--threads", type=_positive(), default=1, help="torch threads (default 1)")
     p.add_argument("--until", choices=STAGES, default=None, metavar="STAGE",
                    help=f"stop after this stage ({', '.join(STAGES)}); rerun without it to continue")
@@ -862,7 +866,7 @@ def cmd_pipeline(args) -> dict[str, Any]:
         deterministic_rollouts=not args.stochastic_rollouts, dac_learner=args.dac_learner,
         airl_learner=args.airl_learner, dac_hidden=args.dac_hidden, airl_hidden=args.airl_hidden,
         ppo_n_steps=args.ppo_n_steps, learning_starts=args.learning_starts, threads=args.threads,
-        absorbing_action=args.absorbing_action)
+        absorbing_action=args.absorbing_action, airl_entropy_weight=args.airl_entropy_weight)
     for folder in args.reuse_from:
         if not ((folder / "pipeline.json").is_file() or (folder / "config.json").is_file()):
             raise PipelineError(f"--reuse-from {folder}: neither a pipeline folder (pipeline.json) nor a training "

@@ -223,7 +223,7 @@ def live_panels(record: Mapping[str, Any], title: str | None = None, shifted: bo
         ax.grid(alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)
     prov = record.get("provenance", {})
-    fig.suptitle((title or f"live lesson {record['lesson']!r}") + f": {record['size']} size, seed {record['seed']}, "
+    fig.suptitle(f"{title or 'live lesson'}: {record['lesson']}, {record['size']} size, seed {record['seed']}, "
                  f"{record['wall_time_s'] / 60:.1f} min in all (commit {str(prov.get('commit', '?'))[:8]})",
                  fontsize=10)
     fig.tight_layout()
