@@ -152,3 +152,11 @@ def test_live_figures(lesson):
     assert [line.get_label() for line in ax.get_lines()] == ["expert", "DAC (TD3)", "AIRL (PPO)"]
     ax = plots.reward_surface(live.reward_grid(lesson["reward_path"]))
     assert "g(s_a)" in ax.get_title()
+
+
+def test_same_seed_same_numbers(lesson, tmp_path):
+    again = live.dac_vs_airl("quick", seed=0, out=tmp_path / "again")
+    for name, run in lesson["runs"].items():
+        assert again["runs"][name]["curve"]["eval/return_mean"] == run["curve"]["eval/return_mean"]
+        assert again["runs"][name]["curve"]["eval/shifted_return_mean"] == run["curve"]["eval/shifted_return_mean"]
+    assert again["shift_curve"] == lesson["shift_curve"]
