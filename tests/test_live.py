@@ -160,3 +160,14 @@ def test_same_seed_same_numbers(lesson, tmp_path):
         assert again["runs"][name]["curve"]["eval/return_mean"] == run["curve"]["eval/return_mean"]
         assert again["runs"][name]["curve"]["eval/shifted_return_mean"] == run["curve"]["eval/shifted_return_mean"]
     assert again["shift_curve"] == lesson["shift_curve"]
+
+
+def test_records_of_other_seeds_have_their_own_files(lesson, tmp_path):
+    other = {**lesson, "size": "lab", "seed": 3}
+    assert live.publish_live(other, tmp_path).name == "dac-vs-airl-seed3.json"
+    assert not (tmp_path / "sources").exists()  # only seed 0 ships the learned rewards
+    assert live.load_live("dac-vs-airl", tmp_path) is None
+    assert live.load_live("dac-vs-airl", tmp_path, seed=3)["seed"] == 3
+    live.publish_live({**lesson, "size": "lab"}, tmp_path)
+    assert live.published_seeds("dac-vs-airl", tmp_path) == [0, 3]
+    assert live.published_seeds("alpha", tmp_path) == []

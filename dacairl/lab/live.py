@@ -344,12 +344,28 @@ def publish_live(record: dict[str, Any], directory: str | os.PathLike | None = N
         sources = directory / "sources"
         atomic_write_bytes(sources / SOURCE_FILES["airl"], Path(record["reward_path"]).read_bytes())
         save_dac_discriminator(runs["DAC (TD3)"], sources / SOURCE_FILES["dac"])
-    path = directory / f"{record['lesson']}.json"
+    path = directory / record_name(record["lesson"], record["seed"])
     atomic_write_json(path, record)
     return path
 
 
-def load_live(lesson: str, directory: str | os.PathLike | None = None) -> dict[str, Any] | None:
-    """The published lab-size record of ``lesson``, or None if none is published."""
-    path = Path(directory or LIVE_DIR) / f"{lesson}.json"
+def record_name(lesson: str, seed: int = 0) -> str:
+    """The file of a published record: ``LESSON.json`` for seed 0 (what the labs show), else ``LESSON-seedN.json``."""
+    return f"{lesson}.json" if seed == 0 else f"{lesson}-seed{seed}.json"
+
+
+def load_live(lesson: str, directory: str | os.PathLike | None = None, seed: int = 0) -> dict[str, Any] | None:
+    """The published lab-size record of ``lesson`` and ``seed``, or None if none is published."""
+    path = Path(directory or LIVE_DIR) / record_name(lesson, seed)
     return json.loads(path.read_text()) if path.exists() else None
+
+
+def published_seeds(lesson: str, directory: str | os.PathLike | None = None) -> list[int]:
+    """The seeds of ``lesson`` with a published lab-size record, ascending."""
+    directory = Path(directory or LIVE_DIR)
+    seeds = [0] if (directory / record_name(lesson)).exists() else []
+    for path in directory.glob(f"{lesson}-seed*.json"):
+        suffix = path.stem[len(lesson) + len("-seed"):]
+        if suffix.isdigit():
+            seeds.append(int(suffix))
+    return sorted(seeds)

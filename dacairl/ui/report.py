@@ -35,7 +35,7 @@ from dacairl.lab import results as published
 from dacairl.lab import compat
 from dacairl.lab.experiments import (ALGO_NAMES, AUGMENTATIONS_HARDCORE, AUGMENTATIONS_NORMAL, EXPERIMENTS,
                                      PIPELINE_ARMS, augmentation_label)
-from dacairl.lab.live import LESSONS, first_at, load_live
+from dacairl.lab.live import LESSONS, first_at, load_live, published_seeds
 from dacairl.lab.pipeline import REACHED_SHARE
 from dacairl.lab.results import (LAST_EVALS, alpha_of, arm_of, augmentation_of, episode_outcomes, final_table,
                                  load_pipeline_results, load_results, steps_to)
@@ -992,8 +992,8 @@ def cli_section(parser: argparse.ArgumentParser) -> str:
 def live_section() -> str:
     """docs/findings/live-lessons.md: what each published lab-size live lesson gave (``assets/results/live/``)."""
     parts = []
-    for lesson in LESSONS:
-        record = load_live(lesson)
+    for lesson, seed in ((lesson, seed) for lesson in LESSONS for seed in published_seeds(lesson) or [None]):
+        record = None if seed is None else load_live(lesson, seed=seed)
         if record is None:
             parts.append(f"**{lesson}**: not published yet (`python -m dacairl live {lesson} --publish`).")
             continue
