@@ -541,8 +541,11 @@ def _add_live(sub) -> None:
                                    "on one core in about 3 minutes, quick what CI runs. --publish writes the "
                                    "lab-size record (curves, wall times, provenance) to "
                                    "assets/results/live/LESSON.json, the figure each lab shows beside its live run.",
-                       epilog="lessons: " + ", ".join(LESSONS) + " (reward-transfer trains dac-vs-airl's runs first "
-                              "when OUT/reward-transfer/sources has none)")
+                       epilog="lessons: " + ", ".join(LESSONS) + ". reward-transfer at the lab size and seed 0 "
+                              "trains on the rewards published with dac-vs-airl (assets/results/live/sources/); "
+                              "otherwise on those of a dac-vs-airl run in OUT/reward-transfer/sources, trained "
+                              "first if that folder has none. --publish with another seed writes "
+                              "LESSON-seedN.json beside the seed-0 record the labs show.")
     p.add_argument("lessons", nargs="*", metavar="LESSON", help="lessons to run (default: all, in order)")
     p.add_argument("--size", choices=list(LIVE_BUDGETS), default="lab", help="default lab")
     p.add_argument("--out", type=Path, default=Path("runs/live"), help="folder of the run folders (default runs/live)")
