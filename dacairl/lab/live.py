@@ -1,7 +1,8 @@
 """The labs' live runs: each lab's concept, learned on one core in a few minutes.
 
 BipedalWalker needs hours of CPU before a policy walks, so the labs' live sections run on
-InvertedPendulum-v5, where every algorithm of the paper reaches the expert in minutes. Its domain shift is a
+InvertedPendulum-v5, where DAC and AIRL reach the expert in minutes (DAC-regulated AIRL does not at the live
+size; docs/findings/live-lessons.md has the measurements). Its domain shift is a
 change of the pendulum's physics (``dacairl.envs.PhysicsShift``): the motor's gear at half strength
 (``SHIFT``), a pushing force the shipped expert never needed to learn. The paper-scale BipedalWalker results
 stay in ``assets/results/`` and the labs show them beside the live runs.
@@ -9,14 +10,14 @@ stay in ``assets/results/`` and the labs show them beside the live runs.
 | lesson | lab | what trains (``BUDGETS['lab']``) |
 |---|---|---|
 | ``dac-vs-airl``     | 02, 03 | DAC (TD3) from four expert episodes, AIRL (PPO) on the same data; evaluated with the motor as trained and at half gain |
-| ``workflow``        | 04     | the DAC-AIRL workflow of ``dacairl.lab.pipeline``: one expert episode, DAC, augmented data, AIRL on it and AIRL alone |
+| ``workflow``        | 04     | the DAC-AIRL workflow of ``dacairl.lab.pipeline``: a fifth of an expert episode, DAC, augmented data, AIRL on it and AIRL alone |
 | ``alpha``           | 05     | DAC-regulated AIRL at alpha 0, 0.5 and 1 |
 | ``reward-transfer`` | 07     | fresh PPO policies on the half-gain pendulum, each on one reward: AIRL's g, DAC's D, the env's |
 
 Each lesson is a function ``(size, seed, out) -> record``: a JSON-ready dict with the learning curves, wall
 times and provenance. ``python -m dacairl live LESSON --size lab --publish`` writes it to
-``assets/results/live/LESSON.json``, which the lab draws as "what the lab size gives" (``load_live``) while its
-stored outputs come from the quick size that CI runs.
+``assets/results/live/LESSON.json`` (``LESSON-seedN.json`` for another seed), which the lab draws as "what the lab
+size gives" (``load_live``) while its stored outputs come from the quick size that CI runs.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import numpy as np
 import torch
 
 from dacairl.algorithms.airl import AIRL, AIRLConfig, load_reward
+from dacairl.algorithms.augment import save_dac_discriminator
 from dacairl.algorithms.dac import DAC, DACConfig
 from dacairl.algorithms.discriminators import AIRLDiscriminatorConfig, DACDiscriminatorConfig
 from dacairl.algorithms.mixed import Mixed, MixedConfig
@@ -40,7 +42,6 @@ from dacairl.data import collect_expert_dataset
 from dacairl.envs import PhysicsShift
 from dacairl.evaluate import EVAL_SEED_BASE, evaluate
 from dacairl.expert import load_expert
-from dacairl.algorithms.augment import save_dac_discriminator
 from dacairl.io import atomic_write_bytes, atomic_write_json, provenance, read_metrics
 from dacairl.lab.results import RESULTS_DIR
 from dacairl.lab.pipeline import PipelineConfig, run_pipeline
