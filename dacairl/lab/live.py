@@ -163,12 +163,18 @@ CURVE_KEYS = ("eval/return_mean", "eval/shifted_return_mean", "time/wall_s")
 
 def run_entry(result: TrainResult, run_dir: Path) -> dict[str, Any]:
     """What a live record keeps of one training run: its evaluation curve, wall time and final evaluation."""
-    rows = [h for h in result.history if "eval/return_mean" in h]
-    curve = {"step": [int(h["step"]) for h in rows]}
-    for key in CURVE_KEYS:
-        curve[key] = [None if h.get(key) is None else float(h[key]) for h in rows]
     return {"steps": result.steps, "wall_time_s": result.wall_time_s, "final_eval": result.final_eval,
-            "curve": curve, "run_dir": str(run_dir)}
+            "curve": eval_curve(result.history), "run_dir": str(run_dir)}
+
+
+def eval_curve(rows: list[dict[str, Any]]) -> dict[str, list]:
+    """The evaluation rows of metrics rows (a run's history, or ``read_rows``) as a live record's curve: ``step``
+    and ``CURVE_KEYS``, None where a row lacks one."""
+    rows = [r for r in rows if "eval/return_mean" in r]
+    curve = {"step": [int(r["step"]) for r in rows]}
+    for key in CURVE_KEYS:
+        curve[key] = [None if r.get(key) is None else float(r[key]) for r in rows]
+    return curve
 
 
 def first_at(entry: dict[str, Any], threshold: float, key: str = "eval/return_mean") -> tuple[int, float] | None:
@@ -240,7 +246,7 @@ def workflow(size: str = "lab", seed: int = 0, out: str | os.PathLike = "runs/li
     result = run_pipeline(workflow_config(size, seed), out, progress=progress)
     runs = {}
     for arm, folder in (("DAC", "dac"), ("DAC-AIRL", "dac-airl"), ("AIRL-only", "airl-only")):
-        history = _read_history(Path(out) / folder)
+        history = eval_curve(read_rows(Path(out) / folder))
         runs[arm] = {"curve": history, "wall_time_s": history["time/wall_s"][-1] if history["time/wall_s"] else None}
     return _record("workflow", size, seed, started, runs=runs, results=result.results,
                    config=asdict(workflow_config(size, seed)))
@@ -264,15 +270,6 @@ def read_rows(run_dir: str | os.PathLike) -> list[dict[str, float]]:
     columns = read_metrics(Path(run_dir) / "metrics.csv")
     n = len(next(iter(columns.values()), []))
     return [{k: v[i] for k, v in columns.items() if not np.isnan(v[i])} for i in range(n)]
-
-
-def _read_history(run_dir: Path) -> dict[str, list]:
-    """The evaluation rows of a run folder's metrics.csv, as a live record's curve."""
-    columns = read_metrics(run_dir / "metrics.csv")
-    keep = [i for i, v in enumerate(columns.get("eval/return_mean", [])) if not np.isnan(v)]
-    nan_free = lambda v: None if np.isnan(v) else float(v)  # noqa: E731
-    return {"step": [int(columns["step"][i]) for i in keep],
-            **{k: [nan_free(columns[k][i]) if k in columns else None for i in keep] for k in CURVE_KEYS}}
 
 
 def alpha_runs(size: str = "lab", seed: int = 0, out: str | os.PathLike = "runs/live/alpha",

@@ -538,7 +538,7 @@ def _add_live(sub) -> None:
     p = sub.add_parser("live", help="run the labs' live lessons on InvertedPendulum (minutes each) and publish "
                                     "their lab-size records",
                        description="Run a lab's live lesson (dacairl.lab.live) at a size: lab is what a lab runs "
-                                   "on one core in about 3 minutes, quick what CI runs. --publish writes the "
+                                   "on one core (minutes; each record holds its measured times), quick what CI runs. --publish writes the "
                                    "lab-size record (curves, wall times, provenance) to "
                                    "assets/results/live/LESSON.json, the figure each lab shows beside its live run.",
                        epilog="lessons: " + ", ".join(LESSONS) + ". reward-transfer at the lab size and seed 0 "
