@@ -70,7 +70,7 @@ class PhysicsShift:
 
     def apply(self, env: gym.Env) -> gym.Env:
         """Change ``env``'s MuJoCo model in place (and return ``env``); an unknown body raises ``ValueError``."""
-        import mujoco
+        import mujoco  # here, not at the top: make_env sets MUJOCO_GL before anything loads mujoco
 
         model = env.unwrapped.model
         for body, factor in self.body_mass:

@@ -123,8 +123,8 @@ def budget(size: str) -> LiveBudget:
 # ---- the algorithms at live size -------------------------------------------------------------------------
 
 def dac_config(size: str) -> DACConfig:
-    """DAC (TD3) at live size: 64x64 networks and minibatches of 128, so that one step costs about 7 ms of one
-    core (with 256x256 and 256 it is about 30 ms, and the pendulum takes as many steps)."""
+    """DAC (TD3) at live size: 64x64 networks and minibatches of 128, which learn the pendulum in as many steps as
+    256x256 does at a fraction of the cost per step (docs/findings/live-lessons.md)."""
     b = budget(size)
     return DACConfig(td3=TD3Config(hidden=b.hidden, batch_size=128, learning_starts=b.learning_starts),
                      disc=DACDiscriminatorConfig(hidden=b.hidden), disc_batch_size=128)
@@ -132,8 +132,8 @@ def dac_config(size: str) -> DACConfig:
 
 def airl_config(size: str) -> AIRLConfig:
     """AIRL (PPO) at live size: the reference's 32x32 discriminator (inverse_rl ``relu_net``) and the reward
-    ``log D - log(1 - D)`` (entropy weight 1). On the pendulum the weight 1 reached 1000 in both seeds measured, the
-    default 0.1 (BipedalWalker's best) in one of two (docs/findings/live-lessons.md)."""
+    ``log D - log(1 - D)`` (entropy weight 1), which learns the pendulum more reliably than the default 0.1
+    (docs/findings/live-lessons.md)."""
     b = budget(size)
     return AIRLConfig(ppo=PPOConfig(n_steps=b.ppo_n_steps), entropy_weight=1.0,
                       disc=AIRLDiscriminatorConfig(reward_hidden=(32, 32), potential_hidden=(32, 32)))
@@ -141,7 +141,7 @@ def airl_config(size: str) -> AIRLConfig:
 
 def mixed_config(size: str, alpha: float) -> MixedConfig:
     """DAC-regulated AIRL (SAC) at live size, the mixing weight ``alpha``: 64x64 networks, minibatches of 64 and
-    TD3's learning rates (1e-3; SAC's 3e-4 learns the pendulum more slowly)."""
+    TD3's learning rates (1e-3), with which SAC learns the pendulum faster than with its own 3e-4."""
     b = budget(size)
     sac = SACConfig(hidden=b.hidden, batch_size=64, learning_starts=b.learning_starts, actor_lr=1e-3, critic_lr=1e-3)
     return MixedConfig(alpha=alpha, sac=sac, dac_disc=DACDiscriminatorConfig(hidden=(64,)), disc_batch_size=128)
