@@ -176,3 +176,34 @@ def test_reward_transfer_preset_runs_records_and_names_the_missing_dac_run(tmp_p
     again = run_sweep("reward-transfer", "quick", tmp_path / "rt", progress=False,
                       select=lambda s: s.algo in ("airl-g", "env"))
     assert again.ran == [] and len(again.skipped) == 2
+
+
+def test_a_published_dac_run_ships_its_discriminator_and_the_dac_arm_trains_on_it(dac_run, tmp_path, monkeypatch):
+    import dacairl.lab.sweep as sweep
+    from dacairl.lab.experiments import grid
+    from dacairl.lab.results import DISC_SUFFIX, _ship_policies
+
+    (spec,) = [s for s in grid("reward-transfer", "quick") if s.arm == "dac-d"]
+    results = tmp_path / "results"
+    run_id = f"{spec.reward}0123abcd"
+    shipped = _ship_policies(dac_run, run_id, results / "policies")
+    assert shipped["disc"] == f"policies/{run_id}{DISC_SUFFIX}"
+    obs = torch.randn(5, 4)
+    actions = torch.rand(5, 1) * 6 - 3
+    from_file = load_transfer_reward(results / shipped["disc"], ENV)
+    from_run = load_transfer_reward(dac_run, ENV)
+    np.testing.assert_array_equal(from_file(obs.numpy(), actions.numpy()), from_run(obs.numpy(), actions.numpy()))
+    with pytest.raises(ValueError, match="InvertedPendulum"):
+        load_transfer_reward(results / shipped["disc"], "Hopper-v5")
+
+    # no DAC run folder anywhere: the 'dac-d' arm takes the shipped discriminator
+    monkeypatch.setattr(sweep, "RESULTS_DIR", results)
+    assert sweep.transfer_reward_path(spec, tmp_path / "empty-sweep") == results / shipped["disc"]
+    monkeypatch.setattr(sweep, "RESULTS_DIR", tmp_path / "no-results")
+    with pytest.raises(FileNotFoundError, match="--reuse-from"):
+        sweep.transfer_reward_path(spec, tmp_path / "empty-sweep")
+    # an AIRL run (no discriminator of DAC's) ships none
+    airl_dir = tmp_path / "airl-run"
+    airl_dir.mkdir()
+    (airl_dir / "config.json").write_text(json.dumps({"algo": "airl"}))
+    assert "disc" not in _ship_policies(airl_dir, "x", results / "policies")

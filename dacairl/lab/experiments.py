@@ -338,12 +338,13 @@ class PipelineSpec:
 #: The arms of the reward-transfer experiment and the reward each trains on
 #: (``dacairl.algorithms.reward_transfer.SOURCES``): AIRL's exported g, DAC's discriminator, the env's reward.
 TRANSFER_ARMS: dict[str, str] = {"airl-g": "airl", "dac-d": "dac", "env": "env"}
-#: The learned rewards reward-transfer trains on: AIRL's g of the best normal-terrain AIRL run of the shipped
-#: domain-shift paper runs (seed 0: 271 at 600k steps; seeds 1-3 collapsed to -101, -109 and 164), a file
-#: relative to the repository root; and DAC's discriminator of the seed-0 DAC run of domain-shift at the same
-#: size, found in a sweep folder by its run id without the hash (any era of its pinned settings).
+#: The learned rewards reward-transfer trains on: AIRL's g of the best normal-terrain run of AIRL-PPO with
+#: today's default (entropy weight 0.1: airl-tuning's seed 0, 297.3 at 600k steps, last five evaluations 281.9),
+#: a file relative to the repository root; and DAC's discriminator of the seed-0 DAC run of domain-shift at the
+#: same size, found by its run id without the hash (any era of its pinned settings) in a sweep folder, or
+#: shipped in ``assets/results/policies/`` by ``results publish`` (``<run_id>.disc.pt``).
 TRANSFER_AIRL_REWARD = ("assets/results/policies/"
-                        "domain-shift_paper_airl-ppo_BipedalWalker-v3_x30k_t600k_s0_319eca68.reward_g.pt")
+                        "airl-tuning_paper_airl-ppo_BipedalWalker-v3_x30k_t600k_s0_9cc6c0ef.reward_g.pt")
 TRANSFER_DAC_SEED = 0
 
 

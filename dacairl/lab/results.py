@@ -38,6 +38,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from dacairl.algorithms.augment import save_dac_discriminator
 from dacairl.io import atomic_write_bytes, provenance
 from dacairl.lab import compat
 from dacairl.lab.experiments import (ALGO_NAMES, EXPERIMENTS, PIPELINE_ARMS, SIZES, PipelineSpec, RunSpec, Spec,
@@ -222,6 +223,8 @@ def load_pipeline_results(results_dir: str | os.PathLike | None = None) -> dict[
 
 def _ship_policies(run_dir: Path, run_id: str, dest: Path) -> dict[str, str]:
     """Copy a finished run's policy.pt (and reward_g.pt) to ``dest``; names relative to the results folder.
+    A DAC run also ships its final discriminator (``<run_id>.disc.pt``, ``augment.save_dac_discriminator``),
+    the reward reward-transfer's 'dac-d' arm trains on, so that arm needs no run folder of its own.
     ``run_dir`` is ``runs/<run_id>``: a pipeline arm's ``runs/<pipeline run_id>/<arm>`` is its run folder."""
     shipped = {}
     for name, suffix in (("policy.pt", ".pt"), ("reward_g.pt", ".reward_g.pt")):
@@ -229,7 +232,24 @@ def _ship_policies(run_dir: Path, run_id: str, dest: Path) -> dict[str, str]:
         if src.exists():  # a pipeline arm's run_id "<pipeline>/<arm>" puts its files in a folder per pipeline
             atomic_write_bytes(dest / f"{run_id}{suffix}", src.read_bytes())
             shipped[name.removesuffix(".pt")] = f"policies/{run_id}{suffix}"
+    if _is_dac_run(run_dir):
+        (dest / run_id).parent.mkdir(parents=True, exist_ok=True)
+        save_dac_discriminator(run_dir, dest / f"{run_id}{DISC_SUFFIX}")
+        shipped["disc"] = f"policies/{run_id}{DISC_SUFFIX}"
     return shipped
+
+
+#: The file suffix of a shipped DAC discriminator.
+DISC_SUFFIX = ".disc.pt"
+
+
+def _is_dac_run(run_dir: Path) -> bool:
+    """Whether ``run_dir`` is a DAC run folder with its final checkpoint (the discriminator lives there)."""
+    try:
+        algo = json.loads((run_dir / "config.json").read_text()).get("algo")
+    except (OSError, ValueError):
+        return False
+    return algo == "dac" and (run_dir / "checkpoint.pt").is_file()
 
 
 def shipped_policy(record: dict[str, Any], results_dir: str | os.PathLike | None = None):

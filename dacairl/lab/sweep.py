@@ -63,6 +63,7 @@ from dacairl.lab.experiments import (ALGO_NAMES, PipelineSpec, RunSpec, Spec, Tr
                                      get_experiment, size_label)
 from dacairl.lab.pipeline import FigureWriter, run_pipeline
 from dacairl.lab.records import RECORDS_FILE, append_record, make_pipeline_records, make_record, read_records
+from dacairl.lab.results import DISC_SUFFIX, RESULTS_DIR
 
 try:
     import fcntl
@@ -114,8 +115,9 @@ def transfer_reward_path(spec: TransferSpec, out_dir: str | os.PathLike,
     """The reward file or DAC run folder a reward-transfer run trains on (None: the env's reward).
 
     'airl-g': the file ``spec.reward`` under the repository root. 'dac-d': the finished run folder
-    ``runs/<spec.reward><hash>/`` of ``out_dir`` or of a sweep folder of ``reuse_from`` (the first found, the
-    current grid's hash preferred); none raises ``FileNotFoundError`` naming the command that makes it.
+    ``runs/<spec.reward><hash>/`` of ``out_dir`` or of a sweep folder of ``reuse_from`` (the first found),
+    else that run's discriminator as ``results publish`` ships it (``assets/results/policies/<run id>.disc.pt``);
+    none raises ``FileNotFoundError`` naming the command that makes it.
     """
     if spec.source == "env":
         return None
@@ -126,6 +128,7 @@ def transfer_reward_path(spec: TransferSpec, out_dir: str | os.PathLike,
         return path
     folders = [Path(out_dir), *map(Path, reuse_from)]
     found = [p.parent for folder in folders for p in sorted((folder / "runs").glob(f"{spec.reward}*/result.json"))]
+    found += sorted((RESULTS_DIR / "policies").glob(f"{spec.reward}*{DISC_SUFFIX}"))
     if not found:
         raise FileNotFoundError(
             f"{spec.arm}: no finished DAC run {spec.reward}* in {', '.join(map(str, folders))}; make it with "
