@@ -291,6 +291,8 @@ def test_clear_errors(expert):
         AIRL(expert, tiny()).train(replace(RUN, env_id="BipedalWalker-v3"), progress=False)
     with pytest.raises(ValueError, match="learner must be one of"):
         AIRL(expert, AIRLConfig(learner="td3"))
+    with pytest.raises(ValueError, match="once per rollout"):
+        AIRL(expert, AIRLConfig(disc_every=2))
     with pytest.raises(ValueError, match=r"expert_size=2001"):
         AIRL(expert, tiny(expert_size=2001))
 

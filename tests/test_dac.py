@@ -273,3 +273,27 @@ def test_dac_learns_inverted_pendulum(expert):
     result = DAC(expert, config).train(run, progress=False)
     random_return = result.history[0]["charts/episodic_return"]  # the uniform-random warm-up episodes
     assert result.final_eval["mean"] > max(30.0, 3 * random_return)
+
+
+def test_disc_every_trains_the_discriminator_on_every_nth_env_step_and_resumes_exactly(expert, tmp_path):
+    every = DAC(expert, tiny(disc_every=2))
+    every.train(RUN, run_dir=tmp_path / "whole", progress=False)
+    updates = STEPS - STARTS + 1  # learner updates at env steps 200..400
+    assert every.disc_updates == len(range(STARTS, STEPS + 1, 2)) == (updates + 1) // 2
+    rows = read_metrics(tmp_path / "whole" / "metrics.csv")
+    assert rows["step"] == [100, 200, 300, 400] and rows["disc/updates"][1:] == [1.0, 51.0, 101.0]
+    with pytest.raises(Crash):  # a crash after an odd number of rounds: the resumed run keeps the rounds' steps
+        DAC(expert, tiny(disc_every=2)).train(RUN, run_dir=tmp_path / "cut", progress=False, callback=crash_at(300))
+    resumed = DAC(expert, tiny(disc_every=2))
+    resumed.train(RUN, run_dir=tmp_path / "cut", resume=True, progress=False)
+    assert resumed.disc_updates == every.disc_updates
+    for a, b in zip(every.disc.parameters(), resumed.disc.parameters()):
+        assert torch.equal(a, b)
+    with pytest.raises(ValueError, match="disc_every"):
+        DAC(expert, tiny(disc_every=0))
+
+
+def test_a_config_json_from_before_disc_every_compares_as_disc_every_1():
+    from dacairl.lab.compat import fill_before
+    old = {"name": "dac", "learner": "td3", "disc_batch_size": 256, "disc_updates_per_round": 1}
+    assert fill_before(old) == fill_before({**old, "disc_every": 1}) != fill_before({**old, "disc_every": 2})

@@ -16,7 +16,8 @@ The schedule. A *round* is one env step for an off-policy learner and one rollou
 
     off-policy (SAC, TD3), every env step after the learner's learning_starts:
         learner update on a replay minibatch, its rewards = reward(minibatch)        (reward_fn)
-        disc_updates_per_round x: one D step, B expert vs B replay transitions       (after_step)
+        every disc_every-th env step (1: each), disc_updates_per_round x:
+            one D step, B expert vs B replay transitions                              (after_step)
     PPO, every rollout:
         disc_updates_per_round x: one D step, B expert vs B rollout transitions      (after_rollout)
         PPO update, its rewards = reward(rollout) from the D just trained            (reward_fn)
@@ -81,6 +82,11 @@ class AdversarialConfig:
     """Expert transitions, and as many policy transitions, in each discriminator step."""
     disc_updates_per_round: int = 1
     """Discriminator steps per round: per env step with an off-policy learner, per rollout with PPO."""
+    disc_every: int = 1
+    """Off-policy learners: a discriminator round after every N-th env step's update (1: after each, as the
+    reference does: google-research ``dac``, ``lfd_training_worker.py``, one GAIL update per env step).
+    N with N times ``disc_batch_size`` reads as many rows per env step at 1/N of a step's fixed cost, which
+    dominates with small networks (the live lessons, ``dacairl.lab.live``). PPO has rounds per rollout: 1 only."""
     absorbing_action: str = "zero"
     """The action an off-policy critic's target takes in the absorbing state s_a: 'zero', the zero action
     that s_a's self-loop stores, as the reference does (google-research ``dac``, ``ddpg_td3.py``,
@@ -143,9 +149,12 @@ class AdversarialTrainer:
     def __init__(self, expert: TransitionDataset | str | os.PathLike, config: AdversarialConfig):
         if config.learner not in self.learners:
             raise ValueError(f"{self.algo} learner must be one of {self.learners}, got {config.learner!r}")
-        if config.disc_batch_size < 1 or config.disc_updates_per_round < 1:
-            raise ValueError(f"disc_batch_size and disc_updates_per_round must be >= 1, got "
-                             f"{config.disc_batch_size} and {config.disc_updates_per_round}")
+        if config.disc_batch_size < 1 or config.disc_updates_per_round < 1 or config.disc_every < 1:
+            raise ValueError(f"disc_batch_size, disc_updates_per_round and disc_every must be >= 1, got "
+                             f"{config.disc_batch_size}, {config.disc_updates_per_round} and {config.disc_every}")
+        if config.learner == "ppo" and config.disc_every != 1:
+            raise ValueError(f"disc_every={config.disc_every}: with PPO the discriminator trains once per rollout "
+                             f"(disc_updates_per_round steps); disc_every is for off-policy learners")
         if not isinstance(expert, TransitionDataset):
             expert = load_dataset(expert)
         if config.expert_size is not None:
@@ -158,6 +167,7 @@ class AdversarialTrainer:
         self.expert_fingerprint = fingerprint(expert)
         self.generator = torch.Generator()
         self.disc_updates = 0
+        self.disc_info: dict[str, torch.Tensor] = {}  # the last off-policy round's metrics (disc_round)
         self.disc: Discriminator | None = None
         self.learner: Learner | None = None
         self.buffer: ReplayBuffer | None = None
@@ -281,6 +291,13 @@ class AdversarialTrainer:
             info = self.disc_update(self.sample_expert(n), self.sample_policy(n))
         return {**info, "disc/updates": torch.tensor(float(self.disc_updates))}
 
+    def disc_round(self, step: int) -> dict[str, torch.Tensor]:
+        """The off-policy loop's hook: ``after_step`` on every ``disc_every``-th env step, the last round's metrics
+        in between (a resumed run keeps the same rounds: they follow the env step, not a counter)."""
+        if step % self.config.disc_every == 0:
+            self.disc_info = self.after_step(step)
+        return self.disc_info
+
     def after_rollout(self, rollout: Rollout) -> dict[str, torch.Tensor]:
         """PPO round: ``disc_updates_per_round`` D steps, each on B expert vs B rollout transitions.
 
@@ -342,7 +359,7 @@ class AdversarialTrainer:
             result = train_ppo(self.learner, run, after_rollout=self.after_rollout, **common)
         else:
             result = train_off_policy(self.learner, run, self.buffer, absorbing=self.learner_absorbing,
-                                      after_step=self.after_step, **common)
+                                      after_step=self.disc_round, **common)
         result.extra["disc_updates"] = self.disc_updates
         if run_dir is not None:
             result.extra.update(self.export(Path(run_dir)))

@@ -124,12 +124,20 @@ def unpinned_pipeline(settings: dict[str, Any]) -> list[dict[str, Any]]:
     return out
 
 
+#: Settings of the adversarial configs added after runs were recorded, with the value those runs computed with
+#: (a config.json without one reads as if it had it; no default changed, so no run id does).
+ADDED_SETTINGS: dict[str, Any] = {"disc_every": 1}
+
+
 def fill_before(algorithm: dict[str, Any]) -> dict[str, Any]:
-    """config.json's ``algorithm`` section (name, learner and the config) as it reads now: each pin that
-    applies and that it lacks set to its value before, and each pin that does not apply left out (two runs
-    that differ only there compute the same)."""
+    """config.json's ``algorithm`` section (name, learner and the config) as it reads now: each setting of
+    ``ADDED_SETTINGS`` and each pin that applies and that it lacks set to its value before, and each pin that
+    does not apply left out (two runs that differ only there compute the same)."""
     out = _copy(algorithm)
     algo, learner = out.get("name"), out.get("learner")
+    if "disc_batch_size" in out:  # an adversarial algorithm's config
+        for key, value in ADDED_SETTINGS.items():
+            out.setdefault(key, value)
     for p in PINS:
         path = p.key.split(".")
         if algo not in p.algos:
