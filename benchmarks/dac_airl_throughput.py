@@ -20,6 +20,29 @@ Same settings on both sides, the peers' settings:
 
 The runs alternate (ours, peer, ours, peer, ...) so a change in machine load hits both; medians and
 ratios go to stdout as one final JSON line and to ``assets/results/dac_airl_throughput.json``.
+
+Each speed is also a share of the machine's matrix-product ceiling: ``(matmul FLOPs per env step *
+env-steps/s) / ceiling``, the ceiling the GFLOP/s of a float32 256x256 @ 256x256 ``torch.matmul`` at the
+benchmark's thread count, measured once per repetition in this run (the median of those;
+``benchmarks/ceiling.py``). The FLOPs per env step are torch's count (``FlopCounterMode``) of real calls
+at the settings above (eager; ``--compile`` does not change them):
+
+- DAC: one round of the off-policy loop, the TD3 update (rewards from D) and one discriminator step, the
+  mean over a policy-delay cycle (2 rounds: the actor steps in one of them), on a replay of wrapped
+  expert transitions; our TD3 alone: one TD3 update, the same mean, on a replay of random transitions.
+  The one-row acting pass of an env step (under 0.1%) is left out.
+- AIRL: one whole round (the rollout's forward passes, the 4 discriminator steps, the rollout's rewards
+  and the 10 PPO epochs) trained from scratch, divided by the round's 2048 env steps.
+
+The peers train the same networks at the same settings and are credited with our counts: imitation's
+AIRL with our AIRL's, SB3's TD3 (which trains no discriminator) with our TD3's alone; work a peer does
+beyond ours is not credited. The record holds, beside the settings, targets and provenance:
+``env_steps_per_s`` (every run, by name: ``dacairl_dac_td3``, ``sb3_td3``, ``dacairl_td3``,
+``dacairl_airl_ppo``, ``imitation_airl``), ``median_env_steps_per_s``, ``ratios``, ``flops_per_env_step``
+(by name) with ``flops_note`` (how they were counted), ``matmul_ceiling_gflops_256`` (``runs``, ``median``),
+``achieved_gflops`` and ``share_of_ceiling`` (by name, at the median speed) and
+``loadavg_1min_after_each``.
+
 Stop other work on the machine first (e.g. ``kill -STOP`` a training run, ``kill -CONT`` after).
 
     bash ../shared/peers/setup.sh /work/peers        # venv-sb3 and venv-imitation (once)
@@ -35,7 +58,11 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Collection
 from pathlib import Path
+
+# benchmarks/ceiling.py: a script's own folder is on sys.path
+from ceiling import ceiling_shares, learner_update_flops, matmul_ceiling, matmul_flops, replay_round_flops
 
 ROOT = Path(__file__).resolve().parent.parent
 PEER_BENCH = ROOT.parent / "shared" / "peers" / "peer_bench.py"
@@ -110,6 +137,78 @@ def measure_ours(algo: str, steps: int, threads: int, compile: bool, seed: int) 
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def dac_round_flops(expert) -> int:
+    """torch's count of the matmul FLOPs of one DAC round at ``_DAC``'s settings (eager): the TD3 update with
+    D's rewards and one D step, the mean over a policy-delay cycle."""
+    from dacairl.algorithms.dac import DAC, DACConfig
+    from dacairl.learners.td3 import TD3Config
+
+    cfg = DACConfig(td3=TD3Config(hidden=(256, 256), batch_size=256, learning_starts=1000))
+    return round(replay_round_flops(DAC(expert, cfg), expert, rounds=cfg.td3.policy_delay))
+
+
+def td3_update_flops() -> int:
+    """torch's count of the matmul FLOPs of one update of our TD3 alone at ``_TD3``'s settings (eager), the
+    mean over a policy-delay cycle."""
+    from dacairl.envs import env_info, make_env
+    from dacairl.learners.td3 import TD3, TD3Config
+
+    info = env_info(ENV)
+    env = make_env(ENV)
+    low, high = env.action_space.low, env.action_space.high
+    env.close()
+    cfg = TD3Config(hidden=(256, 256), batch_size=256, learning_starts=1000)
+    agent = TD3(info.obs_dim, info.act_dim, low, high, cfg)
+    return round(learner_update_flops(agent, updates=cfg.policy_delay))
+
+
+def airl_round_flops(expert, seed: int) -> tuple[int, int]:
+    """torch's count of the matmul FLOPs of one real AIRL-PPO round at ``_AIRL``'s settings (eager), trained
+    from scratch: the rollout's forward passes, the discriminator steps, the rollout's rewards and the PPO
+    epochs; and the round's env steps."""
+    import torch
+
+    from dacairl.algorithms.airl import AIRL, AIRLConfig
+    from dacairl.algorithms.discriminators import AIRLDiscriminatorConfig
+    from dacairl.learners.run import RunConfig
+
+    cfg = AIRLConfig(disc_batch_size=1024, disc_updates_per_round=4,
+                     disc=AIRLDiscriminatorConfig(state_only=False, reward_hidden=(32,),
+                                                  potential_hidden=(32, 32)))
+    steps = cfg.ppo.n_steps * cfg.ppo.n_envs
+    run = RunConfig(env_id=ENV, total_steps=steps, seed=seed, eval_episodes=0, checkpoint_every=0,
+                    threads=torch.get_num_threads())
+    trainer = AIRL(expert, cfg)
+    return matmul_flops(lambda: trainer.train(run, progress=False)), steps
+
+
+def flops_per_env_step(algos: Collection[str], seed: int) -> tuple[dict[str, int], str]:
+    """Matmul FLOPs per env step of every run name of the pairs ``algos`` ('dac', 'airl'), peers credited with
+    ours, and the record's note on how they were counted."""
+    from dacairl.data import collect_expert_dataset
+
+    expert = collect_expert_dataset(ENV, 5000, seed=0, progress=False)  # the runs' expert data (_PRELUDE)
+    flops, notes = {}, []
+    if "dac" in algos:
+        td3 = td3_update_flops()
+        flops.update(dacairl_dac_td3=dac_round_flops(expert), dacairl_td3=td3, sb3_td3=td3)
+        notes.append("dacairl_dac_td3: one DAC round (TD3 update with D's rewards + one D step), the mean "
+                     "over a policy-delay cycle of 2 rounds; dacairl_td3: one TD3 update alone, the same "
+                     "mean; sb3_td3 trains the same actor and critics at the same settings and no "
+                     "discriminator, so it is credited with dacairl_td3's count; the one-row acting pass of "
+                     "an env step is left out")
+    if "airl" in algos:
+        round_flops, steps = airl_round_flops(expert, seed)
+        flops.update(dacairl_airl_ppo=round(round_flops / steps), imitation_airl=round(round_flops / steps))
+        notes.append(f"dacairl_airl_ppo: one whole AIRL-PPO round ({round_flops} FLOPs: the rollout's "
+                     f"forward passes, 4 D steps, the rollout's rewards, 10 PPO epochs) over its {steps} "
+                     "env steps; imitation_airl trains the same networks at the same settings and is "
+                     "credited with the same count")
+    note = ("torch's FlopCounterMode count of the matmul FLOPs of dacairl's learners at the benchmark's "
+            "settings (eager). " + "; ".join(notes) + ". Work a peer does beyond ours is not credited.")
+    return flops, note
+
+
 def measure_peer(peers: Path, cmd: str, steps: int, threads: int, seed: int) -> dict:
     venv = "venv-sb3" if cmd.startswith("sb3") else "venv-imitation"
     python = peers / venv / "bin" / "python"
@@ -136,6 +235,8 @@ def main() -> None:
     args = parser.parse_args()
 
     sys.path.insert(0, str(ROOT))
+    import torch
+
     from dacairl.io import atomic_write_json, provenance
 
     pairs = {"dac": ("dacairl_dac_td3", "sb3-td3", "sb3_td3"), "airl": ("dacairl_airl_ppo", "imitation-airl",
@@ -145,8 +246,12 @@ def main() -> None:
     runs: dict[str, list[float]] = {name: [] for ours, _, peer in pairs.values() for name in (ours, peer)}
     if "dac" in pairs:  # context for the DAC ratio: the project's TD3 alone, the same loop without D
         runs["dacairl_td3"] = []
-    load = []
+    torch.set_num_threads(args.threads)
+    flops, flops_note = flops_per_env_step(pairs, args.seed)
+    load, ceilings = [], []
     for rep in range(args.reps):
+        ceilings.append(round(matmul_ceiling(args.threads), 2))
+        print(f"rep {rep}: matmul ceiling {ceilings[-1]:.1f} GFLOP/s", file=sys.stderr, flush=True)
         for algo, (ours, cmd, peer) in pairs.items():
             for name in (ours, peer) + (("dacairl_td3",) if algo == "dac" else ()):
                 t0 = time.time()
@@ -164,6 +269,11 @@ def main() -> None:
     ratios = {f"{ours}_vs_{peer}": round(med[ours] / med[peer], 3) for ours, _, peer in pairs.values()}
     if "dacairl_td3" in med:
         ratios["dacairl_td3_vs_sb3_td3"] = round(med["dacairl_td3"] / med["sb3_td3"], 3)
+    ceiling = statistics.median(ceilings)
+    achieved, share = ceiling_shares(flops, med, ceiling)
+    for name in runs:
+        print(f"{name:18s} {med[name]:8.1f} env-steps/s, {achieved[name]:6.2f} GFLOP/s, "
+              f"{share[name]:.1%} of the {ceiling:.1f} GFLOP/s matmul ceiling", file=sys.stderr, flush=True)
     record = {
         "bench": "dac_airl_throughput",
         "env": ENV,
@@ -176,6 +286,11 @@ def main() -> None:
         "env_steps_per_s": runs,
         "median_env_steps_per_s": med,
         "ratios": ratios,
+        "flops_per_env_step": flops,
+        "flops_note": flops_note,
+        "matmul_ceiling_gflops_256": {"runs": ceilings, "median": round(ceiling, 2)},
+        "achieved_gflops": achieved,
+        "share_of_ceiling": share,
         "loadavg_1min_after_each": load,
         "provenance": provenance(command=" ".join(sys.argv)),
     }

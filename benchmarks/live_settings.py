@@ -11,8 +11,9 @@ one JSON line: the settings, the wall time and ``[step, return, return at half g
     python benchmarks/live_settings.py mixed '{"alpha": 0.5, "lr": 0.001, "steps": 10000}'
 
 Keys (all optional): n (4000), steps, seed (0), learning_starts (1000), hidden ([64, 64]), batch (DAC 256, mix 64),
-disc_hidden (DAC [64, 64], mix [64]), disc_batch (128), learner (DAC: td3 or sac), lr (mix, 3e-4), alpha (mix,
-0.5), entropy_weight (AIRL, 1.0), disc (AIRL's g and h, [32, 32]), n_steps (AIRL's rollout, 2048), eval_every.
+disc_hidden (DAC [64, 64], mix [64]), disc_batch (128), disc_every (DAC and mix, 1), tau (DAC and mix, 0.005),
+learner (DAC: td3 or sac), lr (mix, 3e-4), alpha (mix, 0.5), entropy_weight (AIRL, 1.0), disc (AIRL's g and h,
+[32, 32]), n_steps (AIRL's rollout, 2048), eval_every, data_seed (the expert data's, 0).
 """
 
 from __future__ import annotations
@@ -40,9 +41,10 @@ def trainer(algo: str, a: dict, expert):
     """The trainer of ``algo`` with the settings ``a``."""
     hidden, starts = tuple(a.get("hidden", (64, 64))), a.get("learning_starts", 1_000)
     if algo == "dac":
-        learner = dict(hidden=hidden, learning_starts=starts, batch_size=a.get("batch", 256))
+        learner = dict(hidden=hidden, learning_starts=starts, batch_size=a.get("batch", 256), tau=a.get("tau", 0.005))
         return DAC(expert, DACConfig(learner=a.get("learner", "td3"), td3=TD3Config(**learner),
                                      sac=SACConfig(**learner), disc_batch_size=a.get("disc_batch", 128),
+                                     disc_every=a.get("disc_every", 1),
                                      disc=DACDiscriminatorConfig(hidden=tuple(a.get("disc_hidden", (64, 64))))))
     if algo == "airl":
         disc = tuple(a.get("disc", (32, 32)))
@@ -52,8 +54,9 @@ def trainer(algo: str, a: dict, expert):
     if algo == "mixed":
         lr = a.get("lr", 3e-4)
         sac = SACConfig(hidden=hidden, batch_size=a.get("batch", 64), learning_starts=starts, actor_lr=lr,
-                        critic_lr=lr)
+                        critic_lr=lr, tau=a.get("tau", 0.005))
         return Mixed(expert, MixedConfig(alpha=a.get("alpha", 0.5), sac=sac, disc_batch_size=a.get("disc_batch", 128),
+                                         disc_every=a.get("disc_every", 1),
                                          dac_disc=DACDiscriminatorConfig(hidden=tuple(a.get("disc_hidden", (64,))))))
     raise SystemExit(f"unknown algorithm {algo!r}: dac, airl or mixed")
 
@@ -63,7 +66,7 @@ def main() -> None:
         raise SystemExit(__doc__)
     algo, a = sys.argv[1], json.loads(sys.argv[2])
     torch.set_num_threads(1)
-    expert = collect_expert_dataset(LIVE_ENV, a.get("n", 4_000), seed=0, progress=False)
+    expert = collect_expert_dataset(LIVE_ENV, a.get("n", 4_000), seed=a.get("data_seed", 0), progress=False)
     run = RunConfig(env_id=LIVE_ENV, total_steps=a.get("steps", 10_000), seed=a.get("seed", 0),
                     eval_every=a.get("eval_every", 4_096 if algo == "airl" else 1_000), eval_episodes=3,
                     eval_shift=SHIFT)

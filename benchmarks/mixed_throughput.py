@@ -23,7 +23,8 @@ backward) and 6 F with tanh (whose derivative also backpropagates through the fo
                   g 3 F(2 B_d) + h 3 F(4 B_d) (s and s' of both), penalty 4 F_g(B_d) + 4 F_h(2 B_d) (ReLU)
 
 with B the learner's batch and B_d the discriminator's. The record also holds torch's own count of the same
-update (``torch.utils.flop_counter``) as a check of the formula.
+update (``torch.utils.flop_counter``) as a check of the formula. The ceiling and the counter are
+``benchmarks/ceiling.py``'s, shared with ``sac_throughput.py`` and ``dac_airl_throughput.py``.
 
     python benchmarks/mixed_throughput.py --threads 1 --reps 2     # writes assets/results/mixed_speed.json
 """
@@ -39,6 +40,9 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+# benchmarks/ceiling.py: a script's own folder is on sys.path
+from ceiling import ceiling_shares, matmul_ceiling, replay_round_flops
 
 ROOT = Path(__file__).resolve().parent.parent
 ENV = "BipedalWalker-v3"
@@ -111,45 +115,14 @@ def update_flops(algo: str, obs_dim: int, act_dim: int) -> dict[str, int]:
 
 def counted_flops(algo: str, expert) -> int:
     """torch's count (``FlopCounterMode``) of the matmul FLOPs of one update, on a replay of expert rows."""
-    import numpy as np
-    import torch
-    from torch.utils.flop_counter import FlopCounterMode
-
     from dacairl.algorithms.dac import DAC, DACConfig
     from dacairl.algorithms.mixed import Mixed, MixedConfig
-    from dacairl.data import to_absorbing
-    from dacairl.learners.run import RunConfig
 
     if algo == "dac":
         trainer = DAC(expert, DACConfig(learner="sac"))
     else:
         trainer = Mixed(expert, MixedConfig(alpha=0.5))
-    trainer.setup(RunConfig(env_id=ENV, total_steps=1, eval_episodes=0, threads=torch.get_num_threads()))
-    wrapped = to_absorbing(expert)
-    rows = len(wrapped.obs)
-    trainer.buffer.add_batch(wrapped.obs, wrapped.actions, np.zeros(rows), wrapped.next_obs, np.zeros(rows))
-    batch = trainer.buffer.sample(trainer.learner.config.batch_size, torch.Generator().manual_seed(0))
-    with FlopCounterMode(display=False) as counter:
-        trainer.learner.update(batch)
-        trainer.after_step(1)
-    return int(counter.get_total_flops())
-
-
-def matmul_ceiling(threads: int, repeats: int = 400) -> float:
-    """GFLOP/s of a float32 256x256 @ 256x256 ``torch.matmul`` on ``threads`` threads (best of 5 timings)."""
-    import torch
-
-    torch.set_num_threads(threads)
-    x, y = torch.randn(256, 256), torch.randn(256, 256)
-    for _ in range(50):
-        torch.matmul(x, y)
-    best = float("inf")
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            torch.matmul(x, y)
-        best = min(best, time.perf_counter() - t0)
-    return 2 * 256**3 * repeats / best / 1e9
+    return round(replay_round_flops(trainer, expert))
 
 
 def measure(algo: str, expert_path: Path, threads: int, seed: int) -> dict:
@@ -200,7 +173,7 @@ def main() -> None:
     ceiling = statistics.median(ceilings)
     speeds = {algo: statistics.median(r["env_steps_per_s"] for r in rs) for algo, rs in runs.items()}
     flops = {algo: sum(parts.values()) for algo, parts in analytic.items()}
-    gflops = {algo: flops[algo] * speeds[algo] / 1e9 for algo in speeds}
+    achieved, share = ceiling_shares(flops, speeds, ceiling)
     record = {
         "bench": "mixed_speed",
         "env": ENV,
@@ -219,8 +192,8 @@ def main() -> None:
         "update_flops_total": flops,
         "update_flops_counted_by_torch": counted,
         "matmul_ceiling_gflops_256": {"runs": ceilings, "median": round(ceiling, 2)},
-        "achieved_gflops": {k: round(v, 2) for k, v in gflops.items()},
-        "share_of_ceiling": {k: round(v / ceiling, 3) for k, v in gflops.items()},
+        "achieved_gflops": achieved,
+        "share_of_ceiling": share,
         "loadavg_1min_after_each": load,
         "provenance": provenance(command=" ".join(sys.argv)),
     }

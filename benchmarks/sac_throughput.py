@@ -9,6 +9,21 @@ in machine load hits both; the medians and their ratio go to stdout as one final
 ``assets/results/sac_throughput.json``, with a profile of one of our updates (the share of matrix
 products and of Adam), which says how much of a step is left to optimise.
 
+Each speed is also a share of the machine's matrix-product ceiling: ``(matmul FLOPs per env step *
+env-steps/s) / ceiling``, the ceiling the GFLOP/s of a float32 256x256 @ 256x256 ``torch.matmul`` at the
+benchmark's thread count, measured once per repetition in this run (the median of those;
+``benchmarks/ceiling.py``). The FLOPs per env step are torch's count (``FlopCounterMode``) of one update
+of our SAC at these settings, on a replay of random transitions (an env step after warm-up is one update;
+the acting pass on one row, under 0.1% of it, is left out). SB3's SAC trains the same networks at the same
+settings and is credited with the same count; work it does beyond ours is not credited.
+
+The record holds, beside the settings and provenance: ``env_steps_per_s`` (every run, by name:
+``dacairl_sac_compiled``, ``dacairl_sac_eager``, ``sb3_sac``), ``median_env_steps_per_s``, the ratios
+``ratio_compiled_vs_sb3`` and ``ratio_eager_vs_sb3``, ``flops_per_env_step`` (by name) with ``flops_note``
+(how they were counted), ``matmul_ceiling_gflops_256`` (``runs``, ``median``), ``achieved_gflops`` and
+``share_of_ceiling`` (by name, at the median speed), ``loadavg_1min_after_each``, ``update_profile`` and
+``env_step_ms_at_2x_sb3``.
+
 SB3 runs in its own virtual environment, built by ``../shared/peers/setup.sh DIR`` (only
 ``DIR/venv-sb3`` is needed); pass ``--peers DIR``. stable-baselines3 is a benchmark-only dependency.
 
@@ -25,6 +40,9 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+# benchmarks/ceiling.py: a script's own folder is on sys.path
+from ceiling import ceiling_shares, learner_update_flops, matmul_ceiling
 
 ROOT = Path(__file__).resolve().parent.parent
 PEER_BENCH = ROOT.parent / "shared" / "peers" / "peer_bench.py"
@@ -106,6 +124,19 @@ def profile_ours(threads: int, seed: int, updates: int = 200) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def sac_update_flops() -> int:
+    """torch's count of the matmul FLOPs of one update of our SAC at the benchmark's settings (eager)."""
+    from dacairl.envs import env_info, make_env
+    from dacairl.learners.sac import SAC, SACConfig
+
+    info = env_info("BipedalWalker-v3")
+    env = make_env("BipedalWalker-v3")
+    low, high = env.action_space.low, env.action_space.high
+    env.close()
+    agent = SAC(info.obs_dim, info.act_dim, low, high, SACConfig(hidden=(256, 256), batch_size=256))
+    return round(learner_update_flops(agent))
+
+
 def measure_sb3(peers: Path, steps: int, threads: int, seed: int) -> dict:
     python = peers / "venv-sb3" / "bin" / "python"
     if not python.exists():
@@ -126,11 +157,17 @@ def main() -> None:
     args = parser.parse_args()
 
     sys.path.insert(0, str(ROOT))
+    import torch
+
     from dacairl.io import atomic_write_json, provenance
 
+    torch.set_num_threads(args.threads)
+    update_flops = sac_update_flops()
     runs: dict[str, list[float]] = {"dacairl_sac_compiled": [], "dacairl_sac_eager": [], "sb3_sac": []}
-    load = []
+    load, ceilings = [], []
     for rep in range(args.reps):
+        ceilings.append(round(matmul_ceiling(args.threads), 2))
+        print(f"rep {rep}: matmul ceiling {ceilings[-1]:.1f} GFLOP/s", file=sys.stderr, flush=True)
         for name in runs:
             t0 = time.time()
             if name == "sb3_sac":
@@ -142,6 +179,12 @@ def main() -> None:
             print(f"rep {rep}: {name:22s} {r['env_steps_per_s']:7.1f} env-steps/s ({time.time() - t0:.0f} s)",
                   file=sys.stderr, flush=True)
     med = {k: statistics.median(v) for k, v in runs.items()}
+    ceiling = statistics.median(ceilings)
+    flops = {name: update_flops for name in runs}  # SB3 trains the same networks at the same settings
+    achieved, share = ceiling_shares(flops, med, ceiling)
+    for name in runs:
+        print(f"{name:22s} {med[name]:7.1f} env-steps/s, {achieved[name]:6.2f} GFLOP/s, "
+              f"{share[name]:.1%} of the {ceiling:.1f} GFLOP/s matmul ceiling", file=sys.stderr, flush=True)
     update_profile = profile_ours(args.threads, args.seed)
     record = {
         "bench": "sac_throughput",
@@ -152,6 +195,15 @@ def main() -> None:
         "median_env_steps_per_s": med,
         "ratio_compiled_vs_sb3": round(med["dacairl_sac_compiled"] / med["sb3_sac"], 3),
         "ratio_eager_vs_sb3": round(med["dacairl_sac_eager"] / med["sb3_sac"], 3),
+        "flops_per_env_step": flops,
+        "flops_note": "torch's FlopCounterMode count of the matmul FLOPs of one update of dacairl's SAC "
+                      "(256x256, batch 256, eager; an env step after warm-up is one update, its one-row "
+                      "acting pass left out); stable-baselines3's SAC trains the same networks at the same "
+                      "settings and is credited with the same count (work it does beyond ours is not "
+                      "credited)",
+        "matmul_ceiling_gflops_256": {"runs": ceilings, "median": round(ceiling, 2)},
+        "achieved_gflops": achieved,
+        "share_of_ceiling": share,
         "loadavg_1min_after_each": load,
         # Where one update's time goes, and what a 2x ratio would leave for a whole env step.
         "update_profile": update_profile,

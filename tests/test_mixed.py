@@ -112,11 +112,10 @@ def test_alpha_one_and_zero_are_the_pure_actor_losses(expert, falling, alpha, ab
     # temperature, under the same rule for s_a (DAC: Q_DAC, the tuned temperature; AIRL: Q_AIRL, 1)
     sac = SAC(learner.obs_dim, learner.act_dim, learner.low, learner.high, learner.config,
               **mixed.absorbing_rules())
-    sac.load_state_dict(learner.state_dict())
-    if alpha == 0.0:
-        sac.critic.load_state_dict(learner.critic_airl.state_dict())
-        with torch.no_grad():
-            sac.log_temperature.fill_(0.0)
+    sac.actor.load_state_dict(learner.actor.state_dict())
+    sac.critic.load_state_dict((learner.critic if alpha == 1.0 else learner.critic_airl).state_dict())
+    with torch.no_grad():
+        sac.log_temperature.copy_(learner.log_temperature if alpha == 1.0 else torch.tensor(0.0))
     torch.manual_seed(7)
     torch.testing.assert_close(sac.compute_loss_pi(batch)[0].detach(), loss.detach())
 
@@ -281,7 +280,8 @@ def test_one_step_of_each_discriminator_per_env_step(finished):
     for disc in (mixed.disc, mixed.disc_airl):
         assert {int(s["step"]) for s in disc.optimizer.state.values()} == {updates}
     assert mixed.disc_updates == result.extra["disc_updates"] == updates
-    assert {int(s["step"]) for s in mixed.learner.critic_airl_opt.state.values()} == {updates}
+    critic_airl = set(mixed.learner.critic_airl.parameters())
+    assert {int(s["step"]) for p, s in mixed.learner.critic_opt.state.items() if p in critic_airl} == {updates}
 
 
 def test_resume_after_a_crash_matches_the_uninterrupted_run(expert, tmp_path):

@@ -166,8 +166,9 @@ class MixedSAC(SAC):
         self.airl_temperature = airl_temperature
         self.critic_airl = TwinQ(obs_dim, act_dim, config.hidden)
         self.critic_airl_target = copy.deepcopy(self.critic_airl).requires_grad_(False)
-        self.critic_airl_opt = torch.optim.Adam(self.critic_airl.parameters(), lr=config.critic_lr,
-                                                fused=True)
+        # One Adam over both critics (each weight keeps its own moments, as with two): one step per update.
+        self.critic_opt = torch.optim.Adam([*self.critic.parameters(), *self.critic_airl.parameters()],
+                                           lr=config.critic_lr, fused=True)
 
     def compute_loss_q(self, batch: Batch, rewards: MixedRewards) -> tuple[torch.Tensor, dict]:
         """Both critics' TD losses (summed; their weights are disjoint) from one next-action sample.
@@ -207,14 +208,6 @@ class MixedSAC(SAC):
         return loss, {"losses/actor_loss": loss.detach(), "losses/actor_loss_dac": loss_dac.detach(),
                       "losses/actor_loss_airl": loss_airl.detach(), "logp": logp.detach()}
 
-    def step_critics(self, loss_q: torch.Tensor) -> None:
-        """One optimiser step on both critics (``loss_q`` is the sum of their losses)."""
-        self.critic_opt.zero_grad(set_to_none=True)
-        self.critic_airl_opt.zero_grad(set_to_none=True)
-        loss_q.backward()
-        self.critic_opt.step()
-        self.critic_airl_opt.step()
-
     def update_targets(self) -> None:
         polyak_update(self.critic_target, self.critic, self.config.tau)
         polyak_update(self.critic_airl_target, self.critic_airl, self.config.tau)
@@ -225,14 +218,12 @@ class MixedSAC(SAC):
 
     def state_dict(self) -> dict:
         return {**super().state_dict(), "critic_airl": self.critic_airl.state_dict(),
-                "critic_airl_target": self.critic_airl_target.state_dict(),
-                "critic_airl_opt": self.critic_airl_opt.state_dict()}
+                "critic_airl_target": self.critic_airl_target.state_dict()}
 
     def load_state_dict(self, state: dict) -> None:
         super().load_state_dict(state)
         self.critic_airl.load_state_dict(state["critic_airl"])
         self.critic_airl_target.load_state_dict(state["critic_airl_target"])
-        self.critic_airl_opt.load_state_dict(state["critic_airl_opt"])
 
 
 # ---------------------------------------------------------------------------------------------------

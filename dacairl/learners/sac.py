@@ -166,7 +166,9 @@ class SAC:
         rewards = batch.rewards if self.reward_fn is None else self.reward_fn(batch)
 
         loss_q, info = self.compute_loss_q(batch, rewards)
-        self.step_critics(loss_q)
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss_q.backward()
+        self.critic_opt.step()
 
         if not self.skips_actor_step(batch.obs):
             loss_pi, info_pi = self.compute_loss_pi(batch)
@@ -189,12 +191,6 @@ class SAC:
         info["losses/temperature"] = self.temperature
         info.update(self.reward_metrics(batch, rewards))
         return info
-
-    def step_critics(self, loss_q: torch.Tensor) -> None:
-        """One optimiser step on the critics from ``loss_q`` (a subclass with more critics steps them all)."""
-        self.critic_opt.zero_grad(set_to_none=True)
-        loss_q.backward()
-        self.critic_opt.step()
 
     def update_targets(self) -> None:
         """Polyak-average the target critics towards the critics."""
