@@ -772,11 +772,13 @@ EXPERIMENTS: dict[str, Experiment] = {
         budgets={
             "quick": {"InvertedPendulum-v5": _quick(1_000), "Hopper-v5": _quick(1_000)},
             # lab: the live lessons' pendulum settings (dacairl.lab.live): four expert episodes, 64x64 networks,
-            # minibatches of 128, DAC's discriminator 64x64 and AIRL's 32x32; a few minutes on one core.
+            # minibatches of 128, TD3's target rate 0.01, DAC's discriminator 64x64 on every second env step on
+            # 256 + 256 rows, AIRL's 32x32; a few minutes on one core.
             "lab": {"InvertedPendulum-v5": Budget(
                 steps=22_000, seeds=(0,), expert_size=4_000, eval_every=2_000, eval_episodes=5, hidden=(64, 64),
                 learning_starts=1_000,
-                overrides={"dac": (("td3.batch_size", 128), ("disc.hidden", (64, 64)), ("disc_batch_size", 128)),
+                overrides={"dac": (("td3.batch_size", 128), ("td3.tau", 0.01), ("disc.hidden", (64, 64)),
+                                   ("disc_batch_size", 256), ("disc_every", 2)),
                            "airl": (("ppo.n_steps", 1_024), ("disc.reward_hidden", (32, 32)),
                                     ("disc.potential_hidden", (32, 32)), ("entropy_weight", 1.0))}),
                     "Hopper-v5": Budget(steps=30_000, seeds=(0,), expert_size=50_000, eval_every=5_000,

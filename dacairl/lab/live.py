@@ -1,8 +1,8 @@
 """The labs' live runs: each lab's concept, learned on one core in a few minutes.
 
 BipedalWalker needs hours of CPU before a policy walks, so the labs' live sections run on
-InvertedPendulum-v5, where DAC and AIRL reach the expert in minutes (DAC-regulated AIRL does not at the live
-size; docs/findings/live-lessons.md has the measurements). Its domain shift is a
+InvertedPendulum-v5, where DAC, AIRL and DAC-regulated AIRL reach the expert in minutes
+(docs/findings/live-lessons.md has the measurements). Its domain shift is a
 change of the pendulum's physics (``dacairl.envs.PhysicsShift``): the motor's gear at half strength
 (``SHIFT``), a pushing force the shipped expert never needed to learn. The paper-scale BipedalWalker results
 stay in ``assets/results/`` and the labs show them beside the live runs.
@@ -105,7 +105,7 @@ BUDGETS: dict[str, LiveBudget] = {
                         workflow_augmented_size=1_000, workflow_dac_steps=300, workflow_airl_steps=1_024,
                         shift_episodes=1),
     # A lab: each lesson in about 3 minutes of one core (the measured times are in assets/results/live/).
-    "lab": LiveBudget(expert_size=4_000, dac_steps=22_000, mixed_steps=6_000, airl_steps=40_960, eval_every=2_000, eval_episodes=5,
+    "lab": LiveBudget(expert_size=4_000, dac_steps=22_000, mixed_steps=8_000, airl_steps=40_960, eval_every=2_000, eval_episodes=5,
                       hidden=(64, 64), learning_starts=1_000, ppo_n_steps=2_048, workflow_expert_size=200,
                       workflow_augmented_size=5_000, workflow_dac_steps=5_000, workflow_airl_steps=16_384,
                       shift_episodes=3),
@@ -124,10 +124,12 @@ def budget(size: str) -> LiveBudget:
 
 def dac_config(size: str) -> DACConfig:
     """DAC (TD3) at live size: 64x64 networks and minibatches of 128, which learn the pendulum in as many steps as
-    256x256 does at a fraction of the cost per step (docs/findings/live-lessons.md)."""
+    256x256 does at a fraction of the cost per step, a target rate of 0.01, and the discriminator on every second
+    env step on 256 + 256 rows (``disc_every``: the rows per env step of the reference's schedule at half its cost;
+    docs/findings/live-lessons.md)."""
     b = budget(size)
-    return DACConfig(td3=TD3Config(hidden=b.hidden, batch_size=128, learning_starts=b.learning_starts),
-                     disc=DACDiscriminatorConfig(hidden=b.hidden), disc_batch_size=128)
+    return DACConfig(td3=TD3Config(hidden=b.hidden, batch_size=128, learning_starts=b.learning_starts, tau=0.01),
+                     disc=DACDiscriminatorConfig(hidden=b.hidden), disc_batch_size=256, disc_every=2)
 
 
 def airl_config(size: str) -> AIRLConfig:
@@ -140,11 +142,16 @@ def airl_config(size: str) -> AIRLConfig:
 
 
 def mixed_config(size: str, alpha: float) -> MixedConfig:
-    """DAC-regulated AIRL (SAC) at live size, the mixing weight ``alpha``: 64x64 networks, minibatches of 64 and
-    TD3's learning rates (1e-3), with which SAC learns the pendulum faster than with its own 3e-4."""
+    """DAC-regulated AIRL (SAC) at live size, the mixing weight ``alpha``: 64x64 networks, minibatches of 256,
+    TD3's learning rates (1e-3) and a target rate of 0.02, with which SAC learns the pendulum in a fraction of the
+    steps it needs with its own 3e-4 and 0.005; both discriminators train on every second env step on 256 + 256
+    rows (``disc_every``), the rows per env step of the reference's schedule at half its cost
+    (docs/findings/live-lessons.md)."""
     b = budget(size)
-    sac = SACConfig(hidden=b.hidden, batch_size=64, learning_starts=b.learning_starts, actor_lr=1e-3, critic_lr=1e-3)
-    return MixedConfig(alpha=alpha, sac=sac, dac_disc=DACDiscriminatorConfig(hidden=(64,)), disc_batch_size=128)
+    sac = SACConfig(hidden=b.hidden, batch_size=256, learning_starts=b.learning_starts, actor_lr=1e-3, critic_lr=1e-3,
+                    tau=0.02)
+    return MixedConfig(alpha=alpha, sac=sac, dac_disc=DACDiscriminatorConfig(hidden=(64,)), disc_batch_size=256,
+                       disc_every=2)
 
 
 def run_config(size: str, seed: int, steps: int, shift: PhysicsShift | None = None) -> RunConfig:
