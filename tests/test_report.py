@@ -277,6 +277,25 @@ def test_speed_section_shows_the_update_profile_when_recorded(monkeypatch, tmp_p
     assert "takes 7.2 ms: matrix products 48% of it, Adam 14%" in text and "would have 6.4 ms" in text
 
 
+def test_speed_sections_show_each_sides_share_of_the_matmul_ceiling_when_recorded(monkeypatch, tmp_path):
+    SHIPPED = report.ASSETS / "results"
+    (tmp_path / "results").mkdir()
+    monkeypatch.setattr(report, "ASSETS", tmp_path)
+    for name, section in (("sac_throughput", report.speed_section), ("dac_airl_throughput", report.imitation_speed_section)):
+        record = json.loads((SHIPPED / f"{name}.json").read_text())
+        for key in ("share_of_ceiling", "matmul_ceiling_gflops_256", "flops_note"):
+            record.pop(key, None)
+        (tmp_path / "results" / f"{name}.json").write_text(json.dumps(record))
+        assert "predates the share-of-ceiling fields" in section()
+        shares = {k: 0.1 + i / 100 for i, k in enumerate(record["median_env_steps_per_s"])}
+        record.update(share_of_ceiling=shares, matmul_ceiling_gflops_256={"runs": [120.0], "median": 120.0},
+                      flops_note="peers credited with our counts")
+        (tmp_path / "results" / f"{name}.json").write_text(json.dumps(record))
+        text = section()
+        assert "predates" not in text and "(120.0 GFLOP/s)" in text and "peers credited" in text
+        assert all(f"{v:.2f}" in text for v in shares.values()), (name, text)
+
+
 def test_results_section_reads_the_published_records(monkeypatch, tmp_path):
     from dacairl.lab import results
     from dacairl.lab.records import append_record

@@ -94,18 +94,45 @@ def speed_section() -> str:
     med = r["median_env_steps_per_s"]
     m = r["provenance"]["machine"]
     s = r["settings"]
+    share_head, share_rule = _share_columns(r)
     return (
         f"SAC on BipedalWalker-v3, {s['hidden'][0]}x{s['hidden'][1]} networks, batch {s['batch_size']}, one gradient "
         f"step per env step, {s['threads']} torch threads, median of {s['reps']} alternating runs of "
         f"{s['timed_steps']} timed steps (`python benchmarks/sac_throughput.py`, record "
         f"`assets/results/sac_throughput.json`), measured on {m['cpu']} ({m['cores']} cores), "
         f"{r['provenance']['time_utc'][:10]}, load average after each run {r['loadavg_1min_after_each']}:\n\n"
-        "| implementation | env-steps/s | ratio to SB3 |\n|---|---|---|\n"
-        f"| dacairl SAC (`compile=True`) | {med['dacairl_sac_compiled']:.1f} | {r['ratio_compiled_vs_sb3']:.2f}x |\n"
-        f"| dacairl SAC (eager) | {med['dacairl_sac_eager']:.1f} | {r['ratio_eager_vs_sb3']:.2f}x |\n"
-        f"| stable-baselines3 2.9.2 SAC | {med['sb3_sac']:.1f} | 1.00x |"
-        + _update_profile_line(r)
+        f"| implementation | env-steps/s | ratio to SB3 |{share_head}\n|---|---|---|{share_rule}\n"
+        f"| dacairl SAC (`compile=True`) | {med['dacairl_sac_compiled']:.1f} | {r['ratio_compiled_vs_sb3']:.2f}x |"
+        f"{_share_cell(r, 'dacairl_sac_compiled')}\n"
+        f"| dacairl SAC (eager) | {med['dacairl_sac_eager']:.1f} | {r['ratio_eager_vs_sb3']:.2f}x |"
+        f"{_share_cell(r, 'dacairl_sac_eager')}\n"
+        f"| stable-baselines3 2.9.2 SAC | {med['sb3_sac']:.1f} | 1.00x |{_share_cell(r, 'sb3_sac')}"
+        + _ceiling_line(r) + _update_profile_line(r)
     )
+
+
+def _share_columns(r: dict) -> tuple[str, str]:
+    """The table head and rule of the share-of-ceiling column, where the record has shares (older ones do not)."""
+    return (" share of the matmul ceiling |", "---|") if r.get("share_of_ceiling") else ("", "")
+
+
+def _share_cell(r: dict, name: str) -> str:
+    """Run ``name``'s share of the matmul ceiling as a table cell ('' for a record without shares)."""
+    shares = r.get("share_of_ceiling")
+    if not shares:
+        return ""
+    return f" {shares[name]:.2f} |" if name in shares else " - |"
+
+
+def _ceiling_line(r: dict) -> str:
+    """What the share column means and the ceiling it divides by, or that the record predates the shares."""
+    ceiling = r.get("matmul_ceiling_gflops_256")
+    if not r.get("share_of_ceiling") or not ceiling:
+        return ("\n\nThis record predates the share-of-ceiling fields; rerun the benchmark to add them "
+                "(docs/benchmarks.md).")
+    return (f"\n\nShare of the matmul ceiling: matmul FLOPs per env step times env-steps/s, over a 256x256 float32 "
+            f"matmul on the same machine in the same run ({ceiling['median']:.1f} GFLOP/s); "
+            f"{r.get('flops_note', '')}".rstrip() + "")
 
 
 def mix_speed_section() -> str:
@@ -157,17 +184,27 @@ def imitation_speed_section() -> str:
         target = r["targets"][key]
         status = "met" if ratios[key] >= target else "**not met**"
         rows.append(f"| {label[0]} | {med[ours]:.1f} | {label[1]} | {med[peer]:.1f} | {ratios[key]:.2f}x | "
-                    f"{target:g}x ({status}) |")
+                    f"{target:g}x ({status}) |" + _share_pair(r, ours, peer))
         if ours == "dacairl_dac_td3" and "dacairl_td3" in med:
             rows.append(f"| dacairl TD3 alone (context) | {med['dacairl_td3']:.1f} | SB3 2.9.2 TD3 | {med[peer]:.1f} | "
-                        f"{ratios['dacairl_td3_vs_sb3_td3']:.2f}x | - |")
+                        f"{ratios['dacairl_td3_vs_sb3_td3']:.2f}x | - |" + _share_pair(r, "dacairl_td3", peer))
     s = r["settings"]
     return (f"BipedalWalker-v3, {s['threads']} torch threads, median of {s['reps']} alternating runs "
             f"(`python benchmarks/dac_airl_throughput.py`, record `assets/results/dac_airl_throughput.json`; "
             f"settings in the script's docstring), measured on {m['cpu']} ({m['cores']} cores), "
             f"{r['provenance']['time_utc'][:10]}:\n\n"
-            "| ours | env-steps/s | peer | env-steps/s | ratio | target |\n|---|---|---|---|---|---|\n"
-            + "\n".join(rows))
+            "| ours | env-steps/s | peer | env-steps/s | ratio | target |"
+            + (" share of the ceiling: ours / peer |\n|---|---|---|---|---|---|---|\n" if r.get("share_of_ceiling")
+               else "\n|---|---|---|---|---|---|\n")
+            + "\n".join(rows) + _ceiling_line(r))
+
+
+def _share_pair(r: dict, ours: str, peer: str) -> str:
+    """'ours / peer' shares of the matmul ceiling as a table cell ('' for a record without shares)."""
+    shares = r.get("share_of_ceiling")
+    if not shares:
+        return ""
+    return f" {shares.get(ours, float('nan')):.2f} / {shares.get(peer, float('nan')):.2f} |"
 
 
 def _fmt(x, digits: int = 1) -> str:
