@@ -105,7 +105,7 @@ BUDGETS: dict[str, LiveBudget] = {
                         workflow_augmented_size=1_000, workflow_dac_steps=300, workflow_airl_steps=1_024,
                         shift_episodes=1),
     # A lab: each lesson in about 3 minutes of one core (the measured times are in assets/results/live/).
-    "lab": LiveBudget(expert_size=4_000, dac_steps=22_000, mixed_steps=8_000, airl_steps=40_960, eval_every=2_000, eval_episodes=5,
+    "lab": LiveBudget(expert_size=4_000, dac_steps=22_000, mixed_steps=8_000, airl_steps=81_920, eval_every=2_000, eval_episodes=5,
                       hidden=(64, 64), learning_starts=1_000, ppo_n_steps=2_048, workflow_expert_size=200,
                       workflow_augmented_size=5_000, workflow_dac_steps=5_000, workflow_airl_steps=16_384,
                       shift_episodes=3),
