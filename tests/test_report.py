@@ -222,6 +222,28 @@ def test_augmentation_verdicts_need_every_scale(experiment, key, judge):
     assert judge(every + unpaired).verdict == report.REPRODUCED
 
 
+def test_reward_transfer_verdict_compares_ppo_on_g_with_ppo_on_d():
+    def arm(algo, seed, hardcore, complete=True):
+        return {"algo": algo, "learner": "ppo", "seed": seed, "env_id": "BipedalWalker-v3", "complete": complete,
+                "steps": 600_000,
+                "target_steps": 600_000, "final_hardcore_eval": {"mean": hardcore}, "final_eval": {"mean": hardcore}}
+
+    g = [arm("airl-g", 0, -60.0), arm("airl-g", 1, -40.0)]
+    d = [arm("dac-d", 0, -80.0), arm("dac-d", 1, -90.0)]
+    assert report.judge_reward_transfer(g) is None  # DAC's arm has no finished run
+    assert report.judge_reward_transfer(g + [arm("dac-d", 0, -200.0, complete=False)]) is None
+    v = report.judge_reward_transfer(g + d + [arm("env", 0, 10.0)])
+    assert v.verdict == report.REPRODUCED
+    assert v.ours.startswith("hardcore return of PPO on g -50.0 [") and "on D -85.0 [" in v.ours
+    assert "on the env reward 10.0 (1 seed)" in v.ours and v.ours.endswith("; 600k steps")
+    assert report.judge_reward_transfer([g[0]] + d[:1] + [arm("dac-d", 2, 0.0)]).verdict == report.NOT_REPRODUCED
+    block = report.transfer_block([*g, *d, arm("env", 0, 10.0), arm("airl-g", 2, -300.0, complete=False)])
+    rows = [line for line in block.splitlines() if line.startswith("| PPO on")]
+    assert [r.split(" |")[0] for r in rows] == ["| PPO on AIRL's g (ppo)", "| PPO on AIRL's g (ppo)",
+                                                "| PPO on DAC's D (ppo)", "| PPO on the env reward (ppo)"]
+    assert "1 seed, 0 finished; at 600k of 600k steps" in rows[1]
+
+
 def _mixed(alpha, seed, normal_curve, hardcore_curve):
     spec = next(s for s in grid("alpha-sweep", "paper") if s.seed == seed and s.algorithm_config().alpha == alpha)
     return _run("mixed", seed=seed, learner="sac", normal=normal_curve[-1], hardcore=hardcore_curve[-1],

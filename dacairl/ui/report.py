@@ -338,7 +338,7 @@ def results_section() -> str:
         parts.append("\n".join(lines))
     for name, block in (("augmentation-hardcore", table2_block),
                         ("augmentation-normal", lambda records, size: fig8_block(records, expert, size)),
-                        ("alpha-sweep", fig10_block)):
+                        ("alpha-sweep", fig10_block), ("reward-transfer", transfer_block)):
         for size in ("paper", "lab"):  # each published size in its own block, which names its budget
             if load_results(name, size):
                 parts.append(block(load_results(name, size), size))
@@ -365,6 +365,29 @@ def results_section() -> str:
     if not parts:
         return "No published results yet: `python -m dacairl sweep ...` then `python -m dacairl results publish SWEEP`."
     return "\n\n".join(parts)
+
+
+#: The order of reward-transfer's arms in its table: the two learned rewards, then the ceiling.
+TRANSFER_ORDER = ("airl-g", "dac-d", "env")
+
+
+def transfer_block(records: list[dict], size: str = "paper") -> str:
+    """Reward transfer (beyond the paper): a fresh PPO policy per reward, trained and evaluated on hardcore terrain."""
+    rows = sorted(final_table(records), key=lambda row: (TRANSFER_ORDER.index(row["algo"])
+                                                         if row["algo"] in TRANSFER_ORDER else len(TRANSFER_ORDER),
+                                                         row["complete"] < len(row["seeds"])))
+    lines = [f"**Reward transfer** (beyond the paper: AIRL's own claim, Fu et al. 2018; `--size {size}`): "
+             f"BipedalWalker-v3, a fresh PPO policy trained on hardcore terrain for {_budget(records)} on one reward "
+             "each (AIRL's g learned on normal terrain, DAC's discriminator learned there, the environment's reward "
+             "as the ceiling), evaluated with the true return on the hardcore terrain seeds "
+             f"{', '.join(map(str, HARDCORE_SEEDS))}. A running run shows its latest evaluation. " + OUTCOME_NOTE, "",
+             f"| reward | hardcore return | hardcore, last {LAST_EVALS} | {OUTCOME_HEAD} | runs |",
+             "|---|---|---|---|---|---|---|---|"]
+    for row in rows:
+        lines.append(f"| {row['arm']} | {_cell(row['hardcore_by_run'].values())} | "
+                     f"{_cell(row['hardcore_last_by_run'].values())} | " + " | ".join(_outcome_cells(row))
+                     + f" | {_status(row)} |")
+    return "\n".join(lines)
 
 
 def _pipeline_rows(records: list[dict]) -> dict[tuple[int, int], dict[str, dict]]:
@@ -684,6 +707,21 @@ def judge_domain_shift(records: list[dict], expert: Callable[[str], float] = exp
     return Verdict(text, REPRODUCED if 2 * _walking(airl, expert) >= len(airl) else PARTIAL)
 
 
+def judge_reward_transfer(records: list[dict]) -> Verdict | None:
+    """Beyond the paper: PPO trained on AIRL's g in hardcore terrain ends with a higher mean hardcore return than
+    PPO trained on DAC's D (the env reward's runs are shown as the ceiling)."""
+    finished = _finished(records)
+    arms = {arm: [r for r in finished if r["algo"] == arm] for arm in TRANSFER_ORDER}
+    if not arms["airl-g"] or not arms["dac-d"]:
+        return None
+    names = {"airl-g": "on g", "dac-d": "on D", "env": "on the env reward"}
+    text = "hardcore return of PPO " + ", ".join(
+        f"{names[arm]} {_returns(runs, 'final_hardcore_eval')} ({_falls(runs)})" for arm, runs in arms.items() if runs
+    ) + f"; {_budget(finished)}"
+    better = _returns(arms["airl-g"], "final_hardcore_eval").mean > _returns(arms["dac-d"], "final_hardcore_eval").mean
+    return Verdict(text, REPRODUCED if better else NOT_REPRODUCED)
+
+
 def _paired(records: list[dict], pair: tuple[int, int]) -> list[dict[str, dict]]:
     """{arm: record} of DAC-AIRL and AIRL-only for each seed where both finished at ``pair``."""
     arms: dict[int, dict[str, dict]] = {}
@@ -905,6 +943,13 @@ CLAIMS: tuple[Claim, ...] = (
           "else not reproduced; not yet run until an airl-tuning run has finished",
           judge_airl_tuning, decided_by="final and last-5 normal return, seeds at the target",
           algos=("airl",), compares=("airl_entropy_weight",)),
+    Claim("beyond", "reward transfer: a fresh policy trained on AIRL's g in the new domain beats one trained on "
+          "DAC's D (Fu et al.; beyond the paper)", "(not in the paper)", ("reward-transfer",),
+          "over the finished runs of each arm (PPO on hardcore terrain, the same budget and seeds): reproduced if "
+          "the mean final hardcore return of the runs on AIRL's g is above that of the runs on DAC's D, else not "
+          "reproduced; the env reward's runs are the ceiling, shown with the falls, not judged; not yet run until "
+          "both learned-reward arms have a finished run",
+          judge_reward_transfer, decided_by="mean hardcore return"),
 )
 
 
