@@ -339,7 +339,7 @@ class PipelineSpec:
 #: (``dacairl.algorithms.reward_transfer.SOURCES``): AIRL's exported g, DAC's discriminator, the env's reward.
 TRANSFER_ARMS: dict[str, str] = {"airl-g": "airl", "dac-d": "dac", "env": "env"}
 #: The learned rewards reward-transfer trains on: AIRL's g of the best normal-terrain run of AIRL-PPO with
-#: today's default (entropy weight 0.1: airl-tuning's seed 0, 297.3 at 600k steps, last five evaluations 281.9),
+#: its default setting (entropy weight 0.1: airl-tuning's seed 0, 297.3 at 600k steps, last five evaluations 281.9),
 #: a file relative to the repository root; and DAC's discriminator of the seed-0 DAC run of domain-shift at the
 #: same size, found by its run id without the hash (any era of its pinned settings) in a sweep folder, or
 #: shipped in ``assets/results/policies/`` by ``results publish`` (``<run_id>.disc.pt``).
