@@ -230,8 +230,10 @@ def test_reward_transfer_verdict_compares_ppo_on_g_with_ppo_on_d():
 
     g = [arm("airl-g", 0, -60.0), arm("airl-g", 1, -40.0)]
     d = [arm("dac-d", 0, -80.0), arm("dac-d", 1, -90.0)]
-    assert report.judge_reward_transfer(g) is None  # DAC's arm has no finished run
-    assert report.judge_reward_transfer(g + [arm("dac-d", 0, -200.0, complete=False)]) is None
+    assert report.judge_reward_transfer([]) is None
+    for pending in (g, g + [arm("dac-d", 0, -200.0, complete=False)]):  # DAC's arm has no finished run
+        v = report.judge_reward_transfer(pending)
+        assert v.verdict == report.NOT_YET_RUN and v.ours.endswith("no finished run on D yet"), v.ours
     v = report.judge_reward_transfer(g + d + [arm("env", 0, 10.0)])
     assert v.verdict == report.REPRODUCED
     assert v.ours.startswith("hardcore return of PPO on g -50.0 [") and "on D -85.0 [" in v.ours

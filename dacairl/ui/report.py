@@ -712,12 +712,15 @@ def judge_reward_transfer(records: list[dict]) -> Verdict | None:
     PPO trained on DAC's D (the env reward's runs are shown as the ceiling)."""
     finished = _finished(records)
     arms = {arm: [r for r in finished if r["algo"] == arm] for arm in TRANSFER_ORDER}
-    if not arms["airl-g"] or not arms["dac-d"]:
+    if not finished:
         return None
     names = {"airl-g": "on g", "dac-d": "on D", "env": "on the env reward"}
     text = "hardcore return of PPO " + ", ".join(
         f"{names[arm]} {_returns(runs, 'final_hardcore_eval')} ({_falls(runs)})" for arm, runs in arms.items() if runs
     ) + f"; {_budget(finished)}"
+    missing = [names[arm] for arm in ("airl-g", "dac-d") if not arms[arm]]
+    if missing:
+        return Verdict(f"{text}; no finished run {' or '.join(missing)} yet", NOT_YET_RUN)
     better = _returns(arms["airl-g"], "final_hardcore_eval").mean > _returns(arms["dac-d"], "final_hardcore_eval").mean
     return Verdict(text, REPRODUCED if better else NOT_REPRODUCED)
 
