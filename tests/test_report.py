@@ -302,11 +302,11 @@ def test_speed_section_shows_the_update_profile_when_recorded(monkeypatch, tmp_p
 
 
 def test_speed_sections_show_each_sides_share_of_the_matmul_ceiling_when_recorded(monkeypatch, tmp_path):
-    SHIPPED = report.ASSETS / "results"
+    shipped = report.ASSETS / "results"
     (tmp_path / "results").mkdir()
     monkeypatch.setattr(report, "ASSETS", tmp_path)
     for name, section in (("sac_throughput", report.speed_section), ("dac_airl_throughput", report.imitation_speed_section)):
-        record = json.loads((SHIPPED / f"{name}.json").read_text())
+        record = json.loads((shipped / f"{name}.json").read_text())
         for key in ("share_of_ceiling", "matmul_ceiling_gflops_256", "flops_note"):
             record.pop(key, None)
         (tmp_path / "results" / f"{name}.json").write_text(json.dumps(record))

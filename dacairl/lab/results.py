@@ -221,6 +221,10 @@ def load_pipeline_results(results_dir: str | os.PathLike | None = None) -> dict[
             if (d / "results.json").exists()}
 
 
+#: The file suffix of a shipped DAC discriminator.
+DISC_SUFFIX = ".disc.pt"
+
+
 def _ship_policies(run_dir: Path, run_id: str, dest: Path) -> dict[str, str]:
     """Copy a finished run's policy.pt (and reward_g.pt) to ``dest``; names relative to the results folder.
     A DAC run also ships its final discriminator (``<run_id>.disc.pt``, ``augment.save_dac_discriminator``),
@@ -233,14 +237,9 @@ def _ship_policies(run_dir: Path, run_id: str, dest: Path) -> dict[str, str]:
             atomic_write_bytes(dest / f"{run_id}{suffix}", src.read_bytes())
             shipped[name.removesuffix(".pt")] = f"policies/{run_id}{suffix}"
     if _is_dac_run(run_dir):
-        (dest / run_id).parent.mkdir(parents=True, exist_ok=True)
         save_dac_discriminator(run_dir, dest / f"{run_id}{DISC_SUFFIX}")
         shipped["disc"] = f"policies/{run_id}{DISC_SUFFIX}"
     return shipped
-
-
-#: The file suffix of a shipped DAC discriminator.
-DISC_SUFFIX = ".disc.pt"
 
 
 def _is_dac_run(run_dir: Path) -> bool:

@@ -130,9 +130,9 @@ def _ceiling_line(r: dict) -> str:
     if not r.get("share_of_ceiling") or not ceiling:
         return ("\n\nThis record predates the share-of-ceiling fields; rerun the benchmark to add them "
                 "(docs/benchmarks.md).")
+    note = f" FLOPs: {r['flops_note']}." if r.get("flops_note") else ""
     return (f"\n\nShare of the matmul ceiling: matmul FLOPs per env step times env-steps/s, over a 256x256 float32 "
-            f"matmul on the same machine in the same run ({ceiling['median']:.1f} GFLOP/s); "
-            f"{r.get('flops_note', '')}".rstrip() + "")
+            f"matmul on the same machine in the same run ({ceiling['median']:.1f} GFLOP/s).{note}")
 
 
 def mix_speed_section() -> str:
