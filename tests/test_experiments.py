@@ -738,7 +738,29 @@ def test_a_sweep_reuses_a_matching_run_of_another_sweep(aug_swept, tiny, tmp_pat
     again = {r["algo"]: r for r in read_records(tmp_path / "new" / "records.jsonl")}
     assert again["dac"]["final_eval"] == records[0]["final_eval"]
     code, _, err = cli(["sweep", "augmentation-hardcore", "--out", tmp_path / "x", "--reuse-from", tmp_path / "nope"])
-    one_line_error(code, err, "--reuse-from", "not a sweep folder (no runs/)")
+    one_line_error(code, err, "--reuse-from", "neither a sweep folder (no runs/) nor a results folder")
+
+
+def test_a_sweep_on_a_wiped_machine_reuses_the_published_runs(aug_swept, tiny, tmp_path):
+    """`sweep --reuse-from assets/results`: with only the published results left (no run folders), a pipeline
+    takes each training stage from the published run with its record (the shipped policy, reward g and DAC's
+    discriminator) and computes the same augmented set, evaluations and table again."""
+    from dacairl.lab.results import publish
+
+    out, spec, records, _ = aug_swept
+    results = tmp_path / "results"
+    publish(out, results)
+    code, _, err = cli(["sweep", "augmentation-hardcore", "--size", "quick", "--out", tmp_path / "new",
+                        "--reuse-from", results, "--no-progress"])
+    assert code == 0, err
+    run_dir = tmp_path / "new" / "runs" / spec.run_id
+    copied = json.loads((run_dir / "results.json").read_text())["copied_stages"]
+    assert copied == {stage: f"{spec.run_id}/{stage}" for stage in ("dac", "dac-airl", "airl-only")}
+    assert not (run_dir / "dac" / "checkpoint.pt").exists()
+    again = {r["algo"]: r for r in read_records(tmp_path / "new" / "records.jsonl")}
+    for r in records:
+        assert (again[r["algo"]]["final_eval"], again[r["algo"]]["final_hardcore_eval"], again[r["algo"]]["curve"]) == (
+            r["final_eval"], r["final_hardcore_eval"], r["curve"]), r["algo"]
 
 
 def test_a_failed_try_does_not_block_the_pipeline_folder(tmp_path, monkeypatch):

@@ -297,9 +297,75 @@ def test_a_training_run_with_the_stages_record_is_the_stage(reference, tmp_path)
     assert run_pipeline(TINY, tmp_path / "q", progress=False, until="dac", reuse_from=[alone]).copied == {}
 
 
+def _published(reference, tmp_path, stages=("dac", "airl-only")):
+    """A results folder as ``results publish`` leaves it, holding the reference pipeline's ``stages`` run
+    folders published as runs of a sweep (records, shipped policy, reward g, DAC's discriminator)."""
+    from types import SimpleNamespace
+
+    from dacairl.lab.records import RECORDS_FILE, append_record, make_record
+    from dacairl.lab.results import publish
+
+    sweep = tmp_path / "sweep"
+    for stage in stages:
+        run_id = f"sanity_lab_{stage}_published"
+        shutil.copytree(reference[0] / stage, sweep / "runs" / run_id)
+        spec = SimpleNamespace(run_id=run_id, experiment="sanity", size="lab", algo=stage, learner="td3",
+                               env_id=ENV, seed=0, expert_size=TINY.expert_size, to_dict=dict)
+        append_record(sweep / RECORDS_FILE, make_record(spec, sweep / "runs" / run_id, sweep))
+    results = tmp_path / "results"
+    publish(sweep, results)
+    shutil.rmtree(sweep)  # what a wiped machine keeps: the published results only
+    return results
+
+
+def test_a_published_run_is_the_stage(reference, tmp_path):
+    """A finished run published to a results folder (its run folder gone) is the stage it matches: the stage
+    takes its shipped policy (and DAC's discriminator, which the filtered augmentation reads) and the rest of
+    the pipeline computes what it computes on the trained stage."""
+    results = _published(reference, tmp_path)
+    out = tmp_path / "p"
+    result = run_pipeline(TINY, out, progress=False, reuse_from=[results])
+    assert set(result.copied) == {"dac", "airl-only"}
+    assert result.ran == ["expert", "augment", "dac-airl", "evaluate", "report"]
+    assert result.copied["dac"] == f"{results / 'sanity-lab.jsonl'}#sanity_lab_dac_published"
+    for rel in ("dac/policy.pt", "airl-only/policy.pt", "airl-only/reward_g.pt"):
+        assert (out / rel).read_bytes() == (reference[0] / rel).read_bytes(), rel
+    assert not (out / "dac" / "checkpoint.pt").exists() and (out / "dac" / "disc.pt").is_file()
+    assert_same_outcome(reference[0], out)  # filter_oversample=2: the shipped D picks the same episodes
+    marker = json.loads(marker_path(out, "dac").read_text())
+    assert marker["published_run_id"] == "sanity_lab_dac_published"
+    assert result.results["copied_stages"] == {"dac": "sanity_lab_dac_published",
+                                               "airl-only": "sanity_lab_airl-only_published"}
+    assert done_stages(out) == list(STAGES)
+    # the rebuilt run folder reads as the trained one: its steps, wall time, final evaluation and curve
+    ours, theirs = (json.loads((d / "dac" / "result.json").read_text()) for d in (out, reference[0]))
+    assert {k: ours[k] for k in ("steps", "wall_time_s", "final_eval")} == {
+        k: theirs[k] for k in ("steps", "wall_time_s", "final_eval")}
+    from dacairl.io import read_metrics
+    cols, ref = read_metrics(out / "dac" / "metrics.csv"), read_metrics(reference[0] / "dac" / "metrics.csv")
+    evals = [i for i, v in enumerate(ref["eval/return_mean"]) if v == v]
+    assert cols["step"] == [ref["step"][i] for i in evals]
+    assert cols["eval/return_mean"] == [ref["eval/return_mean"][i] for i in evals]
+
+
+def test_what_a_published_run_does_not_stand_for(reference, tmp_path):
+    results = _published(reference, tmp_path, stages=("dac",))
+    # other settings, or another seed: it is not the stage
+    for k, other in enumerate((replace(TINY, dac_steps=150), replace(TINY, seed=1), replace(TINY, dac_disc_hidden=(4,)))):
+        assert run_pipeline(other, tmp_path / f"other{k}", progress=False, until="dac",
+                            reuse_from=[results]).copied == {}
+    # a record whose shipped policy is missing cannot lend it
+    policy = next((results / "policies").glob("sanity_lab_dac_published.pt"))
+    policy.rename(policy.with_suffix(".gone"))
+    assert run_pipeline(TINY, tmp_path / "m", progress=False, until="dac", reuse_from=[results]).copied == {}
+    policy.with_suffix(".gone").rename(policy)
+    assert list(run_pipeline(TINY, tmp_path / "n", progress=False, until="dac", reuse_from=[results]).copied) == [
+        "dac"]
+
+
 def test_cli_reuse_from(reference, tmp_path):
     code, _, err = cli(pipeline_args(tmp_path / "x", "--reuse-from", tmp_path))
-    assert code == 2 and "neither a pipeline folder (pipeline.json) nor a training run folder" in err
+    assert code == 2 and "neither a pipeline folder (pipeline.json), a training run folder" in err
     code, stdout, err = cli(pipeline_args(tmp_path / "y", "--json", "--reuse-from", reference[0], "--until", "dac"))
     assert code == 0, err
     assert json.loads(stdout.strip().splitlines()[-1])["copied"] == {}  # other settings than TINY's

@@ -15,7 +15,8 @@ ratios m / n; lab, the paper's (n, m) with 100k DAC steps and the paper's 600k s
 (about an hour per pipeline on a core; 200k -> 1M rolls out 800k transitions); paper, the paper's
 (n, m) with 600k steps per training run. A pipeline copies what another one of the sweep (or, with
 ``reuse_from``, a run of another sweep) already trained with the same inputs: 30k -> 150k takes
-30k -> 300k's DAC and AIRL-only runs, and the paper-size 30k pipelines take domain-shift's DAC runs.
+30k -> 300k's DAC and AIRL-only runs, and the paper-size 30k pipelines take domain-shift's DAC runs, from
+its sweep folder or, published, from ``assets/results`` (``--reuse-from assets/results``).
 
 ``Experiment.grid(size)`` expands an experiment into its runs, one frozen spec each, with a stable
 ``run_id`` (readable fields + a hash of every setting, so a changed preset never reuses an old run's

@@ -26,7 +26,10 @@ The folder (``run_pipeline(config, out_dir)``; ``python -m dacairl pipeline ... 
 
 Every file is written atomically (``dacairl.io``), and a stage's marker only after its outputs.
 A rerun of the same command checks each marker (its outputs exist, unchanged) and continues at the
-first unfinished stage. A training stage continues from its run folder's checkpoint (the trainers'
+first unfinished stage. A stage that another folder already holds with the same inputs is copied from there
+(``reuse_from``): another pipeline folder, a training run folder, or a results folder (``assets/results``),
+whose published finished runs lend their shipped policies, so that a machine wiped between sessions need not
+train a 600k-step DAC again. A training stage continues from its run folder's checkpoint (the trainers'
 ``resume=True``). A folder made with other settings, a marker whose output is missing or changed,
 or a marker after an unfinished stage raises ``PipelineError`` (a ``ValueError``) that says what to do.
 
@@ -505,6 +508,102 @@ def _copy_run(source: Path, out: Path, stage: str) -> None:
                                     "data_size": data_size}, copied_from=str(source))
 
 
+#: What a training stage copied from a published record needs shipped beside it: (the record's ``shipped`` key,
+#: the file in the stage's run folder, whether the stage cannot do without it). DAC's discriminator is needed
+#: only by a filtered augmentation (``filter_oversample`` > 1).
+PUBLISHED_FILES: dict[str, tuple[tuple[str, str, bool], ...]] = {
+    "dac": (("policy", "policy.pt", True), ("disc", "disc.pt", False)),
+    "dac-airl": (("policy", "policy.pt", True), ("reward_g", "reward_g.pt", True)),
+    "airl-only": (("policy", "policy.pt", True), ("reward_g", "reward_g.pt", True)),
+}
+
+
+def is_results_folder(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a published results folder like ``assets/results``: records (``*.jsonl``) and the
+    ``policies/`` they shipped (``dacairl.lab.results.publish``)."""
+    path = Path(path)
+    return path.is_dir() and (path / "policies").is_dir() and any(path.glob("*.jsonl"))
+
+
+def _record_config(record: dict[str, Any]) -> dict[str, Any]:
+    """The config.json record (without provenance) of the run a published record was made from: the sections
+    ``dacairl.lab.records`` copies into it, the expert's less the dataset path that records add."""
+    return {"algo": record["algorithm"]["name"], "run": record["run"], "learner": record["learner_config"],
+            "algorithm": record["algorithm"],
+            "expert": {k: v for k, v in record["expert"].items() if k != "dataset"}}
+
+
+def _published_source(results_dir: Path, stage: str, stages: _Stages) -> tuple[dict[str, Any], Path] | None:
+    """The first finished run published in ``results_dir`` (record and records file) that is training stage
+    ``stage``: the same config.json record as ``same_run`` compares (settings, expert data fingerprint, seed,
+    steps) and every file ``PUBLISHED_FILES`` requires shipped. On a machine wiped between sessions this is
+    how a pipeline reuses a 600k-step DAC run: its run folder is gone, its published policy is not."""
+    from dacairl.lab.records import read_records  # records imports this module
+
+    want, steps = stages.run_record(stage)
+    target = _comparable(want)
+    for path in sorted(results_dir.glob("*.jsonl")):
+        for record in read_records(path):
+            shipped = record.get("shipped") or {}
+            files = PUBLISHED_FILES[stage]
+            if (not record.get("complete") or (record.get("steps") or 0) < steps
+                    or (record.get("run") or {}).get("total_steps") != steps
+                    or any(required and key not in shipped for key, _, required in files)
+                    or not all((results_dir / shipped[key]).is_file() for key, _, _ in files if key in shipped)):
+                continue
+            try:
+                if _comparable(_record_config(record)) == target:
+                    return record, path
+            except (KeyError, TypeError, AttributeError):  # a record of another kind (a reward-transfer run)
+                continue
+    return None
+
+
+def _write_metrics(path: Path, curve: dict[str, list]) -> None:
+    """A metrics.csv of a record's learning curve: one row per evaluation (what ``records.curve`` kept)."""
+    names = ["step", *[k for k in curve if k != "step"]]
+    lines = [",".join(names)]
+    for i in range(len(curve.get("step", []))):
+        lines.append(",".join("" if curve[k][i] is None else repr(curve[k][i]) for k in names))
+    atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
+
+
+def _copy_published(record: dict[str, Any], records_path: Path, out: Path, stage: str) -> None:
+    """Make training stage ``stage``'s run folder of a published record: its shipped files, and config.json,
+    result.json and metrics.csv rebuilt from the record (with the provenance of the machine and commit that
+    trained it); then the stage's marker, which names the record."""
+    results_dir, shipped = records_path.parent, record["shipped"]
+    tmp = out / f".{stage}.copying"
+    if tmp.is_dir():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    for key, name, _ in PUBLISHED_FILES[stage]:
+        if key in shipped:
+            _link_or_copy(str(results_dir / shipped[key]), str(tmp / name))
+    trained = {"commit": record.get("train_commit"), "versions": record.get("versions"),
+               "machine": record.get("machine"), "time_utc": record.get("time_utc")}
+    published = {"records": str(records_path), "run_id": record["run_id"]}
+    config = _record_config(record)
+    atomic_write_json(tmp / "config.json", {**config, "provenance": trained, "published_from": published})
+    final = record.get("final_eval")
+    if final is not None and record.get("final_hardcore_eval") is not None:
+        final = {**final, "hardcore": record["final_hardcore_eval"]}  # as the training loop writes it
+    atomic_write_json(tmp / "result.json", {
+        "algo": config["algo"], "steps": record["steps"], "wall_time_s": record["wall_time_s"],
+        "final_eval": final, "best_eval_mean": record.get("best_eval_mean"), "provenance": trained})
+    _write_metrics(tmp / "metrics.csv", record.get("curve") or {"step": []})
+    dst = out / stage
+    if dst.is_dir():  # an unfinished try of the stage's own
+        shutil.rmtree(dst)
+    os.replace(tmp, dst)
+    outputs = {f"{stage}/{p.name}": _sha256(p) for p in sorted(dst.iterdir())}
+    atomic_write_json(marker_path(out, stage), {
+        "stage": stage, "outputs": outputs, "wall_time_s": 0.0,
+        "summary": {"steps": record["steps"], "wall_time_s": record["wall_time_s"],
+                    "data_size": record["expert"]["size"]},
+        "provenance": provenance(), "copied_from": str(records_path), "published_run_id": record["run_id"]})
+
+
 def _finished_run(run_dir: Path, steps: int) -> bool:
     """Whether ``run_dir`` holds a training run of ``steps`` steps that reached the end (result.json)."""
     try:
@@ -570,10 +669,18 @@ class _Stages:
         policy = load_policy(self.out / "dac" / "policy.pt")
         ds = augment(self._dataset("expert.npz"), policy, c.augmented_size, seed=c.seed,
                      deterministic=c.deterministic_rollouts,
-                     score=load_dac_score(self.out / "dac") if filtered else None,
+                     score=load_dac_score(self._dac_discriminator()) if filtered else None,
                      oversample=c.filter_oversample, progress=self.progress)
         ds.save(self.out / "augmented.npz")
         return {**_data_summary(ds), "augmentation": ds.meta["augmentation"]}
+
+    def _dac_discriminator(self) -> Path:
+        """Where DAC's final discriminator is: its run folder's checkpoint, or the disc.pt of a stage copied
+        from a published run (``PUBLISHED_FILES``)."""
+        dac = self.out / "dac"
+        if (dac / "checkpoint.pt").is_file() or not (dac / "disc.pt").is_file():
+            return dac
+        return dac / "disc.pt"
 
     def dac_airl(self) -> dict[str, Any]:
         return self._train("dac-airl")
@@ -614,7 +721,8 @@ class _Stages:
             "augmentation": augmented["augmentation"],
             "stage_wall_time_s": {s: m["wall_time_s"] for s, m in markers.items()},
             # a copied stage's wall time is its source's: the time it took where it ran
-            "copied_stages": {s: Path(m["copied_from"]).name for s, m in markers.items() if "copied_from" in m},
+            "copied_stages": {s: m.get("published_run_id") or Path(m["copied_from"]).name
+                              for s, m in markers.items() if "copied_from" in m},
             "paper_reference": None if paper is None else {
                 "source": "Table 2", "metric": "average hardcore return after 600k steps",
                 "dac_airl": paper[0], "airl_only": paper[1]},
@@ -737,7 +845,7 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: s
     | until      | stop after this stage (one of ``STAGES``); a later call continues |
     | progress   | print one line per stage (to ``file``, default stdout) and show tqdm bars |
     | callback   | ``callback(stage, step, metrics)`` after each metrics row of a training stage |
-    | reuse_from | pipeline or training run folders; a stage one of them holds with the same inputs (``same_stage_inputs``, ``same_run``) is copied from there, not run |
+    | reuse_from | pipeline or training run folders, or results folders (``assets/results``); a stage one of them holds with the same inputs (``same_stage_inputs``, ``same_run``; a published record, ``_published_source``) is copied from there, not run |
     | figure     | draws comparison.png in stage report (``dacairl.ui.plots.save_comparison_figure``); None: no figure |
     """
     if until is not None and until not in STAGES:
@@ -758,6 +866,19 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: s
                 print(f"{head} done earlier", file=stream, flush=True)
             continue
         source = _reusable_source(config, out, stage, sources, stages) if sources else None
+        published = None
+        if source is None and stage in TRAINING_STAGES:
+            published = next((found for folder in sources if is_results_folder(folder)
+                              and (found := _published_source(folder, stage, stages)) is not None), None)
+        if published is not None:
+            record, records_path = published
+            _copy_published(record, records_path, out, stage)
+            done.append(stage)
+            copied[stage] = f"{records_path}#{record['run_id']}"
+            if progress:
+                print(f"{head} copied from the published run {record['run_id']} ({records_path}, the same inputs)",
+                      file=stream, flush=True)
+            continue
         if source is not None:
             if (source / "pipeline.json").is_file():
                 _copy_stage(source, out, stage)
@@ -791,6 +912,7 @@ __all__ = [
     "done_stages",
     "format_comparison",
     "format_table",
+    "is_results_folder",
     "marker_path",
     "run_pipeline",
     "same_run",

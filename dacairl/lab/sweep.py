@@ -61,7 +61,7 @@ from dacairl.algorithms.reward_transfer import load_transfer_reward, train_on_re
 from dacairl.expert import ASSETS
 from dacairl.lab.experiments import (ALGO_NAMES, PipelineSpec, RunSpec, Spec, TransferSpec, dac_source_command,
                                      get_experiment, size_label)
-from dacairl.lab.pipeline import FigureWriter, run_pipeline
+from dacairl.lab.pipeline import FigureWriter, is_results_folder, run_pipeline
 from dacairl.lab.records import RECORDS_FILE, append_record, make_pipeline_records, make_record, read_records
 from dacairl.lab.results import DISC_SUFFIX, RESULTS_DIR
 
@@ -163,6 +163,7 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
             others = sorted(p.parent for p in (out_dir / "runs").glob("*/pipeline.json") if p.parent != run_dir)
             others += sorted(p.parent for sweep_dir in reuse_from for p in Path(sweep_dir).glob("runs/*/config.json"))
             others += sorted(p.parent for sweep_dir in reuse_from for p in Path(sweep_dir).glob("runs/*/pipeline.json"))
+            others += [Path(folder) for folder in reuse_from if is_results_folder(folder)]  # published runs
             run_pipeline(spec.config, run_dir, progress=progress, reuse_from=others, figure=figure)
             return make_pipeline_records(spec, run_dir, out_dir)
         if isinstance(spec, TransferSpec):

@@ -23,7 +23,7 @@ from dacairl.envs import HARDCORE_SEEDS, SUPPORTED_ENVS, env_info, make_env
 from dacairl.evaluate import evaluate
 from dacairl.lab.live import BUDGETS as LIVE_BUDGETS, LESSONS, publish_live, run_lesson
 from dacairl.lab.experiments import ALGO_NAMES, EXPERIMENTS, PIPELINE_ALGO, SIZES, get_experiment, variant_text
-from dacairl.lab.pipeline import STAGES, PipelineConfig, PipelineError, run_pipeline
+from dacairl.lab.pipeline import STAGES, PipelineConfig, PipelineError, is_results_folder, run_pipeline
 from dacairl.lab.results import publish
 from dacairl.lab.sweep import SweepError, run_sweep
 from dacairl.learners import SAC, train_off_policy
@@ -434,7 +434,9 @@ def _add_sweep(sub) -> None:
                    help="another sweep folder (repeatable): a DAC-AIRL pipeline copies a DAC or AIRL run of it "
                         "that trained with the same settings, data and seed instead of training it again, e.g. "
                         "augmentation-hardcore's 30k pipelines take domain-shift's DAC runs; reward-transfer's "
-                        "dac-d arm takes domain-shift's seed-0 DAC run of the same size as its reward")
+                        "dac-d arm takes domain-shift's seed-0 DAC run of the same size as its reward. A results "
+                        "folder (assets/results) lends its published runs the same way: a pipeline stage takes a "
+                        "finished run's shipped policy, so a 600k-step DAC need not train again")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
     p.add_argument("--no-progress", action="store_true", help="no line per finished run")
 
@@ -529,7 +531,8 @@ def _add_pipeline(sub) -> None:
                    help="another pipeline folder, or a training run folder (repeatable): copy each stage it "
                         "finished with the same inputs instead of running it (e.g. 30k->150k takes the expert "
                         "set, DAC and AIRL-only runs of a 30k->300k pipeline; a `train dac` run with the same "
-                        "settings, expert data and seed is the DAC stage)")
+                        "settings, expert data and seed is the DAC stage); or a results folder such as "
+                        "assets/results, whose published runs lend their shipped policies the same way")
     _common(p)
 
 
@@ -804,8 +807,9 @@ def cmd_sweep(args) -> dict:
             raise CLIError(f"--variant {variant_text(wanted)!r}: not a variant of {args.experiment} "
                            f"(its variants: {listed})")
     for folder in args.reuse_from:
-        if not (folder / "runs").is_dir():
-            raise CLIError(f"--reuse-from {folder}: not a sweep folder (no runs/)")
+        if not (folder / "runs").is_dir() and not is_results_folder(folder):
+            raise CLIError(f"--reuse-from {folder}: neither a sweep folder (no runs/) nor a results folder "
+                           f"(no *.jsonl records beside a policies/ folder, as in assets/results)")
     def select(spec) -> bool:
         return ((args.algo is None or spec.algo in args.algo or getattr(spec, "arm", None) in args.algo)
                 and (args.seeds is None or spec.seed in args.seeds)
@@ -871,9 +875,10 @@ def cmd_pipeline(args) -> dict[str, Any]:
         ppo_n_steps=args.ppo_n_steps, learning_starts=args.learning_starts, threads=args.threads,
         absorbing_action=args.absorbing_action, airl_entropy_weight=args.airl_entropy_weight)
     for folder in args.reuse_from:
-        if not ((folder / "pipeline.json").is_file() or (folder / "config.json").is_file()):
-            raise PipelineError(f"--reuse-from {folder}: neither a pipeline folder (pipeline.json) nor a training "
-                                f"run folder (config.json)")
+        if not ((folder / "pipeline.json").is_file() or (folder / "config.json").is_file()
+                or is_results_folder(folder)):
+            raise PipelineError(f"--reuse-from {folder}: neither a pipeline folder (pipeline.json), a training "
+                                f"run folder (config.json) nor a results folder (*.jsonl beside policies/)")
     result = run_pipeline(config, args.out, until=args.until, progress=not args.no_progress,
                           file=sys.stderr if args.json else sys.stdout, reuse_from=args.reuse_from,
                           figure=save_comparison_figure)
