@@ -802,14 +802,14 @@ def test_pipeline_sweep_publishes_and_reports(aug_swept, tiny, tmp_path):
         assert set(row["hardcore_per_seed"]) == {"42", "1126", "1140", "37"}
     block = report.table2_block(published)
     fmt = {a: f"{by_algo[a]['final_hardcore_eval']['mean']:.1f} (1 seed)" for a in PIPELINE_ARMS}
-    assert (f"| 300 -> 1500 | - | - | {fmt['dac-airl']} | {fmt['airl-only']} | {fmt['dac']} | 1 seed, finished |"
+    assert (f"| 300 -> 1500 | defaults | - | - | {fmt['dac-airl']} | {fmt['airl-only']} | {fmt['dac']} | 1 seed, finished |"
             in block)
-    assert "| 5k -> 100k | -59.8 | -62.1 | - | - | - | not run |" in block
-    assert "| average | -52.5 | -60.0 | - | - | | |" in block  # the paper's scales are not all run
+    assert "| 5k -> 100k | - | -59.8 | -62.1 | - | - | - | not run |" in block
+    assert "| average | defaults | -52.5 | -60.0 | - | - | | |" in block  # the paper's scales are not all run
     # Fig. 8's block reads the same kind of records (normal-terrain finals per n -> m)
     fig8 = report.fig8_block(published, expert=300.0)
     normal = {a: f"{by_algo[a]['final_eval']['mean']:.1f} (1 seed)" for a in PIPELINE_ARMS}
-    assert f"| 300 -> 1500 | {normal['dac']} | {normal['dac-airl']} | {normal['airl-only']} | not within 1,024 | " \
+    assert f"| 300 -> 1500 | defaults | {normal['dac']} | {normal['dac-airl']} | {normal['airl-only']} | not within 1,024 | " \
            f"not within 1,024 | 1 seed, finished |" in fig8
 
 

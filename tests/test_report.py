@@ -222,6 +222,40 @@ def test_augmentation_verdicts_need_every_scale(experiment, key, judge):
     assert judge(every + unpaired).verdict == report.REPRODUCED
 
 
+def _before(records):
+    """The records of a pipeline whose spec predates every pinned setting: it ran each one's value before."""
+    from dacairl.lab.compat import PIPELINE_BEFORE
+
+    return [{**r, "spec": {**r["spec"], "pipeline": {k: v for k, v in r["spec"]["pipeline"].items()
+                                                     if k not in PIPELINE_BEFORE}}} for r in records]
+
+
+def test_pipelines_of_two_rule_sets_never_share_a_row_or_a_verdict():
+    """Pipelines run before and after a default changed: each rule set has its own Table 2 and Fig. 8 rows
+    (today's first, the older named), and a verdict rests on today's once one of its pipelines has finished."""
+    pair = report.AUGMENTATIONS_HARDCORE[2]  # 30k -> 300k
+    old = _before(_pipeline("augmentation-hardcore", pair, 0, -80.0, -97.0, "final_hardcore_eval")
+                  + _pipeline("augmentation-hardcore", pair, 1, -81.0, -95.0, "final_hardcore_eval"))
+    today = _pipeline("augmentation-hardcore", pair, 0, -60.0, -50.0, "final_hardcore_eval")
+    block = report.table2_block(old + today)
+    named = "policy action in s_a, s_a rows in the actor loss, AIRL reward f - log pi, DAC loss 0.5 x BCE"
+    rows = [line for line in block.splitlines() if line.startswith("| 30k -> 300k | ")]
+    assert rows[0].startswith("| 30k -> 300k | defaults | -45.1 | -57.3 | -60.0 (1 seed) | -50.0 (1 seed) |")
+    assert rows[1].startswith(f"| 30k -> 300k | {named} | -45.1 | -57.3 | -80.5 [")
+    assert rows[1].endswith("| 2 seeds, finished |") and rows[0].endswith("| 1 seed, finished |")
+    v = report.judge_augmentation_hardcore(old + today)  # today's: DAC-AIRL below AIRL-only
+    assert v.verdict == report.NOT_REPRODUCED and "-60.0 (1 seed) vs -50.0 (1 seed)" in v.ours
+    assert "before" not in v.ours
+    v = report.judge_augmentation_hardcore(old)  # only the older rule set finished: named in the verdict
+    assert "-80.5 [" in v.ours and f"pipelines with {named} (the project's defaults before)" in v.ours
+    normal = _before(_pipeline("augmentation-normal", (30_000, 300_000), 0, 280.0, 100.0, "final_eval"))
+    fig8 = report.fig8_block(normal + _pipeline("augmentation-normal", (30_000, 300_000), 0, 250.0, 290.0,
+                                                "final_eval"), expert=300.0)
+    rows = [line for line in fig8.splitlines() if line.startswith("| 30k -> 300k | ")]
+    assert rows[0].startswith("| 30k -> 300k | defaults | 0.0 (1 seed) | 250.0 (1 seed) | 290.0 (1 seed) |")
+    assert rows[1].startswith(f"| 30k -> 300k | {named} | 0.0 (1 seed) | 280.0 (1 seed) | 100.0 (1 seed) |")
+
+
 def test_reward_transfer_verdict_compares_ppo_on_g_with_ppo_on_d():
     def arm(algo, seed, hardcore, complete=True):
         return {"algo": algo, "learner": "ppo", "seed": seed, "env_id": "BipedalWalker-v3", "complete": complete,
@@ -365,14 +399,14 @@ def test_results_section_shows_the_augmentation_experiments(monkeypatch, tmp_pat
         curve = ([100_000, 600_000], [280.0, final]) if arm["algo"] == "dac-airl" else ([600_000], [final])
         append_record(tmp_path / "augmentation-normal-paper.jsonl", _arm(arm, True, 600_000, final, -60.0, curve))
     text = report.results_section()
-    assert "| 5k -> 100k | -59.8 | -62.1 | -50.0 (1 seed) | -61.0 (1 seed) | -80.0 (1 seed) | 1 seed, finished |" in text
-    assert ("| 30k -> 150k | -52.7 | -60.6 | -66.0 (1 seed) | - | -70.0 (1 seed) | 1 seed, 0 finished; seed 0 DAC-AIRL "
+    assert "| 5k -> 100k | defaults | -59.8 | -62.1 | -50.0 (1 seed) | -61.0 (1 seed) | -80.0 (1 seed) | 1 seed, finished |" in text
+    assert ("| 30k -> 150k | defaults | -52.7 | -60.6 | -66.0 (1 seed) | - | -70.0 (1 seed) | 1 seed, 0 finished; seed 0 DAC-AIRL "
             "at 250k of 600k |") in text
-    assert "| 30k -> 300k | -45.1 | -57.3 | - | - | - | not run |" in text
-    assert "| average | -52.5 | -60.0 | - | - | | |" in text
+    assert "| 30k -> 300k | - | -45.1 | -57.3 | - | - | - | not run |" in text
+    assert "| average | defaults | -52.5 | -60.0 | - | - | | |" in text
     card = json.loads((report.ASSETS / "experts" / "BipedalWalker-v3.json").read_text())
     assert f"first evaluation at or above 90% of the expert ({0.9 * card['evaluation']['return_mean']:.1f})" in text
-    assert ("| 30k -> 300k | 250.0 (1 seed) | 285.0 (1 seed) | 200.0 (1 seed) | 100,000 | not within 600,000 | "
+    assert ("| 30k -> 300k | defaults | 250.0 (1 seed) | 285.0 (1 seed) | 200.0 (1 seed) | 100,000 | not within 600,000 | "
             "1 seed, finished |") in text
     assert text.index("Table 2") < text.index("Fig. 8")
 
@@ -388,7 +422,7 @@ def test_each_size_of_augmentation_results_has_its_block_naming_its_budget(monke
                       _arm(arm, True, arm["target_steps"], 100.0, hc, ([arm["target_steps"]], [100.0])))
     text = report.results_section()
     assert "`--size lab`: DAC 100k steps, each AIRL run 600k (the paper: 600k each; a reduced-budget stand-in)" in text
-    assert "| 30k -> 300k | -45.1 | -57.3 | -55.0 (1 seed) | -65.0 (1 seed) | -90.0 (1 seed) | 1 seed, finished |" in text
+    assert "| 30k -> 300k | defaults | -45.1 | -57.3 | -55.0 (1 seed) | -65.0 (1 seed) | -90.0 (1 seed) | 1 seed, finished |" in text
     paper = grid("augmentation-hardcore", "paper")[2]
     for arm in paper.arms():  # a paper-size record gets its block, first; the lab block stays
         append_record(tmp_path / "augmentation-hardcore-paper.jsonl",
@@ -416,7 +450,7 @@ def test_table2_average_over_the_papers_scales(monkeypatch, tmp_path):
                                                       ((-50.0, -60.0), (-40.0, -62.0), (-30.0, -64.0)))
                for arm, hc in zip(spec.arms(), (-90.0, dac_airl, airl_only))]
     block = report.table2_block(records)
-    assert "| average | -52.5 | -60.0 | -40.0 | -62.0 | | |" in block
+    assert "| average | defaults | -52.5 | -60.0 | -40.0 | -62.0 | | |" in block
     assert block.count("| 1 seed, finished |") == 3 + 9  # the scales, then each of their arms
 
 

@@ -391,12 +391,33 @@ def transfer_block(records: list[dict], size: str = "paper") -> str:
 
 
 def _pipeline_rows(records: list[dict]) -> dict[tuple[int, int], dict[str, dict]]:
-    """``final_table`` rows of DAC-AIRL pipeline records: (n, m) -> arm algo -> row."""
+    """``final_table`` rows of DAC-AIRL pipeline records of one rule set: (n, m) -> arm algo -> row."""
     out: dict[tuple[int, int], dict[str, dict]] = {}
     for row in final_table(records):
         if row["augmentation"] is not None:
             out.setdefault(row["augmentation"], {})[row["algo"]] = row
     return out
+
+
+def _by_rule_set(records: list[dict]) -> list[tuple[tuple, list[dict]]]:
+    """Pipeline records split by their pipeline's pinned settings (``compat.rule_set``), today's first: the
+    arms of two rule sets never share a row or a verdict (DAC-AIRL of one trained on the other's DAC)."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in records:
+        groups.setdefault(compat.rule_set(r), []).append(r)
+    return sorted(groups.items(), key=lambda g: (len(compat.rules_label(g[0])), g[0]))
+
+
+def _settings(rules: tuple) -> str:
+    """The settings cell of a rule set: each pinned setting held at the project's default before, or 'defaults'."""
+    return ", ".join(compat.rules_label(rules)) or "defaults"
+
+
+#: What the settings column of the augmentation tables says.
+SETTINGS_NOTE = ("'settings' names each setting a row's pipelines hold at the project's default before (policy "
+                 "action in s_a: the critics' target takes the actor's action in the absorbing state; s_a rows in "
+                 "the actor loss; DAC loss 0.5 x BCE: the mean instead of the sum of the discriminator's two BCE "
+                 "terms; AIRL reward f - log pi: entropy weight 1.0 instead of 0.1); 'defaults': none.")
 
 
 def _of(records: list[dict], pair: tuple[int, int]) -> list[dict]:
@@ -449,69 +470,84 @@ def _pipeline_budget(records: list[dict], size: str) -> str:
 
 def table2_block(records: list[dict], size: str = "paper") -> str:
     """The Table 2 block: the paper's DAC-AIRL and AIRL-only hardcore averages per n -> m beside this
-    project's (and its DAC arm's), from ``augmentation-hardcore`` records of one size."""
+    project's (and its DAC arm's), from ``augmentation-hardcore`` records of one size; one row per scale and
+    rule set (today's first)."""
     ref = EXPERIMENTS["augmentation-hardcore"].paper_reference
-    rows = _pipeline_rows(records)
+    groups = [(rules, recs, _pipeline_rows(recs)) for rules, recs in _by_rule_set(records)]
     lines = ["**Table 2 (augmentation, domain shift)**: BipedalWalker-v3, trained on normal terrain; DAC-AIRL = "
              "AIRL on n expert transitions augmented to m by DAC's rollouts, AIRL-only = AIRL on the n alone, the "
              "same steps; average return on the hardcore terrain seeds 42, 1126, 1140, 37 (the paper after 600k "
              f"steps), {_pipeline_budget(records, size)}. A run still training shows its latest evaluation. "
              "Pipelines of the same n share their DAC and AIRL-only runs (the same data, settings and seed "
-             "train the same run; the sweep copies them).", "",
-             "| n -> m | paper DAC-AIRL | paper AIRL-only | dacairl DAC-AIRL | dacairl AIRL-only | dacairl DAC | runs |",
-             "|---|---|---|---|---|---|---|"]
-    ours: dict[str, list] = {"dac-airl": [], "airl-only": []}
+             "train the same run; the sweep copies them). " + SETTINGS_NOTE, "",
+             "| n -> m | settings | paper DAC-AIRL | paper AIRL-only | dacairl DAC-AIRL | dacairl AIRL-only | "
+             "dacairl DAC | runs |",
+             "|---|---|---|---|---|---|---|---|"]
+    every = {pair for _, _, rows in groups for pair in rows}
     # the paper's scales first (also those not run yet), then any other scale the records hold
-    for pair in list(AUGMENTATIONS_HARDCORE) + sorted(set(rows) - set(AUGMENTATIONS_HARDCORE)):
-        label, arms = augmentation_label(*pair), rows.get(pair, {})
-        if pair in AUGMENTATIONS_HARDCORE:
-            for algo in ours:
-                ours[algo].append(arms[algo]["hardcore_mean"] if algo in arms else None)
+    for pair in list(AUGMENTATIONS_HARDCORE) + sorted(every - set(AUGMENTATIONS_HARDCORE)):
+        label = augmentation_label(*pair)
         paper = [_fmt(ref["per_augmentation"][algo].get(label)) for algo in ("dac-airl", "airl-only")]
-        mine = [_cell(arms[algo]["hardcore_by_run"].values()) if algo in arms else "-"
-                for algo in ("dac-airl", "airl-only", "dac")]
-        status = _pipeline_status(_of(records, pair)) if arms else "not run"
-        lines.append(f"| {label.replace('->', ' -> ')} | " + " | ".join(paper + mine) + f" | {status} |")
-    avg = {a: None if None in v else sum(v) / len(v) for a, v in ours.items()}
-    lines.append(f"| average | {ref['average']['dac-airl']:.1f} | {ref['average']['airl-only']:.1f} | "
-                 f"{_fmt(avg['dac-airl'])} | {_fmt(avg['airl-only'])} | | |")
-    if rows:
+        held = [(rules, recs, rows[pair]) for rules, recs, rows in groups if pair in rows]
+        if not held:
+            lines.append(f"| {label.replace('->', ' -> ')} | - | " + " | ".join(paper) + " | - | - | - | not run |")
+        for rules, recs, arms in held:
+            mine = [_cell(arms[algo]["hardcore_by_run"].values()) if algo in arms else "-"
+                    for algo in ("dac-airl", "airl-only", "dac")]
+            lines.append(f"| {label.replace('->', ' -> ')} | {_settings(rules)} | " + " | ".join(paper + mine)
+                         + f" | {_pipeline_status(_of(recs, pair))} |")
+    for rules, _, rows in groups or [((), [], {})]:
+        avg = {}
+        for algo in ("dac-airl", "airl-only"):
+            means = [rows.get(pair, {}).get(algo, {}).get("hardcore_mean") for pair in AUGMENTATIONS_HARDCORE]
+            avg[algo] = None if None in means else sum(means) / len(means)
+        lines.append(f"| average | {_settings(rules) if groups else '-'} | {ref['average']['dac-airl']:.1f} | "
+                     f"{ref['average']['airl-only']:.1f} | {_fmt(avg['dac-airl'])} | {_fmt(avg['airl-only'])} | | |")
+    if every:
         lines += ["", "The average is the mean of the three scales' means. How each arm ends its hardcore episodes "
                   "(final evaluation), beside its normal-terrain return. " + OUTCOME_NOTE, "",
-                  f"| n -> m | arm | hardcore return | {OUTCOME_HEAD} | normal terrain | runs |",
-                  "|---|---|---|---|---|---|---|---|---|"]
-        for pair in sorted(rows):
-            for algo in PIPELINE_ARMS:
-                if algo not in rows[pair]:
-                    continue
-                row = rows[pair][algo]
-                lines.append(f"| {augmentation_label(*pair).replace('->', ' -> ')} | {ALGO_NAMES[algo]} | "
-                             f"{_cell(row['hardcore_by_run'].values())} | " + " | ".join(_outcome_cells(row))
-                             + f" | {_cell(row['normal_by_run'].values())} | {_status(row)} |")
+                  f"| n -> m | settings | arm | hardcore return | {OUTCOME_HEAD} | normal terrain | runs |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for pair in sorted(every):
+            for rules, _, rows in groups:
+                for algo in PIPELINE_ARMS:
+                    if algo not in rows.get(pair, {}):
+                        continue
+                    row = rows[pair][algo]
+                    lines.append(f"| {augmentation_label(*pair).replace('->', ' -> ')} | {_settings(rules)} | "
+                                 f"{ALGO_NAMES[algo]} | {_cell(row['hardcore_by_run'].values())} | "
+                                 + " | ".join(_outcome_cells(row))
+                                 + f" | {_cell(row['normal_by_run'].values())} | {_status(row)} |")
     return "\n".join(lines)
 
 
 def fig8_block(records: list[dict], expert: float, size: str = "paper") -> str:
-    """The Fig. 8 block: final normal-terrain return of DAC, DAC-AIRL and AIRL-only per n -> m, and per seed
-    when DAC-AIRL and AIRL-only first reached 90% of the expert, from ``augmentation-normal`` records."""
-    def reached(algo: str, pair: tuple[int, int]) -> str:
-        recs = sorted((r for r in _of(records, pair) if r["algo"] == algo), key=lambda r: r["seed"])
+    """The Fig. 8 block: final normal-terrain return of DAC, DAC-AIRL and AIRL-only per n -> m and rule set, and
+    per seed when DAC-AIRL and AIRL-only first reached 90% of the expert, from ``augmentation-normal`` records."""
+    def reached(recs: list[dict], algo: str, pair: tuple[int, int]) -> str:
+        recs = sorted((r for r in _of(recs, pair) if r["algo"] == algo), key=lambda r: r["seed"])
         return ", ".join(f"{v:,}" if (v := steps_to(r, REACHED_SHARE * expert)) is not None
                          else f"not within {r['steps']:,}" for r in recs) or "-"
 
-    rows = _pipeline_rows(records)
+    groups = [(rules, recs, _pipeline_rows(recs)) for rules, recs in _by_rule_set(records)]
     lines = [f"**Fig. 8 (augmentation, normal terrain)**: BipedalWalker-v3, DAC, DAC-AIRL and AIRL-only (as in "
              f"Table 2) at the augmentation scales of Fig. 8 (the paper shows curves only): final normal-terrain "
              f"return, and per seed the first evaluation at or above {REACHED_SHARE:.0%} of the expert "
-             f"({REACHED_SHARE * expert:.1f}); {_pipeline_budget(records, size)}.", "",
-             f"| n -> m | DAC | DAC-AIRL | AIRL-only | DAC-AIRL steps to {REACHED_SHARE:.0%} | "
+             f"({REACHED_SHARE * expert:.1f}); {_pipeline_budget(records, size)}. " + SETTINGS_NOTE, "",
+             f"| n -> m | settings | DAC | DAC-AIRL | AIRL-only | DAC-AIRL steps to {REACHED_SHARE:.0%} | "
              f"AIRL-only steps to {REACHED_SHARE:.0%} | runs |",
-             "|---|---|---|---|---|---|---|"]
-    for pair in sorted(rows):
-        arms = rows[pair]
-        cells = [_cell(arms[a]["normal_by_run"].values()) if a in arms else "-" for a in ("dac", "dac-airl", "airl-only")]
-        cells += [reached("dac-airl", pair), reached("airl-only", pair), _pipeline_status(_of(records, pair))]
-        lines.append(f"| {augmentation_label(*pair).replace('->', ' -> ')} | " + " | ".join(cells) + " |")
+             "|---|---|---|---|---|---|---|---|"]
+    for pair in sorted({pair for _, _, rows in groups for pair in rows}):
+        for rules, recs, rows in groups:
+            if pair not in rows:
+                continue
+            arms = rows[pair]
+            cells = [_cell(arms[a]["normal_by_run"].values()) if a in arms else "-"
+                     for a in ("dac", "dac-airl", "airl-only")]
+            cells += [reached(recs, "dac-airl", pair), reached(recs, "airl-only", pair),
+                      _pipeline_status(_of(recs, pair))]
+            lines.append(f"| {augmentation_label(*pair).replace('->', ' -> ')} | {_settings(rules)} | "
+                         + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -738,8 +774,12 @@ def _judge_augmentation(records: list[dict], scales: tuple[tuple[int, int], ...]
                         paper: dict[str, dict[str, float]] | None = None) -> Verdict | None:
     """DAC-AIRL above AIRL-only at every scale of ``scales`` (mean ``key`` over seeds where both finished);
     ``paper``: the paper's number per arm and n -> m, placed against this project's interval."""
-    done = {pair: both for pair in scales if (both := _paired(records, pair))}
-    if not done:
+    # the verdict rests on one rule set: today's if any of its pipelines finished, else the first that did
+    for rules, records in _by_rule_set(records):
+        done = {pair: both for pair in scales if (both := _paired(records, pair))}
+        if done:
+            break
+    else:
         return None
     parts, above = [], []
     for pair, both in done.items():
@@ -753,6 +793,8 @@ def _judge_augmentation(records: list[dict], scales: tuple[tuple[int, int], ...]
                 f"{_falls(a[arm] for a in both)}" for arm in summaries if label in paper[arm]) + ")"
         parts.append(text)
     text = "DAC-AIRL vs AIRL-only: " + "; ".join(parts)
+    if compat.rules_label(rules):
+        text += f"; pipelines with {_settings(rules)} (the project's defaults before)"
     missing = [augmentation_label(*pair) for pair in scales if pair not in done]
     text += (f"; not run: {', '.join(missing)}" if missing else "") + f"; {_budget(_finished(records))}"
     if not all(above):
