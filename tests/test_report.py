@@ -351,7 +351,16 @@ def test_speed_sections_show_each_sides_share_of_the_matmul_ceiling_when_recorde
         (tmp_path / "results" / f"{name}.json").write_text(json.dumps(record))
         text = section()
         assert "predates" not in text and "(120.0 GFLOP/s)" in text and "peers credited" in text
-        assert all(f"{v:.2f}" in text for v in shares.values()), (name, text)
+        assert all(f"{100 * v:.0f}%" in text for v in shares.values()), (name, text)
+    assert report._share(0.309) == "31%" and report._share(0.009) == "0.9%" and report._share(None) == "-"
+    # a load above the core count is said: the speeds are those of a shared machine
+    record["loadavg_1min_after_each"] = [1.0, 2.6]
+    (tmp_path / "results" / "dac_airl_throughput.json").write_text(json.dumps(record))
+    cores = record["provenance"]["machine"]["cores"]
+    assert f"(more than its {cores} cores: the machine ran other work too" in report.imitation_speed_section()
+    record["loadavg_1min_after_each"] = [0.5 * cores]
+    (tmp_path / "results" / "dac_airl_throughput.json").write_text(json.dumps(record))
+    assert "other work" not in report.imitation_speed_section()
 
 
 def test_results_section_reads_the_published_records(monkeypatch, tmp_path):

@@ -97,10 +97,10 @@ def speed_section() -> str:
     share_head, share_rule = _share_columns(r)
     return (
         f"SAC on BipedalWalker-v3, {s['hidden'][0]}x{s['hidden'][1]} networks, batch {s['batch_size']}, one gradient "
-        f"step per env step, {s['threads']} torch threads, median of {s['reps']} alternating runs of "
+        f"step per env step, {_threads(s['threads'])}, median of {s['reps']} alternating runs of "
         f"{s['timed_steps']} timed steps (`python benchmarks/sac_throughput.py`, record "
         f"`assets/results/sac_throughput.json`), measured on {m['cpu']} ({m['cores']} cores), "
-        f"{r['provenance']['time_utc'][:10]}, load average after each run {r['loadavg_1min_after_each']}:\n\n"
+        f"{r['provenance']['time_utc'][:10]}{_load_line(r)}:\n\n"
         f"| implementation | env-steps/s | ratio to SB3 |{share_head}\n|---|---|---|{share_rule}\n"
         f"| dacairl SAC (`compile=True`) | {med['dacairl_sac_compiled']:.1f} | {r['ratio_compiled_vs_sb3']:.2f}x |"
         f"{_share_cell(r, 'dacairl_sac_compiled')}\n"
@@ -109,6 +109,27 @@ def speed_section() -> str:
         f"| stable-baselines3 2.9.2 SAC | {med['sb3_sac']:.1f} | 1.00x |{_share_cell(r, 'sb3_sac')}"
         + _ceiling_line(r) + _update_profile_line(r)
     )
+
+
+def _threads(n: int) -> str:
+    return f"{n} torch thread" + ("" if n == 1 else "s")
+
+
+def _load_line(r: dict) -> str:
+    """The load average after each run, and what a load above the core count means for the numbers."""
+    loads, cores = r.get("loadavg_1min_after_each") or [], r["provenance"]["machine"]["cores"]
+    text = f", load average after each run {loads}"
+    if loads and max(loads) > cores:
+        text += (f" (more than its {cores} cores: the machine ran other work too, so every speed is lower than on an "
+                 "idle machine; the two sides of each ratio ran alternately under the same load)")
+    return text
+
+
+def _share(x: float | None) -> str:
+    """A share of the matmul ceiling as a percentage, with a decimal where it is under 10%."""
+    if x is None or x != x:
+        return "-"
+    return f"{100 * x:.0f}%" if x >= 0.1 else f"{100 * x:.1f}%"
 
 
 def _share_columns(r: dict) -> tuple[str, str]:
@@ -121,7 +142,7 @@ def _share_cell(r: dict, name: str) -> str:
     shares = r.get("share_of_ceiling")
     if not shares:
         return ""
-    return f" {shares[name]:.2f} |" if name in shares else " - |"
+    return f" {_share(shares.get(name))} |"
 
 
 def _ceiling_line(r: dict) -> str:
@@ -130,7 +151,7 @@ def _ceiling_line(r: dict) -> str:
     if not r.get("share_of_ceiling") or not ceiling:
         return ("\n\nThis record predates the share-of-ceiling fields; rerun the benchmark to add them "
                 "(docs/benchmarks.md).")
-    note = f" FLOPs: {r['flops_note']}." if r.get("flops_note") else ""
+    note = f" FLOPs: {r['flops_note'].rstrip('.')}." if r.get("flops_note") else ""
     return (f"\n\nShare of the matmul ceiling: matmul FLOPs per env step times env-steps/s, over a 256x256 float32 "
             f"matmul on the same machine in the same run ({ceiling['median']:.1f} GFLOP/s).{note}")
 
@@ -145,14 +166,14 @@ def mix_speed_section() -> str:
     m, s = r["provenance"]["machine"], r["settings"]
     return (
         f"DAC-regulated AIRL (alpha 0.5) against DAC on SAC, the same settings ({s['total_steps']} steps, "
-        f"{s['learning_starts']} of warm-up, {s['expert_size']:,} expert transitions, {s['threads']} torch thread(s)), "
+        f"{s['learning_starts']} of warm-up, {s['expert_size']:,} expert transitions, {_threads(s['threads'])}), "
         f"median of {s['reps']} alternating runs each (`python benchmarks/mixed_throughput.py`, record "
         f"`assets/results/mixed_speed.json`), measured on {m['cpu']} ({m['cores']} cores), load average after each "
         f"run {r['loadavg_1min_after_each']}; the ceiling is a 256x256 float32 matmul on the same machine in the "
         f"same run ({r['matmul_ceiling_gflops_256']['median']:.1f} GFLOP/s):\n\n"
         "| learner | env-steps/s | GFLOP per update | share of the matmul ceiling |\n|---|---|---|---|\n"
-        f"| DAC on SAC | {med['dac']:.1f} | {sum(flops['dac'].values()) / 1e9:.3f} | {share['dac']:.2f} |\n"
-        f"| mix, alpha 0.5 | {med['mix']:.1f} | {sum(flops['mix'].values()) / 1e9:.3f} | {share['mix']:.2f} |\n\n"
+        f"| DAC on SAC | {med['dac']:.1f} | {sum(flops['dac'].values()) / 1e9:.3f} | {_share(share['dac'])} |\n"
+        f"| mix, alpha 0.5 | {med['mix']:.1f} | {sum(flops['mix'].values()) / 1e9:.3f} | {_share(share['mix'])} |\n\n"
         f"The mix runs at **{r['mix_vs_dac']:.2f}x** DAC's env-steps/s (target "
         f"{r['target']['mix_vs_dac_env_steps_per_s']:g}x); see docs/findings/mixed-speed.md."
     )
@@ -189,10 +210,10 @@ def imitation_speed_section() -> str:
             rows.append(f"| dacairl TD3 alone (context) | {med['dacairl_td3']:.1f} | SB3 2.9.2 TD3 | {med[peer]:.1f} | "
                         f"{ratios['dacairl_td3_vs_sb3_td3']:.2f}x | - |" + _share_pair(r, "dacairl_td3", peer))
     s = r["settings"]
-    return (f"BipedalWalker-v3, {s['threads']} torch threads, median of {s['reps']} alternating runs "
+    return (f"BipedalWalker-v3, {_threads(s['threads'])}, median of {s['reps']} alternating runs "
             f"(`python benchmarks/dac_airl_throughput.py`, record `assets/results/dac_airl_throughput.json`; "
             f"settings in the script's docstring), measured on {m['cpu']} ({m['cores']} cores), "
-            f"{r['provenance']['time_utc'][:10]}:\n\n"
+            f"{r['provenance']['time_utc'][:10]}{_load_line(r)}:\n\n"
             "| ours | env-steps/s | peer | env-steps/s | ratio | target |"
             + (" share of the ceiling: ours / peer |\n|---|---|---|---|---|---|---|\n" if r.get("share_of_ceiling")
                else "\n|---|---|---|---|---|---|\n")
@@ -204,7 +225,7 @@ def _share_pair(r: dict, ours: str, peer: str) -> str:
     shares = r.get("share_of_ceiling")
     if not shares:
         return ""
-    return f" {shares.get(ours, float('nan')):.2f} / {shares.get(peer, float('nan')):.2f} |"
+    return f" {_share(shares.get(ours))} / {_share(shares.get(peer))} |"
 
 
 def _fmt(x, digits: int = 1) -> str:
