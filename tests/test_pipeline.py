@@ -363,6 +363,38 @@ def test_what_a_published_run_does_not_stand_for(reference, tmp_path):
         "dac"]
 
 
+def test_a_published_run_from_another_cpu_matches_by_the_datas_recipe(reference, tmp_path):
+    """Expert data rolled out on another CPU has other bits (another fingerprint): a run published from there is
+    the stage when all else is equal and its data had the same recipe, and its marker says so; from this CPU,
+    another fingerprint means other data."""
+    from dacairl.io import provenance
+    from dacairl.lab.records import read_records
+
+    results = _published(reference, tmp_path, stages=("dac",))
+    path = results / "sanity-lab.jsonl"
+    [record] = read_records(path)
+
+    def publish_as(cpu, fingerprint="0" * 40, spec=None):
+        changed = {**record, "machine": {**record["machine"], "cpu": cpu},
+                   "expert": {**record["expert"], "fingerprint": fingerprint}, "spec": spec or record["spec"]}
+        path.write_text(json.dumps(changed) + "\n")
+
+    here = provenance()["machine"]["cpu"]
+    publish_as(here)
+    assert run_pipeline(TINY, tmp_path / "a", progress=False, until="dac", reuse_from=[results]).copied == {}
+    publish_as("Some Other CPU", spec={"data_seed": 3})  # another recipe
+    assert run_pipeline(TINY, tmp_path / "b", progress=False, until="dac", reuse_from=[results]).copied == {}
+    publish_as("Some Other CPU")
+    result = run_pipeline(TINY, tmp_path / "c", progress=False, until="dac", reuse_from=[results])
+    assert list(result.copied) == ["dac"]
+    marker = json.loads(marker_path(tmp_path / "c", "dac").read_text())
+    assert marker["expert_data"].startswith("the same recipe (n, data seed), collected on Some Other CPU")
+    assert (tmp_path / "c" / "dac" / "policy.pt").read_bytes() == (reference[0] / "dac" / "policy.pt").read_bytes()
+    publish_as("Some Other CPU", fingerprint=record["expert"]["fingerprint"])  # the same bits: a plain copy
+    result = run_pipeline(TINY, tmp_path / "d", progress=False, until="dac", reuse_from=[results])
+    assert "expert_data" not in json.loads(marker_path(tmp_path / "d", "dac").read_text())
+
+
 def test_cli_reuse_from(reference, tmp_path):
     code, _, err = cli(pipeline_args(tmp_path / "x", "--reuse-from", tmp_path))
     assert code == 2 and "neither a pipeline folder (pipeline.json), a training run folder" in err

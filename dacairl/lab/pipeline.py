@@ -533,15 +533,30 @@ def _record_config(record: dict[str, Any]) -> dict[str, Any]:
             "expert": {k: v for k, v in record["expert"].items() if k != "dataset"}}
 
 
-def _published_source(results_dir: Path, stage: str, stages: _Stages) -> tuple[dict[str, Any], Path] | None:
-    """The first finished run published in ``results_dir`` (record and records file) that is training stage
-    ``stage``: the same config.json record as ``same_run`` compares (settings, expert data fingerprint, seed,
-    steps) and every file ``PUBLISHED_FILES`` requires shipped. On a machine wiped between sessions this is
-    how a pipeline reuses a 600k-step DAC run: its run folder is gone, its published policy is not."""
+def _data_seed(record: dict[str, Any]) -> int:
+    """The seed of the expert data collection of a published record's run (its spec's, or its pipeline's)."""
+    spec = record.get("spec") or {}
+    return int(spec.get("data_seed", (spec.get("pipeline") or {}).get("data_seed", 0)))
+
+
+def _published_source(results_dir: Path, stage: str, stages: _Stages) -> tuple[dict[str, Any], Path, bool] | None:
+    """The first finished run published in ``results_dir`` that is training stage ``stage`` (its record, the
+    records file, and whether only the expert data's recipe matched): the same config.json record as ``same_run``
+    compares (settings, expert data fingerprint, seed, steps) and every file ``PUBLISHED_FILES`` requires shipped.
+    On a machine wiped between sessions this is how a pipeline reuses a 600k-step DAC run: its run folder is gone,
+    its published policy is not.
+
+    The expert data's bits depend on the CPU that rolled the expert out (its float rounding steers the walker's
+    trajectories apart), so a run published from another CPU never has this machine's fingerprint. Such a run
+    still matches when everything else is equal and its data had the same recipe (environment, size, data seed):
+    the same expert, other bits."""
     from dacairl.lab.records import read_records  # records imports this module
 
     want, steps = stages.run_record(stage)
     target = _comparable(want)
+    recipe = {**target, "expert": {k: v for k, v in target["expert"].items() if k != "fingerprint"}}
+    here = provenance()["machine"]["cpu"]
+    relaxed = None
     for path in sorted(results_dir.glob("*.jsonl")):
         for record in read_records(path):
             shipped = record.get("shipped") or {}
@@ -552,11 +567,17 @@ def _published_source(results_dir: Path, stage: str, stages: _Stages) -> tuple[d
                     or not all((results_dir / shipped[key]).is_file() for key, _, _ in files if key in shipped)):
                 continue
             try:
-                if _comparable(_record_config(record)) == target:
-                    return record, path
+                theirs = _comparable(_record_config(record))
+                if theirs == target:
+                    return record, path, False
+                if (relaxed is None and (record.get("machine") or {}).get("cpu") != here
+                        and _data_seed(record) == stages.config.data_seed
+                        and {**theirs, "expert": {k: v for k, v in theirs["expert"].items()
+                                                  if k != "fingerprint"}} == recipe):
+                    relaxed = (record, path, True)
             except (KeyError, TypeError, AttributeError):  # a record of another kind (a reward-transfer run)
                 continue
-    return None
+    return relaxed
 
 
 def _write_metrics(path: Path, curve: dict[str, list]) -> None:
@@ -568,10 +589,11 @@ def _write_metrics(path: Path, curve: dict[str, list]) -> None:
     atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
 
 
-def _copy_published(record: dict[str, Any], records_path: Path, out: Path, stage: str) -> None:
+def _copy_published(record: dict[str, Any], records_path: Path, out: Path, stage: str, recipe_only: bool) -> None:
     """Make training stage ``stage``'s run folder of a published record: its shipped files, and config.json,
     result.json and metrics.csv rebuilt from the record (with the provenance of the machine and commit that
-    trained it); then the stage's marker, which names the record."""
+    trained it); then the stage's marker, which names the record (and, with ``recipe_only``, says that its expert
+    data had this stage's recipe but another CPU's bits)."""
     results_dir, shipped = records_path.parent, record["shipped"]
     tmp = out / f".{stage}.copying"
     if tmp.is_dir():
@@ -601,7 +623,14 @@ def _copy_published(record: dict[str, Any], records_path: Path, out: Path, stage
         "stage": stage, "outputs": outputs, "wall_time_s": 0.0,
         "summary": {"steps": record["steps"], "wall_time_s": record["wall_time_s"],
                     "data_size": record["expert"]["size"]},
-        "provenance": provenance(), "copied_from": str(records_path), "published_run_id": record["run_id"]})
+        "provenance": provenance(), "copied_from": str(records_path), "published_run_id": record["run_id"],
+        **({"expert_data": _other_bits(record)} if recipe_only else {})})
+
+
+def _other_bits(record: dict[str, Any]) -> str:
+    cpu = (record.get("machine") or {}).get("cpu") or "another CPU"
+    return (f"the same recipe (n, data seed), collected on {cpu}: its fingerprint "
+            f"{record['expert']['fingerprint'][:12]} is not this machine's")
 
 
 def _finished_run(run_dir: Path, steps: int) -> bool:
@@ -871,12 +900,13 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, until: s
             published = next((found for folder in sources if is_results_folder(folder)
                               and (found := _published_source(folder, stage, stages)) is not None), None)
         if published is not None:
-            record, records_path = published
-            _copy_published(record, records_path, out, stage)
+            record, records_path, recipe_only = published
+            _copy_published(record, records_path, out, stage, recipe_only)
             done.append(stage)
             copied[stage] = f"{records_path}#{record['run_id']}"
             if progress:
-                print(f"{head} copied from the published run {record['run_id']} ({records_path}, the same inputs)",
+                same = f"expert data of {_other_bits(record)}" if recipe_only else "the same inputs"
+                print(f"{head} copied from the published run {record['run_id']} ({records_path}; {same})",
                       file=stream, flush=True)
             continue
         if source is not None:
