@@ -761,6 +761,12 @@ def test_a_sweep_on_a_wiped_machine_reuses_the_published_runs(aug_swept, tiny, t
     for r in records:
         assert (again[r["algo"]]["final_eval"], again[r["algo"]]["final_hardcore_eval"], again[r["algo"]]["curve"]) == (
             r["final_eval"], r["final_hardcore_eval"], r["curve"]), r["algo"]
+    # published again, the stage made from a published run ships the discriminator it took
+    publish(tmp_path / "new", tmp_path / "again")
+    first, second = ({r["algo"]: r for r in read_records(d / "augmentation-hardcore-quick.jsonl")}["dac"]
+                     for d in (results, tmp_path / "again"))
+    assert (tmp_path / "again" / second["shipped"]["disc"]).read_bytes() == (
+        results / first["shipped"]["disc"]).read_bytes()
 
 
 def test_a_failed_try_does_not_block_the_pipeline_folder(tmp_path, monkeypatch):

@@ -227,7 +227,8 @@ DISC_SUFFIX = ".disc.pt"
 
 def _ship_policies(run_dir: Path, run_id: str, dest: Path) -> dict[str, str]:
     """Copy a finished run's policy.pt (and reward_g.pt) to ``dest``; names relative to the results folder.
-    A DAC run also ships its final discriminator (``<run_id>.disc.pt``, ``augment.save_dac_discriminator``),
+    A DAC run also ships its final discriminator (``<run_id>.disc.pt``, ``augment.save_dac_discriminator``; a
+    pipeline's DAC stage made from a published run, the disc.pt it took from there),
     the reward reward-transfer's 'dac-d' arm trains on, so that arm needs no run folder of its own.
     ``run_dir`` is ``runs/<run_id>``: a pipeline arm's ``runs/<pipeline run_id>/<arm>`` is its run folder."""
     shipped = {}
@@ -238,6 +239,9 @@ def _ship_policies(run_dir: Path, run_id: str, dest: Path) -> dict[str, str]:
             shipped[name.removesuffix(".pt")] = f"policies/{run_id}{suffix}"
     if _is_dac_run(run_dir):
         save_dac_discriminator(run_dir, dest / f"{run_id}{DISC_SUFFIX}")
+        shipped["disc"] = f"policies/{run_id}{DISC_SUFFIX}"
+    elif (run_dir / "disc.pt").is_file():  # a pipeline's DAC stage made from a published run: its shipped D
+        atomic_write_bytes(dest / f"{run_id}{DISC_SUFFIX}", (run_dir / "disc.pt").read_bytes())
         shipped["disc"] = f"policies/{run_id}{DISC_SUFFIX}"
     return shipped
 
