@@ -297,3 +297,13 @@ def test_a_config_json_from_before_disc_every_compares_as_disc_every_1():
     from dacairl.lab.compat import fill_before
     old = {"name": "dac", "learner": "td3", "disc_batch_size": 256, "disc_updates_per_round": 1}
     assert fill_before(old) == fill_before({**old, "disc_every": 1}) != fill_before({**old, "disc_every": 2})
+
+
+def test_a_config_json_compares_without_the_settings_of_learners_it_does_not_train_with():
+    from dacairl.lab.compat import fill_before
+    run = {"name": "dac", "learner": "td3", "disc_batch_size": 256, "td3": {"tau": 0.005}, "sac": {"alpha_lr": 3e-4}}
+    renamed = {**run, "sac": {"temperature_lr": 3e-4}}  # SAC's settings, renamed since: TD3 never read them
+    assert fill_before(run) == fill_before(renamed) == fill_before({k: v for k, v in run.items() if k != "sac"})
+    assert fill_before(run) != fill_before({**run, "td3": {"tau": 0.01}})
+    sac = {**run, "learner": "sac"}
+    assert fill_before(sac) != fill_before({**sac, "sac": {"temperature_lr": 3e-4}})

@@ -129,15 +129,25 @@ def unpinned_pipeline(settings: dict[str, Any]) -> list[dict[str, Any]]:
 ADDED_SETTINGS: dict[str, Any] = {"disc_every": 1}
 
 
+#: The learner settings sections of an adversarial algorithm's config (``AdversarialConfig``): a run reads only
+#: its own learner's.
+LEARNER_SECTIONS = ("td3", "sac", "ppo")
+
+
 def fill_before(algorithm: dict[str, Any]) -> dict[str, Any]:
     """config.json's ``algorithm`` section (name, learner and the config) as it reads now: each setting of
     ``ADDED_SETTINGS`` and each pin that applies and that it lacks set to its value before, and each pin that
-    does not apply left out (two runs that differ only there compute the same)."""
+    does not apply left out, as are the settings of the learners it does not train with (two runs that differ
+    only there compute the same; a learner's settings renamed since, such as SAC's temperature, stay comparable
+    in the runs of the other learners)."""
     out = _copy(algorithm)
     algo, learner = out.get("name"), out.get("learner")
     if "disc_batch_size" in out:  # an adversarial algorithm's config
         for key, value in ADDED_SETTINGS.items():
             out.setdefault(key, value)
+        for other in LEARNER_SECTIONS:
+            if other != learner and isinstance(out.get(other), dict):
+                out.pop(other)
     for p in PINS:
         path = p.key.split(".")
         if algo not in p.algos:
