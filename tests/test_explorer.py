@@ -12,7 +12,7 @@ import statistics
 import pytest
 
 from dacairl.lab import sweep as sweep_module
-from dacairl.lab.experiments import EXPERIMENTS, SIZES
+from dacairl.lab.experiments import EXPERIMENTS, SIZES, grid
 from dacairl.lab.sweep import SweepReport, select_runs
 from dacairl.lab.records import read_records
 from dacairl.lab.results import RESULTS_DIR, arm_of
@@ -117,6 +117,28 @@ def test_unpublished_run_says_not_run_with_its_command(tmp_path):
     # its policy is not in this folder: the caption says no filmstrip yet, and how to make one
     assert "no filmstrip yet" in explorer.frames.children[0].value
     assert ex.FILMSTRIP_COMMAND in explorer.frames.children[0].value
+
+
+def test_a_stand_in_run_fills_its_grid_point_and_says_whose_it_is(tmp_path):
+    """airl-tuning's run of today's AIRL default is domain-shift's AIRL run at its point (as the results tables
+    count it): the explorer shows it there, the point's AIRL run is no longer missing, and the caption says whose
+    run it is; once domain-shift publishes its own, the stand-in leaves the point."""
+    (tmp_path / "policies").mkdir()
+    tuning = [r for r in read_records(RESULTS_DIR / "airl-tuning-paper.jsonl")
+              if r["spec"].get("overrides") == [["entropy_weight", 0.1]] and r["seed"] == 0]
+    (tmp_path / "airl-tuning-paper.jsonl").write_text(json.dumps(tuning[0]) + "\n")
+    index = ex.ResultsIndex(tmp_path)
+    [twin] = index.records("domain-shift", "paper")
+    assert twin["run_id"] == tuning[0]["run_id"] and twin["stand_in"]["experiment"] == "airl-tuning"
+    view = index.view(ex.record_point(twin))
+    assert view.records == [twin] and [s.algo for s in view.missing] == ["dac"]
+    assert f"(airl-tuning's run {twin['run_id']}, which trains exactly as" in ex.filmstrip_caption(twin, tmp_path)[1]
+    own = next(s for s in grid("domain-shift", "paper") if s.algo == "airl" and s.seed == 0)
+    (tmp_path / "domain-shift-paper.jsonl").write_text(json.dumps({**tuning[0], "run_id": own.run_id,
+                                                                   "experiment": "domain-shift",
+                                                                   "spec": own.to_dict()}) + "\n")
+    records = ex.ResultsIndex(tmp_path).records("domain-shift", "paper")
+    assert [r["run_id"] for r in records] == [own.run_id] and "stand_in" not in records[0]
 
 
 def test_paper_numbers_beside_the_returns():

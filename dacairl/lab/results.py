@@ -84,6 +84,22 @@ def spec_for(run_id: str) -> Spec | None:
     return None
 
 
+#: Experiments whose runs stand in for another's where they train exactly as its grid's runs do now
+#: (``twin_records``): (source, the experiment whose tables, verdicts and explorer points they join).
+STAND_INS: tuple[tuple[str, str], ...] = (("airl-tuning", "domain-shift"),)
+
+
+def stand_in_records(experiment: str, size: str, results_dir: str | os.PathLike | None = None) -> list[dict[str, Any]]:
+    """The records of ``STAND_INS`` that count as ``experiment``'s runs at ``size`` (``twin_records``)."""
+    return [r for source, target in STAND_INS if target == experiment
+            for r in twin_records(target, size, (source,), results_dir)]
+
+
+def twin_run_id(record: dict[str, Any], experiment: str) -> str:
+    """The run id the stand-in ``record`` has in ``experiment``'s grid (its spec under that experiment's name)."""
+    return replace(spec_from_dict(record["spec"]), experiment=experiment).run_id
+
+
 def twin_records(experiment: str, size: str, sources: Iterable[str],
                  results_dir: str | os.PathLike | None = None) -> list[dict[str, Any]]:
     """The published records of the experiments ``sources`` at ``size`` whose run trains exactly as a run of

@@ -46,7 +46,7 @@ from dacairl.io import atomic_write_bytes
 from dacairl.lab.experiments import (EXPERIMENTS, SIZES, TABLE1, TABLE2, PipelineSpec, Spec, augmentation_label,
                                      variant_text)
 from dacairl.lab.records import read_records
-from dacairl.lab.results import RESULTS_DIR, alpha_of, arm_of, results_path
+from dacairl.lab.results import RESULTS_DIR, alpha_of, arm_of, results_path, stand_in_records, twin_run_id
 from dacairl.policy import load_policy
 from dacairl.ui.plots import record_curves
 
@@ -265,9 +265,16 @@ class ResultsIndex:
         self._grids: dict[tuple[str, str], list[tuple[Point, Spec]]] = {}
 
     def records(self, experiment: str, size: str) -> list[dict[str, Any]]:
+        """The experiment's published records, and the stand-ins that count as its runs in the results tables
+        (``results.stand_in_records``, e.g. airl-tuning's runs of today's AIRL default at domain-shift's points),
+        placed at their points there: ``stand_in`` names the experiment and run id they were published under."""
         key = (experiment, size)
         if key not in self._records:
-            self._records[key] = read_records(results_path(experiment, size, self.results_dir))
+            own = read_records(results_path(experiment, size, self.results_dir))
+            twins = [{**r, "experiment": experiment, "stand_in": {"experiment": r["experiment"], "run_id": r["run_id"],
+                                                                  "twin_run_id": twin_run_id(r, experiment)}}
+                     for r in stand_in_records(experiment, size, self.results_dir)]
+            self._records[key] = own + twins
         return self._records[key]
 
     def grid(self, experiment: str, size: str) -> list[tuple[Point, Spec]]:
@@ -283,7 +290,7 @@ class ResultsIndex:
 
     def view(self, point: Point) -> PointView:
         records = [r for r in self.records(*point[:2]) if record_point(r) == point]
-        by_id = {r["run_id"]: r for r in records}
+        by_id = {(r.get("stand_in") or {}).get("twin_run_id", r["run_id"]): r for r in records}
         missing, running = [], []
         for p, spec in self.grid(*point[:2]):
             if p != point:
@@ -379,10 +386,11 @@ def filmstrip_caption(record: dict[str, Any], results_dir: str | os.PathLike | N
     rel = (record.get("shipped") or {}).get("policy")
     if rel is None:
         why = "still training" if not record.get("complete", True) else "no policy was shipped with this record"
-        return None, f"{arm_of(record)}, seed {record['seed']}: no filmstrip ({why})"
+        return None, f"{arm_of(record)}, seed {record['seed']}: no filmstrip ({why})" + _stand_in_text(record)
     path = frames_path(record["run_id"], root)
     if not path.exists():
-        return None, f"{arm_of(record)}, seed {record['seed']}: no filmstrip yet; make it with {FILMSTRIP_COMMAND}"
+        return None, (f"{arm_of(record)}, seed {record['seed']}: no filmstrip yet; make it with {FILMSTRIP_COMMAND}"
+                      + _stand_in_text(record))
     data, text = read_filmstrip(path)
     stale = text.get("policy_sha256") != _sha256(root / rel)
     caption = (f"{arm_of(record)}, seed {record['seed']}: {text.get('terrain')} terrain seed {text.get('seed')}, "
@@ -398,7 +406,16 @@ def filmstrip_caption(record: dict[str, Any], results_dir: str | os.PathLike | N
                       "may amplify)")
     if stale:
         caption += f". STALE: the policy was published again since; refilm it with {FILMSTRIP_COMMAND}"
-    return data, caption
+    return data, caption + _stand_in_text(record)
+
+
+def _stand_in_text(record: dict[str, Any]) -> str:
+    """'' for a run of the point's own experiment; for a stand-in, whose run it is and why it counts."""
+    source = record.get("stand_in")
+    if not source:
+        return ""
+    return (f" ({source['experiment']}'s run {source['run_id']}, which trains exactly as this point's run does now; "
+            f"the results tables count it here too)")
 
 
 def missing_html(view: PointView) -> str:

@@ -274,15 +274,9 @@ def _status(row: dict) -> str:
     return f"{_plural(n)}, {row['complete']} finished; at {row['steps'] // 1000}k of {row['target_steps'] // 1000}k steps"
 
 
-#: Experiments whose runs stand in for another's where they train exactly as its grid's runs do now
-#: (``results.twin_records``): (source, the experiment whose tables and verdicts they join).
-STAND_INS: tuple[tuple[str, str], ...] = (("airl-tuning", "domain-shift"),)
-
-
 def _stand_ins(experiment: str, size: str) -> list[dict]:
-    """The records of ``STAND_INS`` that count as ``experiment``'s runs at ``size``."""
-    return [r for source, target in STAND_INS if target == experiment
-            for r in published.twin_records(target, size, (source,))]
+    """The records of ``results.STAND_INS`` that count as ``experiment``'s runs at ``size``."""
+    return published.stand_in_records(experiment, size)
 
 
 def _stand_in_note(twins: list[dict], experiment: str, size: str) -> str:
@@ -651,7 +645,7 @@ class Claim:
     algos: tuple[str, ...] | None = None
     """Only these algorithms' records of ``experiments`` go to the rule (None: all)."""
     stand_ins: bool = False
-    """The runs of ``STAND_INS`` that train exactly as runs of ``experiments`` go to the rule as theirs."""
+    """The runs of ``results.STAND_INS`` that train exactly as runs of ``experiments`` go to the rule as theirs."""
     compares: tuple[str, ...] = ()
     """Pinned settings (``compat.Pin.name``) whose values the rule compares itself: runs that differ there are
     judged together, not as runs of two rule sets."""
