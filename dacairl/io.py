@@ -1,4 +1,4 @@
-"""Files: atomic writes, checkpoints, metrics CSV, and provenance of every run.
+"""Files: atomic writes, checkpoints, metrics CSV, records files (JSON lines), and provenance of every run.
 
 Everything this project writes goes through a temporary file and ``os.replace``, so a run killed
 mid-write leaves the previous file intact, never half of a new one.
@@ -15,6 +15,7 @@ import socket
 import subprocess
 import tempfile
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -190,3 +191,29 @@ def read_metrics(path: str | os.PathLike) -> dict[str, list[float]]:
         rows = list(csv.DictReader(f))
     keys = list(rows[0].keys()) if rows else []
     return {k: [float(r[k]) if r.get(k) not in (None, "") else math.nan for r in rows] for k in keys}
+
+
+def read_records(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """The records of a ``records.jsonl`` file, in file order ([] if it does not exist).
+
+    A line that is not a JSON object with a ``run_id`` (a truncated last line left by a crash, or
+    corruption) is skipped; one that is not the last line also gives a warning.
+    """
+    path = Path(path)
+    if not path.exists():
+        return []
+    lines = path.read_bytes().split(b"\n")
+    out = []
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+            if not isinstance(record, dict) or "run_id" not in record:
+                raise ValueError("not a record")
+        except ValueError:
+            if any(rest.strip() for rest in lines[i + 1:]):
+                warnings.warn(f"{path}: line {i + 1} is not a record; skipped", stacklevel=2)
+            continue
+        out.append(record)
+    return out

@@ -59,7 +59,7 @@ from dacairl.data import TransitionDataset, collect_expert_dataset, load_dataset
 from dacairl.envs import HARDCORE_SEEDS, env_info
 from dacairl.evaluate import EVAL_SEED_BASE, evaluate
 from dacairl.expert import load_expert
-from dacairl.io import atomic_write_bytes, atomic_write_json, provenance, read_metrics
+from dacairl.io import atomic_write_bytes, atomic_write_json, provenance, read_metrics, read_records
 from dacairl.lab.compat import PIPELINE_BEFORE, fill_before, pins_for
 from dacairl.learners.run import RunConfig
 from dacairl.policy import load_policy
@@ -550,8 +550,6 @@ def _published_source(results_dir: Path, stage: str, stages: _Stages) -> tuple[d
     trajectories apart), so a run published from another CPU never has this machine's fingerprint. Such a run
     still matches when everything else is equal and its data had the same recipe (environment, size, data seed):
     the same expert, other bits."""
-    from dacairl.lab.records import read_records  # records imports this module
-
     want, steps = stages.run_record(stage)
     target = _comparable(want)
     recipe = {**target, "expert": {k: v for k, v in target["expert"].items() if k != "fingerprint"}}

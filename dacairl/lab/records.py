@@ -12,11 +12,10 @@ from __future__ import annotations
 import json
 import math
 import os
-import warnings
 from pathlib import Path
 from typing import Any
 
-from dacairl.io import provenance, read_metrics
+from dacairl.io import provenance, read_metrics, read_records
 from dacairl.lab.experiments import ALGO_NAMES, PipelineSpec, RunSpec, TransferSpec
 from dacairl.lab.pipeline import STAGES, marker_path
 
@@ -39,32 +38,6 @@ def finite(x: Any) -> Any:
     if isinstance(x, (list, tuple)):
         return [finite(v) for v in x]
     return x
-
-
-def read_records(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """The records of a ``records.jsonl`` file, in file order ([] if it does not exist).
-
-    A line that is not a JSON object with a ``run_id`` (a truncated last line left by a crash, or
-    corruption) is skipped; one that is not the last line also gives a warning.
-    """
-    path = Path(path)
-    if not path.exists():
-        return []
-    lines = path.read_bytes().split(b"\n")
-    out = []
-    for i, line in enumerate(lines):
-        if not line.strip():
-            continue
-        try:
-            record = json.loads(line)
-            if not isinstance(record, dict) or "run_id" not in record:
-                raise ValueError("not a record")
-        except ValueError:
-            if any(rest.strip() for rest in lines[i + 1:]):
-                warnings.warn(f"{path}: line {i + 1} is not a record; skipped", stacklevel=2)
-            continue
-        out.append(record)
-    return out
 
 
 def append_record(path: str | os.PathLike, record: dict[str, Any]) -> None:
