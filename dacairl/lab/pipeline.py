@@ -550,9 +550,12 @@ def _published_source(results_dir: Path, stage: str, stages: _Stages) -> tuple[d
     trajectories apart), so a run published from another CPU never has this machine's fingerprint. Such a run
     still matches when everything else is equal and its data had the same recipe (environment, size, data seed):
     the same expert, other bits."""
+    def recipe_of(comparable: dict[str, Any]) -> dict[str, Any]:  # all but the expert data's bits
+        return {**comparable, "expert": {k: v for k, v in comparable["expert"].items() if k != "fingerprint"}}
+
     want, steps = stages.run_record(stage)
     target = _comparable(want)
-    recipe = {**target, "expert": {k: v for k, v in target["expert"].items() if k != "fingerprint"}}
+    recipe = recipe_of(target)
     here = provenance()["machine"]["cpu"]
     relaxed = None
     for path in sorted(results_dir.glob("*.jsonl")):
@@ -569,9 +572,7 @@ def _published_source(results_dir: Path, stage: str, stages: _Stages) -> tuple[d
                 if theirs == target:
                     return record, path, False
                 if (relaxed is None and (record.get("machine") or {}).get("cpu") != here
-                        and _data_seed(record) == stages.config.data_seed
-                        and {**theirs, "expert": {k: v for k, v in theirs["expert"].items()
-                                                  if k != "fingerprint"}} == recipe):
+                        and _data_seed(record) == stages.config.data_seed and recipe_of(theirs) == recipe):
                     relaxed = (record, path, True)
             except (KeyError, TypeError, AttributeError):  # a record of another kind (a reward-transfer run)
                 continue

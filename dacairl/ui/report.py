@@ -511,13 +511,14 @@ def table2_block(records: list[dict], size: str = "paper") -> str:
                     for algo in ("dac-airl", "airl-only", "dac")]
             lines.append(f"| {label.replace('->', ' -> ')} | {_settings(rules)} | " + " | ".join(paper + mine)
                          + f" | {_pipeline_status(_of(recs, pair))} |")
-    for rules, _, rows in groups or [((), [], {})]:
+    # one average row per rule set (one with '-' when nothing is run): the mean of the paper's scales' means
+    for settings, rows in [(_settings(rules), rows) for rules, _, rows in groups] or [("-", {})]:
         avg = {}
         for algo in ("dac-airl", "airl-only"):
             means = [rows.get(pair, {}).get(algo, {}).get("hardcore_mean") for pair in AUGMENTATIONS_HARDCORE]
             avg[algo] = None if None in means else sum(means) / len(means)
-        lines.append(f"| average | {_settings(rules) if groups else '-'} | {ref['average']['dac-airl']:.1f} | "
-                     f"{ref['average']['airl-only']:.1f} | {_fmt(avg['dac-airl'])} | {_fmt(avg['airl-only'])} | | |")
+        lines.append(f"| average | {settings} | {ref['average']['dac-airl']:.1f} | {ref['average']['airl-only']:.1f} | "
+                     f"{_fmt(avg['dac-airl'])} | {_fmt(avg['airl-only'])} | | |")
     if every:
         lines += ["", "The average is the mean of the three scales' means. How each arm ends its hardcore episodes "
                   "(final evaluation), beside its normal-terrain return. " + OUTCOME_NOTE, "",
@@ -790,8 +791,8 @@ def _judge_augmentation(records: list[dict], scales: tuple[tuple[int, int], ...]
     """DAC-AIRL above AIRL-only at every scale of ``scales`` (mean ``key`` over seeds where both finished);
     ``paper``: the paper's number per arm and n -> m, placed against this project's interval."""
     # the verdict rests on one rule set: today's if any of its pipelines finished, else the first that did
-    for rules, records in _by_rule_set(records):
-        done = {pair: both for pair in scales if (both := _paired(records, pair))}
+    for rules, group in _by_rule_set(records):
+        done = {pair: both for pair in scales if (both := _paired(group, pair))}
         if done:
             break
     else:
@@ -811,7 +812,7 @@ def _judge_augmentation(records: list[dict], scales: tuple[tuple[int, int], ...]
     if compat.rules_label(rules):
         text += f"; pipelines with {_settings(rules)} (the project's defaults before)"
     missing = [augmentation_label(*pair) for pair in scales if pair not in done]
-    text += (f"; not run: {', '.join(missing)}" if missing else "") + f"; {_budget(_finished(records))}"
+    text += (f"; not run: {', '.join(missing)}" if missing else "") + f"; {_budget(_finished(group))}"
     if not all(above):
         return Verdict(text, NOT_REPRODUCED)
     return Verdict(text, PARTIAL if missing else REPRODUCED)
