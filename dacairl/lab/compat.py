@@ -138,8 +138,7 @@ def fill_before(algorithm: dict[str, Any]) -> dict[str, Any]:
     """config.json's ``algorithm`` section (name, learner and the config) as it reads now: each setting of
     ``ADDED_SETTINGS`` and each pin that applies and that it lacks set to its value before, and each pin that
     does not apply left out, as are the settings of the learners it does not train with (two runs that differ
-    only there compute the same; a learner's settings renamed since, such as SAC's temperature, stay comparable
-    in the runs of the other learners)."""
+    only there compute the same)."""
     out = _copy(algorithm)
     algo, learner = out.get("name"), out.get("learner")
     if "disc_batch_size" in out:  # an adversarial algorithm's config
