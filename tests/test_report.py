@@ -68,12 +68,13 @@ def test_cli_report_check_names_the_stale_files_and_report_repairs_them(tmp_path
     current = report.render("<!-- claims:start -->\n<!-- claims:end -->\n", ["claims"])
     page.write_text(current.replace("<!-- claims:start -->\n", "<!-- claims:start -->\n| typed by hand |\n"))
     monkeypatch.setattr(report, "GENERATED", {page: ("claims",)})
+    monkeypatch.setattr(report, "QUOTING", {})
     monkeypatch.setattr("dacairl.ui.cli.ROOT", tmp_path)
     code, out, err = cli(["report", "--check"])
     assert code == 2 and out == ""
     assert err == "error: out of date with assets/: page.md; run `python -m dacairl report`\n"
     code, out, _ = cli(["report", "--json"])
-    assert code == 0 and json.loads(out) == {"rewritten": ["page.md"]} and page.read_text() == current
+    assert code == 0 and json.loads(out) == {"rewritten": ["page.md"], "unbacked": {}} and page.read_text() == current
     code, out, _ = cli(["report", "--check"])
     assert code == 0 and out == "generated files are up to date\n"
     code, out, _ = cli(["report"])
@@ -608,3 +609,35 @@ def test_table1_airl_row_of_todays_default_holds_the_airl_tuning_runs_that_train
     text = report.results_section()
     assert "| dacairl AIRL (ppo) | -55.5 (1 seed) |" in text and "-42.0" not in text
     assert "airl-tuning's" not in text
+
+
+def test_the_results_prose_quotes_only_numbers_its_tables_show():
+    assert report.unbacked_numbers() == {}, "edit the prose of docs/results.md: the tables moved"
+
+
+def test_unbacked_numbers_finds_a_quoted_result_no_table_shows(tmp_path):
+    page, other = tmp_path / "results.md", tmp_path / "README.md"
+    page.write_text("DAC averages -77.3 and AIRL -80.8, Fig. 8 190.6; not counted: 600k, -40, seed 1126, alpha 0.75,\n"
+                    "v1.2.3, x2.5y\n<!-- results:start -->\n| DAC | -77.3 [-82.3, -72.3] (2) |\n<!-- results:end -->\n")
+    other.write_text("<!-- claims:start -->\n| Fig. 8 | 190.6 |\n<!-- claims:end -->\nprose -80.8 is not a source\n")
+    assert report.unbacked_numbers({page: (page,)}) == {page: ["-80.8", "190.6"]}
+    assert report.unbacked_numbers({page: (page, other)}) == {page: ["-80.8"]}
+    page.write_text(page.read_text().replace("AIRL -80.8", "AIRL fell"))
+    assert report.unbacked_numbers({page: (page, other)}) == {}
+
+
+def test_cli_report_names_prose_that_quotes_a_number_no_table_shows(tmp_path, monkeypatch):
+    page = tmp_path / "page.md"
+    page.write_text(report.render("DAC averages -71.9.\n<!-- claims:start -->\n<!-- claims:end -->\n", ["claims"]))
+    assert "-71.9" not in report.claims_section()  # the prose quotes a number no table shows
+    monkeypatch.setattr(report, "GENERATED", {page: ("claims",)})
+    monkeypatch.setattr(report, "QUOTING", {page: (page,)})
+    monkeypatch.setattr("dacairl.ui.cli.ROOT", tmp_path)
+    code, out, err = cli(["report", "--check"])
+    assert code == 2 and out == ""
+    assert err == ("error: prose quotes numbers that no generated table shows: page.md quotes -71.9; "
+                   "edit the prose\n")
+    code, out, err = cli(["report", "--json"])
+    assert code == 0 and json.loads(out) == {"rewritten": [], "unbacked": {"page.md": ["-71.9"]}}
+    assert err == ("warning: prose quotes numbers that no generated table shows any more: page.md quotes -71.9; "
+                   "edit the prose\n")

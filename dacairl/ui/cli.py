@@ -36,7 +36,7 @@ from dacairl.ui.explorer import make_filmstrips, unfilmed_policies
 from dacairl.ui.labs import build_student_notebooks
 from dacairl.ui.notebooks import NOTEBOOKS_DIR, execute_all
 from dacairl.ui.plots import save_comparison_figure
-from dacairl.ui.report import ROOT, regenerate
+from dacairl.ui.report import ROOT, regenerate, unbacked_numbers
 
 EPILOG = """examples:
   python -m dacairl demo
@@ -648,16 +648,28 @@ def cmd_labs(args) -> dict:
 
 def cmd_report(args) -> dict:
     stale = regenerate(check=args.check, parser=build_parser())
-    names = [str(path.relative_to(ROOT)) for path in stale]
+    names = [_from_root(path) for path in stale]
+    unbacked = {_from_root(page): numbers for page, numbers in unbacked_numbers().items()}
+    says = "; ".join(f"{page} quotes {', '.join(numbers)}" for page, numbers in unbacked.items())
     if args.check:
         if stale:
             raise CLIError(f"out of date with assets/: {', '.join(names)}; run `python -m dacairl report`")
+        if unbacked:
+            raise CLIError(f"prose quotes numbers that no generated table shows: {says}; edit the prose")
         if not args.json:
             print("generated files are up to date")
         return {"stale": []}
     if not args.json:
         print("README.md and docs/ regenerated from assets/")
-    return {"rewritten": names}
+    if unbacked:  # the blocks are current; the hand-written text around them is the reader's to fix
+        print(f"warning: prose quotes numbers that no generated table shows any more: {says}; edit the prose",
+              file=sys.stderr)
+    return {"rewritten": names, "unbacked": unbacked}
+
+
+def _from_root(path: Path) -> str:
+    """``path`` relative to the repository (as the messages name files), else as given."""
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
 
 
 def _check_run_folder(args, learner: str, hidden: tuple[int, ...]) -> None:

@@ -14,7 +14,8 @@ from the command line's parser (which the caller passes in: ``python -m dacairl 
 
 A verdict follows a rule written in code beside its claim (``CLAIMS``) and printed under the table.
 ``regenerate(check=True, parser=build_parser())`` lists the files that are out of date without writing (the
-tests use it).
+tests use it). The prose around the blocks is written by hand; ``unbacked_numbers()`` lists the results it
+quotes that no block shows any more, so prose left behind by new runs is found too.
 """
 
 from __future__ import annotations
@@ -1176,6 +1177,29 @@ GENERATED: dict[Path, tuple[str, ...]] = {
     README: ("claims",), DOCS / "results.md": ("experts", "results"),
     DOCS / "benchmarks.md": ("speed", "imitation-speed", "mix-speed"), DOCS / "cli.md": ("cli",),
     DOCS / "findings" / "airl-tuning.md": ("airl-tuning",), DOCS / "findings" / "live-lessons.md": ("live",)}
+
+
+#: Each page whose hand-written prose quotes numbers of the generated tables, and the pages whose blocks those
+#: numbers come from.
+QUOTING: dict[Path, tuple[Path, ...]] = {DOCS / "results.md": (DOCS / "results.md", README)}
+#: A quoted result: a number with one decimal, as the tables print returns ("-77.3", "190.6").
+_QUOTED_NUMBER = re.compile(r"(?<![\w.])-?\d+\.\d(?!\d|\.\d)")
+_BLOCK = re.compile(r"<!-- ([a-z0-9-]+):start -->.*?<!-- \1:end -->", re.S)
+
+
+def unbacked_numbers(quoting: dict[Path, tuple[Path, ...]] | None = None) -> dict[Path, list[str]]:
+    """The numbers each page's prose (its text outside the generated blocks) quotes and none of its sources'
+    generated blocks shows: prose that new runs left stale, since only the blocks are rewritten. Pages with
+    none are left out."""
+    found = {}
+    for page, sources in (QUOTING if quoting is None else quoting).items():
+        prose = _BLOCK.sub("", page.read_text())
+        shown = {n for source in sources for block in _BLOCK.finditer(source.read_text())
+                 for n in _QUOTED_NUMBER.findall(block.group(0))}
+        missing = sorted({n for n in _QUOTED_NUMBER.findall(prose) if n not in shown}, key=float)
+        if missing:
+            found[page] = missing
+    return found
 
 
 def render(text: str, names: Iterable[str], parser: argparse.ArgumentParser | None = None) -> str:
