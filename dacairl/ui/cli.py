@@ -347,7 +347,8 @@ def _add_report(sub) -> None:
                        description="Rewrite the blocks between <!-- NAME:start/end --> markers in README.md, "
                                    "docs/results.md, docs/benchmarks.md and docs/cli.md from assets/ and the "
                                    "CLI's parsers.")
-    p.add_argument("--check", action="store_true", help="exit 2 if a generated file is out of date")
+    p.add_argument("--check", action="store_true", help="exit 2 if a generated file is out of date, or if the "
+                   "hand-written prose of docs/results.md quotes a result that no generated table shows")
     _common(p)
 
 
