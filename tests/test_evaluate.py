@@ -135,3 +135,22 @@ def test_an_eval_result_without_the_newer_fields_still_reads():
     """Records written before distances and falls were recorded load with them unknown (None)."""
     old = EvalResult("BipedalWalker-v3", False, [1], [10.0], [100], [0.0])
     assert old.fall_rate is None and old.mean_distance is None and "fell" not in str(old)
+
+
+def test_each_training_evaluation_logs_how_its_episodes_ended():
+    """A training run's periodic evaluation logs falls, distance and course share beside the return, on both
+    terrains: a progress record (a run still training) then tells standing from falling too."""
+    from dacairl.learners.run import RunConfig, evaluation_row
+
+    limp = lambda o: np.zeros((len(o), 4), dtype=np.float32)  # noqa: E731 - falls within a few dozen steps
+    row, record = evaluation_row(limp, RunConfig(env_id="BipedalWalker-v3", eval_episodes=2, eval_hardcore=True))
+    assert row["eval/fall_rate"] == 1.0 and row["eval/hardcore_fall_rate"] == 1.0
+    assert row["eval/distance_mean"] == pytest.approx(np.mean(record["distances"]))
+    assert row["eval/course_share"] == pytest.approx(np.mean(record["course_shares"]))
+    hardcore = record["hardcore"]
+    assert row["eval/hardcore_distance_mean"] == pytest.approx(np.mean(hardcore["distances"]))
+    assert row["eval/hardcore_course_share"] == pytest.approx(np.mean(hardcore["course_shares"]))
+    assert row["eval/hardcore_length_mean"] == np.mean(hardcore["lengths"]) < 1600
+    pendulum, _ = evaluation_row(zero_policy, RunConfig(env_id=ENV, eval_episodes=1))
+    assert pendulum["eval/fall_rate"] == 1.0 and "eval/distance_mean" in pendulum
+    assert not any("course_share" in key or "hardcore" in key for key in pendulum)  # neither has a course

@@ -12,7 +12,7 @@ from cli_helpers import cli
 from dacairl.lab.experiments import grid
 from dacairl.lab.records import append_record, read_records
 from dacairl.lab import compat
-from dacairl.lab.results import (arm_of, augmentation_of, final_table, load_results, progress_records, publish,
+from dacairl.lab.results import (arm_of, augmentation_of, episode_outcomes, final_table, load_results, progress_records, publish,
                              shipped_policy, spec_for, steps_to, twin_records)
 
 
@@ -26,6 +26,7 @@ def _record(spec, steps, final, hardcore=None, curve=None):
 def _write_metrics(run_dir, rows):
     run_dir.mkdir(parents=True)
     keys = ["step", "eval/return_mean", "eval/return_std", "time/wall_s"]
+    keys += sorted({k for r in rows for k in r} - set(keys))
     lines = [",".join(keys)] + [",".join("" if r.get(k) is None else str(r[k]) for k in keys) for r in rows]
     (run_dir / "metrics.csv").write_text("\n".join(lines) + "\n")
 
@@ -53,6 +54,29 @@ def test_progress_record_reads_the_curve_so_far(tmp_path, specs):
     empty = tmp_path / specs[1].run_id
     _write_metrics(empty, [{"step": 500}])
     assert progress_records(empty) == []  # no evaluation yet: nothing to show
+
+
+def test_progress_record_says_how_the_last_evaluation_ended(tmp_path):
+    """A run still training shows its last evaluation's falls, length, distance and course share, as a finished
+    run's final one does; rows logged before evaluations recorded them leave those unknown."""
+    spec = next(s for s in grid("domain-shift", "quick") if s.algo == "dac")
+    run_dir = tmp_path / spec.run_id
+    _write_metrics(run_dir, [{"step": 1000, "eval/return_mean": 12.5, "eval/hardcore_return_mean": -30.0,
+                              "eval/fall_rate": 0.5, "eval/length_mean": 900.0, "eval/distance_mean": 40.0,
+                              "eval/course_share": 0.45, "eval/hardcore_fall_rate": 0.25,
+                              "eval/hardcore_length_mean": 1600.0, "eval/hardcore_distance_mean": 3.0,
+                              "eval/hardcore_course_share": 0.03}])
+    (rec,) = progress_records(run_dir)
+    assert episode_outcomes(rec["final_eval"], spec.env_id) == {
+        "fall_rate": 0.5, "mean_length": 900.0, "mean_distance": 40.0, "course_share": 0.45}
+    assert episode_outcomes(rec["final_hardcore_eval"], spec.env_id) == {
+        "fall_rate": 0.25, "mean_length": 1600.0, "mean_distance": 3.0, "course_share": 0.03}
+    old = tmp_path / "old" / spec.run_id
+    _write_metrics(old, [{"step": 1000, "eval/return_mean": 12.5, "eval/hardcore_return_mean": -30.0}])
+    (rec,) = progress_records(old)
+    assert rec["final_hardcore_eval"] == {"mean": -30.0}
+    assert episode_outcomes(rec["final_hardcore_eval"], spec.env_id) == {
+        "fall_rate": None, "mean_length": None, "mean_distance": None, "course_share": None}
 
 
 def test_progress_of_a_run_made_before_the_absorbing_pin(tmp_path, specs):

@@ -25,8 +25,11 @@ RECORDS_FILE = "records.jsonl"
 #: Columns of a run's metrics.csv that make up a record's learning curve (rows with an evaluation).
 #: ``charts/episodic_return`` is the training episodes' return (the exploring policy) beside the
 #: deterministic evaluation: for PPO the two can differ by hundreds.
-CURVE_COLUMNS: tuple[str, ...] = ("eval/return_mean", "eval/return_std", "eval/hardcore_return_mean",
-                                  "charts/episodic_return", "time/wall_s")
+CURVE_COLUMNS: tuple[str, ...] = (
+    "eval/return_mean", "eval/return_std", "eval/hardcore_return_mean", "charts/episodic_return", "time/wall_s",
+    # how each evaluation's episodes ended (``learners.run.evaluation_row``): returns alone hide standing vs falling
+    *(f"eval/{terrain}{outcome}" for terrain in ("", "hardcore_")
+      for outcome in ("length_mean", "fall_rate", "distance_mean", "course_share")))
 
 
 def finite(x: Any) -> Any:

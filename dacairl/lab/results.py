@@ -153,11 +153,26 @@ def progress_records(run_dir: str | os.PathLike) -> list[dict[str, Any]]:
         out.append(finite({
             **identity, "complete": False,
             "steps": int(last["step"]), "wall_time_s": last.get("time/wall_s"),
-            "final_eval": {"mean": last["eval/return_mean"], "std": last.get("eval/return_std")},
-            "final_hardcore_eval": None if hardcore is None or hardcore != hardcore else {"mean": hardcore},
+            "final_eval": {"mean": last["eval/return_mean"], "std": last.get("eval/return_std"),
+                           **_last_outcomes(last, "eval/")},
+            "final_hardcore_eval": None if hardcore is None or hardcore != hardcore else {
+                "mean": hardcore, **_last_outcomes(last, "eval/hardcore_")},
             "curve": so_far, "commit": prov["commit"], "machine": prov["machine"], "time_utc": prov["time_utc"],
         }))
     return out
+
+
+#: The summary keys of an evaluation record and the ``metrics.csv`` columns (after ``eval/`` or
+#: ``eval/hardcore_``) that a periodic evaluation writes them to (``learners.run.evaluation_row``).
+_OUTCOME_COLUMNS = {"mean_length": "length_mean", "fall_rate": "fall_rate", "mean_distance": "distance_mean",
+                    "course_share": "course_share"}
+
+
+def _last_outcomes(last: dict[str, float], prefix: str) -> dict[str, float]:
+    """The outcome summary of the last evaluation in a metrics row (the columns it has; none in rows written
+    before evaluations logged them)."""
+    return {key: last[prefix + column] for key, column in _OUTCOME_COLUMNS.items()
+            if last.get(prefix + column) is not None and last[prefix + column] == last[prefix + column]}
 
 
 def publish(sweep_dir: str | os.PathLike, results_dir: str | os.PathLike | None = None,
@@ -314,7 +329,8 @@ def episode_outcomes(evaluation: dict[str, Any] | None, env_id: str) -> dict[str
     | course_share | mean share of the course reached (``course_shares``, BipedalWalker) |
 
     On hardcore terrain a policy that stands without walking scores about -15 to -40 and one that falls at
-    the first obstacle -60 to -100, so the return alone cannot tell transfer from standing still.
+    the first obstacle -60 to -100, so the return alone cannot tell transfer from standing still. A progress
+    record's evaluation holds no episodes, only these keys of its last evaluation (``progress_records``).
     """
     ev = evaluation or {}
     fell = ev.get("fell") or []
@@ -322,11 +338,11 @@ def episode_outcomes(evaluation: dict[str, Any] | None, env_id: str) -> dict[str
     if not fell and final_rewards and env_id.startswith("BipedalWalker"):
         fell = [reward == FALL_REWARD for reward in final_rewards]
     lengths = ev.get("lengths") or []
-    return {
-        "fall_rate": float(np.mean(fell)) if fell else None,
+    return {  # per episode where the record has them; else the summary of a progress record (``_last_outcomes``)
+        "fall_rate": float(np.mean(fell)) if fell else ev.get("fall_rate"),
         "mean_length": float(np.mean(lengths)) if lengths else ev.get("mean_length"),
-        "mean_distance": _mean(ev.get("distances") or []),
-        "course_share": _mean(ev.get("course_shares") or []),
+        "mean_distance": _mean(ev.get("distances") or []) if ev.get("distances") else ev.get("mean_distance"),
+        "course_share": _mean(ev.get("course_shares") or []) if ev.get("course_shares") else ev.get("course_share"),
     }
 
 

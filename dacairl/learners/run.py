@@ -91,17 +91,32 @@ def evaluation_row(policy, run: RunConfig) -> tuple[dict[str, float], dict[str, 
     under that change of physics.
     """
     ev = evaluate(policy, run.env_id, episodes=run.eval_episodes, seed=EVAL_SEED_BASE, shift=run.shift)
-    row = {"eval/return_mean": ev.mean, "eval/return_std": ev.std, "eval/length_mean": ev.mean_length}
+    row = {"eval/return_mean": ev.mean, "eval/return_std": ev.std, "eval/length_mean": ev.mean_length,
+           **_outcome_metrics(ev, "eval/")}
     record = ev.to_dict()
     if run.eval_hardcore and env_info(run.env_id).has_hardcore:
         hc = evaluate(policy, run.env_id, hardcore=True, seeds=HARDCORE_SEEDS)
-        row["eval/hardcore_return_mean"] = hc.mean
+        row.update({"eval/hardcore_return_mean": hc.mean, "eval/hardcore_length_mean": hc.mean_length,
+                    **_outcome_metrics(hc, "eval/hardcore_")})
         record["hardcore"] = hc.to_dict()
     if run.eval_shift is not None:
         sh = evaluate(policy, run.env_id, episodes=run.eval_episodes, seed=EVAL_SEED_BASE, shift=run.eval_shift)
         row["eval/shifted_return_mean"] = sh.mean
         record["shifted"] = {**sh.to_dict(), "shift": run.eval_shift.label()}
     return row, record
+
+
+def _outcome_metrics(ev, prefix: str) -> dict[str, float]:
+    """How an evaluation's episodes ended, beside the return (a walker that stands and one that falls can score
+    alike): ``<prefix>fall_rate``, ``<prefix>distance_mean`` and, on BipedalWalker, ``<prefix>course_share``."""
+    row = {}
+    if ev.fall_rate is not None:
+        row[prefix + "fall_rate"] = ev.fall_rate
+    if ev.mean_distance is not None:
+        row[prefix + "distance_mean"] = ev.mean_distance
+    if ev.course_shares:
+        row[prefix + "course_share"] = float(np.mean(ev.course_shares))
+    return row
 
 
 def finish_run(run_dir: Path | None, algo: str, step: int, wall: float, history: list[dict[str, Any]],
