@@ -596,7 +596,8 @@ def fig10_block(records: list[dict], size: str) -> str:
                      f"{_cell(row['hardcore_last_by_run'].values())} | " + " | ".join(_outcome_cells(row)) + " | "
                      f"{_cell(row['normal_by_run'].values())} | {_cell(row['normal_last_by_run'].values())} |"
                      + (f" {per_run} |" if by_seed else "") + f" {_status(row)} |")
-    return "\n".join(lines + ["", OUTCOME_NOTE + " The outcome columns read each run's final evaluation."])
+    return "\n".join(lines + ["", OUTCOME_NOTE + " The outcome columns read each run's final evaluation (a run "
+                                                "still training: its latest one)."])
 
 
 # ------------------------------------------------------------------------------------------------
