@@ -341,8 +341,8 @@ def episode_outcomes(evaluation: dict[str, Any] | None, env_id: str) -> dict[str
     return {  # per episode where the record has them; else the summary of a progress record (``_last_outcomes``)
         "fall_rate": float(np.mean(fell)) if fell else ev.get("fall_rate"),
         "mean_length": float(np.mean(lengths)) if lengths else ev.get("mean_length"),
-        "mean_distance": _mean(ev.get("distances") or []) if ev.get("distances") else ev.get("mean_distance"),
-        "course_share": _mean(ev.get("course_shares") or []) if ev.get("course_shares") else ev.get("course_share"),
+        "mean_distance": _mean(ev["distances"]) if ev.get("distances") else ev.get("mean_distance"),
+        "course_share": _mean(ev["course_shares"]) if ev.get("course_shares") else ev.get("course_share"),
     }
 
 
