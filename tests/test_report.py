@@ -310,7 +310,13 @@ def test_a_claim_without_paper_runs_is_lab_size_only_or_not_yet_run():
     v = report.verdict_of(claim, [], lab)
     assert v.verdict == report.LAB_SIZE_ONLY and v.ours.startswith("`--size lab` only: hardcore return AIRL -50.0")
     assert report.verdict_of(claim, [], []).verdict == report.NOT_YET_RUN
-    assert report.verdict_of(claim, [_run("dac", complete=False, hardcore=0.0)], []).verdict == report.NOT_YET_RUN
+    running = [_run("dac", complete=False, hardcore=0.0, steps=120_000), _run("airl", complete=False, steps=230_000)]
+    v = report.verdict_of(claim, running, [])
+    assert v.verdict == report.NOT_YET_RUN
+    assert v.ours == "no finished run; at the paper's budget 2 runs still training, the furthest at 230k of 600k steps"
+    v = report.verdict_of(claim, running[:1], lab)  # the lab's verdict, and the paper-size run on its way
+    assert v.verdict == report.LAB_SIZE_ONLY
+    assert v.ours.endswith("; at the paper's budget 1 run still training, the furthest at 120k of 600k steps")
     assert report.verdict_of(claim, lab, []).verdict == report.REPRODUCED
 
 

@@ -1076,8 +1076,18 @@ def verdict_of(claim: Claim, paper_records: list[dict], lab_records: list[dict])
         return at_paper
     at_lab = judge_by_rule_set(claim, lab_records)
     if at_lab is not None:
-        return Verdict(f"`--size lab` only: {at_lab.ours}", LAB_SIZE_ONLY)
-    return Verdict("no finished run", NOT_YET_RUN)
+        return Verdict(f"`--size lab` only: {at_lab.ours}{_training(paper_records)}", LAB_SIZE_ONLY)
+    return Verdict(f"no finished run{_training(paper_records)}", NOT_YET_RUN)
+
+
+def _training(paper_records: list[dict]) -> str:
+    """'; at the paper's budget 2 runs still training, the furthest at 230k of 600k steps' ('' for none)."""
+    running = [r for r in paper_records if r.get("complete") is False]
+    if not running:
+        return ""
+    furthest = max(running, key=lambda r: r["steps"] / r["target_steps"])
+    return (f"; at the paper's budget {_plural(len(running), 'run')} still training, the furthest at "
+            f"{_k(furthest['steps'])} of {_k(furthest['target_steps'])} steps")
 
 
 def claims_section() -> str:
