@@ -124,6 +124,7 @@ def test_a_verdict_rests_on_the_runs_of_one_rule_set_and_names_it():
     assert v.verdict == report.REPRODUCED
     assert v.ours.startswith("hardcore return AIRL -55.0 [-55.0, -55.0] (2) (paper -56.6 outside the interval")
     assert v.ours.endswith("600k steps; runs with policy action in s_a, s_a rows in the actor loss, DAC loss 0.5 x BCE")
+    assert "; AIRL's mean minus DAC's +35; 600k steps" in v.ours  # by how much "above" is above
     new = [_run("dac", seed=2, hardcore=-40.0, normal=300.0, algorithm=today)]  # today's rules decide once they have a run
     v = report.verdict_of(claim, airl + old + new, [])
     assert v.verdict == report.NOT_REPRODUCED  # -40 alone, never pooled with the old runs' -90

@@ -755,8 +755,10 @@ def judge_domain_shift(records: list[dict], expert: Callable[[str], float] = exp
         summary = _returns(runs, "final_hardcore_eval")
         parts.append(f"{name} {summary} ({summary.versus(ref[name.lower()])}; {_falls(runs)}; walks on normal "
                      f"terrain in {_walking(runs, expert)} of {_plural(len(runs))})")
-    text = "hardcore return " + ", ".join(parts) + f"; {_budget(dac + airl)}"
-    if _returns(airl, "final_hardcore_eval").mean <= _returns(dac, "final_hardcore_eval").mean:
+    margin = _returns(airl, "final_hardcore_eval").mean - _returns(dac, "final_hardcore_eval").mean
+    # the margin is printed: "above" by a hair reads the same as by 20 in the verdict alone
+    text = "hardcore return " + ", ".join(parts) + f"; AIRL's mean minus DAC's {margin:+.3g}; {_budget(dac + airl)}"
+    if margin <= 0:
         return Verdict(text, NOT_REPRODUCED)
     return Verdict(text, REPRODUCED if 2 * _walking(airl, expert) >= len(airl) else PARTIAL)
 
