@@ -12,8 +12,8 @@ from cli_helpers import cli
 from dacairl.lab.experiments import grid
 from dacairl.lab.records import append_record, read_records
 from dacairl.lab import compat
-from dacairl.lab.results import (arm_of, augmentation_of, episode_outcomes, final_table, load_results, progress_records, publish,
-                             shipped_policy, spec_for, steps_to, twin_records)
+from dacairl.lab.results import (arm_of, augmentation_of, episode_outcomes, final_table, load_results,
+                                 progress_records, publish, shipped_policy, spec_for, steps_to, twin_records)
 
 
 def _record(spec, steps, final, hardcore=None, curve=None):

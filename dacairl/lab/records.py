@@ -18,6 +18,7 @@ from typing import Any
 from dacairl.io import provenance, read_metrics, read_records
 from dacairl.lab.experiments import ALGO_NAMES, PipelineSpec, RunSpec, TransferSpec
 from dacairl.lab.pipeline import STAGES, marker_path
+from dacairl.learners.run import OUTCOME_COLUMNS
 
 #: Version of the record format written to ``records.jsonl``.
 RECORD_VERSION = 1
@@ -27,9 +28,8 @@ RECORDS_FILE = "records.jsonl"
 #: deterministic evaluation: for PPO the two can differ by hundreds.
 CURVE_COLUMNS: tuple[str, ...] = (
     "eval/return_mean", "eval/return_std", "eval/hardcore_return_mean", "charts/episodic_return", "time/wall_s",
-    # how each evaluation's episodes ended (``learners.run.evaluation_row``): returns alone hide standing vs falling
-    *(f"eval/{terrain}{outcome}" for terrain in ("", "hardcore_")
-      for outcome in ("length_mean", "fall_rate", "distance_mean", "course_share")))
+    # how each evaluation's episodes ended: returns alone hide standing vs falling
+    *(f"eval/{terrain}{column}" for terrain in ("", "hardcore_") for column in OUTCOME_COLUMNS))
 
 
 def finite(x: Any) -> Any:

@@ -45,6 +45,7 @@ from dacairl.lab.experiments import (ALGO_NAMES, EXPERIMENTS, PIPELINE_ARMS, SIZ
                                      augmentation_label, spec_from_dict)
 from dacairl.lab.pipeline import STAGES, PipelineConfig, done_stages
 from dacairl.lab.records import curve, finite, read_records
+from dacairl.learners.run import OUTCOME_COLUMNS
 from dacairl.policy import load_policy
 
 RESULTS_DIR = Path(__file__).resolve().parents[2] / "assets" / "results"
@@ -162,16 +163,10 @@ def progress_records(run_dir: str | os.PathLike) -> list[dict[str, Any]]:
     return out
 
 
-#: The summary keys of an evaluation record and the ``metrics.csv`` columns (after ``eval/`` or
-#: ``eval/hardcore_``) that a periodic evaluation writes them to (``learners.run.evaluation_row``).
-_OUTCOME_COLUMNS = {"mean_length": "length_mean", "fall_rate": "fall_rate", "mean_distance": "distance_mean",
-                    "course_share": "course_share"}
-
-
 def _last_outcomes(last: dict[str, float], prefix: str) -> dict[str, float]:
-    """The outcome summary of the last evaluation in a metrics row (the columns it has; none in rows written
-    before evaluations logged them)."""
-    return {key: last[prefix + column] for key, column in _OUTCOME_COLUMNS.items()
+    """The outcome summary (``OUTCOME_COLUMNS``) of the last evaluation in a metrics row: the columns it has,
+    none in rows written before evaluations logged them."""
+    return {key: last[prefix + column] for column, key in OUTCOME_COLUMNS.items()
             if last.get(prefix + column) is not None and last[prefix + column] == last[prefix + column]}
 
 

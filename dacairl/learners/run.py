@@ -106,9 +106,16 @@ def evaluation_row(policy, run: RunConfig) -> tuple[dict[str, float], dict[str, 
     return row, record
 
 
+#: How an evaluation's episodes ended, beside the return (a walker that stands and one that falls can score
+#: alike): each ``metrics.csv`` column (after ``eval/`` or ``eval/hardcore_``) and the summary key it holds in
+#: a record's evaluation (``lab.results.episode_outcomes``).
+OUTCOME_COLUMNS: dict[str, str] = {"length_mean": "mean_length", "fall_rate": "fall_rate",
+                                   "distance_mean": "mean_distance", "course_share": "course_share"}
+
+
 def _outcome_metrics(ev, prefix: str) -> dict[str, float]:
-    """How an evaluation's episodes ended, beside the return (a walker that stands and one that falls can score
-    alike): ``<prefix>fall_rate``, ``<prefix>distance_mean`` and, on BipedalWalker, ``<prefix>course_share``."""
+    """``<prefix>fall_rate``, ``<prefix>distance_mean`` and, on BipedalWalker, ``<prefix>course_share`` of an
+    evaluation (the columns of ``OUTCOME_COLUMNS`` but the length, which the caller logs)."""
     row = {}
     if ev.fall_rate is not None:
         row[prefix + "fall_rate"] = ev.fall_rate

@@ -649,8 +649,8 @@ def cmd_labs(args) -> dict:
 
 def cmd_report(args) -> dict:
     stale = regenerate(check=args.check, parser=build_parser())
-    names = [_from_root(path) for path in stale]
-    unbacked = {_from_root(page): numbers for page, numbers in unbacked_numbers().items()}
+    names = [str(path.relative_to(ROOT)) for path in stale]
+    unbacked = {str(page.relative_to(ROOT)): numbers for page, numbers in unbacked_numbers().items()}
     says = "; ".join(f"{page} quotes {', '.join(numbers)}" for page, numbers in unbacked.items())
     if args.check:
         if stale:
@@ -666,11 +666,6 @@ def cmd_report(args) -> dict:
         print(f"warning: prose quotes numbers that no generated table shows any more: {says}; edit the prose",
               file=sys.stderr)
     return {"rewritten": names, "unbacked": unbacked}
-
-
-def _from_root(path: Path) -> str:
-    """``path`` relative to the repository (as the messages name files), else as given."""
-    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
 
 
 def _check_run_folder(args, learner: str, hidden: tuple[int, ...]) -> None:
