@@ -124,7 +124,8 @@ def test_a_verdict_rests_on_the_runs_of_one_rule_set_and_names_it():
     assert v.verdict == report.REPRODUCED
     assert v.ours.startswith("hardcore return AIRL -55.0 [-55.0, -55.0] (2) (paper -56.6 outside the interval")
     assert v.ours.endswith("600k steps; runs with policy action in s_a, s_a rows in the actor loss, DAC loss 0.5 x BCE")
-    assert "; AIRL's mean minus DAC's +35; 600k steps" in v.ours  # by how much "above" is above
+    # by how much "above" is above, and whether the seeds tell the two apart
+    assert "; AIRL's mean minus DAC's +35.0 [+35.0, +35.0], the interval lies above 0; 600k steps" in v.ours
     new = [_run("dac", seed=2, hardcore=-40.0, normal=300.0, algorithm=today)]  # today's rules decide once they have a run
     v = report.verdict_of(claim, airl + old + new, [])
     assert v.verdict == report.NOT_REPRODUCED  # -40 alone, never pooled with the old runs' -90
@@ -214,12 +215,17 @@ def test_augmentation_verdicts_need_every_scale(experiment, key, judge):
     assert judge([]) is None
     v = judge(first)
     assert v.verdict == report.PARTIAL and "-50.0 (1 seed) vs -60.0 (1 seed)" in v.ours and "not run:" in v.ours
+    assert "per-seed difference +10.0 (no interval with 1 pair)" in v.ours
     if experiment == "augmentation-hardcore":  # Table 2 prints numbers: each is placed against the interval
         assert "DAC-AIRL paper -59.8, no interval with 1 seed" in v.ours
     every = [r for pair in scales for r in _pipeline(experiment, pair, 0, -50.0, -60.0, key)]
     assert judge(every).verdict == report.REPRODUCED
     worse = _pipeline(experiment, scales[1], 1, -90.0, -60.0, key)  # seed 1 of scale 2: mean -70 vs -60
-    assert judge(every + worse).verdict == report.NOT_REPRODUCED
+    v = judge(every + worse)
+    assert v.verdict == report.NOT_REPRODUCED
+    # paired by seed: the differences +10 and -30, resampled as pairs
+    assert "-70.0 [-90.0, -50.0] (2) vs -60.0 [-60.0, -60.0] (2), per-seed difference -10.0 [-30.0, +10.0], the " \
+           "interval holds 0" in v.ours
     unpaired = [r for r in worse if r["algo"] != "airl-only"]  # a seed without its AIRL-only does not count
     assert judge(every + unpaired).verdict == report.REPRODUCED
 
@@ -274,6 +280,7 @@ def test_reward_transfer_verdict_compares_ppo_on_g_with_ppo_on_d():
     assert v.verdict == report.REPRODUCED
     assert v.ours.startswith("hardcore return of PPO on g -50.0 [") and "on D -85.0 [" in v.ours
     assert "on the env reward 10.0 (1 seed)" in v.ours and v.ours.endswith("; 600k steps")
+    assert "; g's mean minus D's +35.0 [+20.0, +50.0], the interval lies above 0; 600k steps" in v.ours
     assert report.judge_reward_transfer([g[0]] + d[:1] + [arm("dac-d", 2, 0.0)]).verdict == report.NOT_REPRODUCED
     block = report.transfer_block([*g, *d, arm("env", 0, 10.0), arm("airl-g", 2, -300.0, complete=False)])
     rows = [line for line in block.splitlines() if line.startswith("| PPO on")]

@@ -40,7 +40,7 @@ from dacairl.lab.live import LESSONS, first_at, load_live, published_seeds
 from dacairl.lab.pipeline import REACHED_SHARE
 from dacairl.lab.results import (LAST_EVALS, alpha_of, arm_of, augmentation_of, episode_outcomes, final_table,
                                  load_pipeline_results, load_results, steps_to)
-from dacairl.lab.stats import SeedSummary, summarize
+from dacairl.lab.stats import Difference, SeedSummary, difference, summarize
 
 ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
@@ -742,6 +742,15 @@ def _returns(records: Iterable[dict], key: str) -> SeedSummary | None:
     return _summary((r.get(key) or {}).get("mean") for r in records)
 
 
+def _difference(a: list[dict], b: list[dict], key: str, paired: bool = False) -> Difference:
+    """Mean final ``key`` return of runs ``a`` minus that of runs ``b``, with its interval (``stats.difference``);
+    ``paired``: ``a[i]`` and ``b[i]`` are one seed's two arms."""
+    def values(runs: list[dict]) -> list[float]:
+        return [v for r in runs if (v := (r.get(key) or {}).get("mean")) is not None and math.isfinite(v)]
+
+    return difference(values(a), values(b), paired=paired)
+
+
 def judge_domain_shift(records: list[dict], expert: Callable[[str], float] = expert_return) -> Verdict | None:
     """Table 1: AIRL's mean hardcore return is above DAC's, and AIRL walks on normal terrain."""
     finished = _finished(records)
@@ -755,10 +764,10 @@ def judge_domain_shift(records: list[dict], expert: Callable[[str], float] = exp
         summary = _returns(runs, "final_hardcore_eval")
         parts.append(f"{name} {summary} ({summary.versus(ref[name.lower()])}; {_falls(runs)}; walks on normal "
                      f"terrain in {_walking(runs, expert)} of {_plural(len(runs))})")
-    margin = _returns(airl, "final_hardcore_eval").mean - _returns(dac, "final_hardcore_eval").mean
-    # the margin is printed: "above" by a hair reads the same as by 20 in the verdict alone
-    text = "hardcore return " + ", ".join(parts) + f"; AIRL's mean minus DAC's {margin:+.3g}; {_budget(dac + airl)}"
-    if margin <= 0:
+    margin = _difference(airl, dac, "final_hardcore_eval")
+    # the difference and its interval are printed: "above" by a hair reads the same as by 20 in the verdict alone
+    text = "hardcore return " + ", ".join(parts) + f"; AIRL's mean minus DAC's {margin}; {_budget(dac + airl)}"
+    if margin.mean <= 0:
         return Verdict(text, NOT_REPRODUCED)
     return Verdict(text, REPRODUCED if 2 * _walking(airl, expert) >= len(airl) else PARTIAL)
 
@@ -772,13 +781,13 @@ def judge_reward_transfer(records: list[dict]) -> Verdict | None:
         return None
     names = {"airl-g": "on g", "dac-d": "on D", "env": "on the env reward"}
     text = "hardcore return of PPO " + ", ".join(
-        f"{names[arm]} {_returns(runs, 'final_hardcore_eval')} ({_falls(runs)})" for arm, runs in arms.items() if runs
-    ) + f"; {_budget(finished)}"
+        f"{names[arm]} {_returns(runs, 'final_hardcore_eval')} ({_falls(runs)})" for arm, runs in arms.items() if runs)
     missing = [names[arm] for arm in ("airl-g", "dac-d") if not arms[arm]]
     if missing:
-        return Verdict(f"{text}; no finished run {' or '.join(missing)} yet", NOT_YET_RUN)
-    better = _returns(arms["airl-g"], "final_hardcore_eval").mean > _returns(arms["dac-d"], "final_hardcore_eval").mean
-    return Verdict(text, REPRODUCED if better else NOT_REPRODUCED)
+        return Verdict(f"{text}; {_budget(finished)}; no finished run {' or '.join(missing)} yet", NOT_YET_RUN)
+    gap = _difference(arms["airl-g"], arms["dac-d"], "final_hardcore_eval")
+    return Verdict(f"{text}; g's mean minus D's {gap}; {_budget(finished)}",
+                   REPRODUCED if gap.mean > 0 else NOT_REPRODUCED)
 
 
 def _paired(records: list[dict], pair: tuple[int, int]) -> list[dict[str, dict]]:
@@ -806,7 +815,8 @@ def _judge_augmentation(records: list[dict], scales: tuple[tuple[int, int], ...]
         label = augmentation_label(*pair)
         summaries = {arm: _returns((a[arm] for a in both), key) for arm in ("dac-airl", "airl-only")}
         above.append(summaries["dac-airl"].mean > summaries["airl-only"].mean)
-        text = f"{label} {summaries['dac-airl']} vs {summaries['airl-only']}"
+        gap = _difference([a["dac-airl"] for a in both], [a["airl-only"] for a in both], key, paired=True)
+        text = f"{label} {summaries['dac-airl']} vs {summaries['airl-only']}, per-seed difference {gap}"
         if paper is not None:
             text += " (" + "; ".join(
                 f"{ALGO_NAMES[arm]} {summaries[arm].versus(paper[arm][label])}, "
@@ -1100,7 +1110,10 @@ def claims_section() -> str:
                      f"**{v.verdict}** |")
     lines += ["", "A number over several run seeds is their mean, its 95% bootstrap interval and the seed count, "
                   "'-94.5 [-105.8, -83.5] (4)'; beside it, whether the paper's number lies inside that interval "
-                  "(with one seed there is none). Falls are the share of the final evaluation's hardcore episodes "
+                  "(with one seed there is none). Where a claim says one method beats another, the difference "
+                  "of their means is shown with its 95% bootstrap interval (per seed for the two arms of one "
+                  "seed's pipeline): an interval that holds 0 says these seeds do not tell the two apart, whatever "
+                  "the verdict, which compares the means. Falls are the share of the final evaluation's hardcore episodes "
                   "that end in a fall; on hardcore a policy that stands still scores about -15 to -40 and one that "
                   "falls at the first obstacle -60 to -100, so a verdict on hardcore returns also names the falls "
                   "and whether the runs walk on normal terrain.", "", "Only finished runs of the paper's budget (`--size paper`) decide a verdict; where only lab-size "
