@@ -28,7 +28,7 @@ Every file is written atomically (``dacairl.io``), and a stage's marker only aft
 A rerun of the same command checks each marker (its outputs exist, unchanged) and continues at the
 first unfinished stage. A stage that another folder already holds with the same inputs is copied from there
 (``reuse_from``): another pipeline folder, a training run folder, or a results folder (``assets/results``),
-whose published finished runs lend their shipped policies, so that a machine wiped between sessions need not
+whose published finished runs lend their shipped policies, so that a fresh checkout on another machine need not
 train a 600k-step DAC again. A training stage continues from its run folder's checkpoint (the trainers'
 ``resume=True``). A folder made with other settings, a marker whose output is missing or changed,
 or a marker after an unfinished stage raises ``PipelineError`` (a ``ValueError``) that says what to do.
@@ -543,7 +543,7 @@ def _published_source(results_dir: Path, stage: str, stages: _Stages) -> tuple[d
     """The first finished run published in ``results_dir`` that is training stage ``stage`` (its record, the
     records file, and whether only the expert data's recipe matched): the same config.json record as ``same_run``
     compares (settings, expert data fingerprint, seed, steps) and every file ``PUBLISHED_FILES`` requires shipped.
-    On a machine wiped between sessions this is how a pipeline reuses a 600k-step DAC run: its run folder is gone,
+    On a fresh checkout this is how a pipeline reuses a 600k-step DAC run: its run folder is gone,
     its published policy is not.
 
     The expert data's bits depend on the CPU that rolled the expert out (its float rounding steers the walker's
