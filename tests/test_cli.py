@@ -62,6 +62,16 @@ def test_every_subcommand_has_help(capsys):
         assert "usage: python -m dacairl " + " ".join(cmd) in out, cmd
 
 
+def test_every_subcommand_explains_itself_in_its_help():
+    """`--help` of each command says what it does, not only its options."""
+    parser = build_parser()
+    for cmd in _subcommands(parser):
+        sub = parser
+        for name in cmd:
+            sub = next(a for a in sub._actions if isinstance(a, argparse._SubParsersAction)).choices[name]
+        assert sub.description and len(sub.description) > 40, cmd
+
+
 def test_python_dash_m_help():
     proc = subprocess.run([sys.executable, "-m", "dacairl", "--help"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "usage: python -m dacairl" in proc.stdout

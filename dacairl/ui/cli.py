@@ -284,7 +284,12 @@ def _add_demo(sub) -> None:
 
 def _add_expert(sub) -> None:
     """The ``expert`` command."""
-    p = sub.add_parser("expert", help="train, card and collect data from SAC experts")
+    p = sub.add_parser("expert", help="train, card and collect data from SAC experts",
+                       description="The SAC experts every imitation run learns from: `train` one with the project's "
+                                   "preset, `card` it (evaluate on fixed seeds and install it as "
+                                   "assets/experts/<env>.pt with its card <env>.json), `collect` an expert dataset "
+                                   "from the shipped one. The shipped experts cover BipedalWalker-v3, Hopper-v5 and "
+                                   "InvertedPendulum-v5.")
     esub = p.add_subparsers(dest="expert_command", metavar="ACTION", required=True)
     q = esub.add_parser("train", help="train a SAC expert with the project's preset for the env",
                         description="Train a SAC expert (settings: dacairl.learners.expert.EXPERT_PRESETS) into a run "
@@ -444,16 +449,17 @@ def _add_sweep(sub) -> None:
 
 def _add_results(sub) -> None:
     """The ``results`` command."""
+    description = ("Merge the records of a sweep folder (OUT/records.jsonl of `sweep`) into "
+                   "assets/results/<experiment>-<size>.jsonl, keyed by run id. Runs still training are published as "
+                   "progress records (complete: false, the steps and curve so far) and replaced by their full record "
+                   "once finished. Finished runs' final policies are copied to assets/results/policies/. Then "
+                   "`python -m dacairl report` regenerates the README's verdicts and docs/results.md from them.")
     p = sub.add_parser("results", help="publish a sweep's records into assets/results/ (what the notebooks, docs/results.md and the "
-                            "README's verdicts read)",
-                       description="Merge the records of a sweep folder (OUT/records.jsonl of `sweep`) into "
-                                   "assets/results/<experiment>-<size>.jsonl, keyed by run id. Runs still training "
-                                   "are published as progress records (complete: false, the steps and curve so "
-                                   "far) and replaced by their full record once finished. Finished runs' final "
-                                   "policies are copied to assets/results/policies/.")
+                            "README's verdicts read)", description=description)
     rsub = p.add_subparsers(dest="results_command", metavar="ACTION", required=True)
     q = rsub.add_parser("publish", help="merge a sweep folder's records into assets/results/ (or ship a "
-                                        "finished pipeline folder to assets/results/pipelines/)")
+                                        "finished pipeline folder to assets/results/pipelines/)",
+                        description=description)
     q.add_argument("sweep_dir", type=Path, metavar="SWEEP", help="a sweep folder (records.jsonl, runs/), or a "
                    "finished `pipeline` folder (its results.json, comparison.txt and .png are shipped)")
     q.add_argument("--no-progress-records", action="store_true", help="publish finished runs only")
