@@ -745,10 +745,14 @@ def _returns(records: Iterable[dict], key: str) -> SeedSummary | None:
 def _difference(a: list[dict], b: list[dict], key: str, paired: bool = False) -> Difference:
     """Mean final ``key`` return of runs ``a`` minus that of runs ``b``, with its interval (``stats.difference``);
     ``paired``: ``a[i]`` and ``b[i]`` are one seed's two arms."""
-    def values(runs: list[dict]) -> list[float]:
-        return [v for r in runs if (v := (r.get(key) or {}).get("mean")) is not None and math.isfinite(v)]
+    def value(r: dict) -> float | None:
+        v = (r.get(key) or {}).get("mean")
+        return v if v is not None and math.isfinite(v) else None
 
-    return difference(values(a), values(b), paired=paired)
+    if paired:  # a seed whose either arm lacks the value leaves both out, so the pairs stay aligned
+        pairs = [(x, y) for x, y in zip(map(value, a), map(value, b)) if x is not None and y is not None]
+        return difference([x for x, _ in pairs], [y for _, y in pairs], paired=True)
+    return difference([v for v in map(value, a) if v is not None], [v for v in map(value, b) if v is not None])
 
 
 def judge_domain_shift(records: list[dict], expert: Callable[[str], float] = expert_return) -> Verdict | None:
