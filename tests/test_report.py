@@ -326,6 +326,15 @@ def test_a_claim_without_paper_runs_is_lab_size_only_or_not_yet_run():
     assert v.verdict == report.LAB_SIZE_ONLY
     assert v.ours.endswith("; at the paper's budget 1 run still training, the furthest at 120k of 600k steps")
     assert report.verdict_of(claim, lab, []).verdict == report.REPRODUCED
+    fig10 = next(c for c in report.CLAIMS if c.paper == "Fig. 10")  # its rule reads only 0 < alpha < 1
+    ends = [_mixed(0.0, 0, [-30.0] * 5, [-20.0] * 5), _mixed(0.25, 0, [-30.0] * 5, [-20.0] * 5)]
+    ends[1].update(complete=False, steps=230_000)
+    v = report.verdict_of(fig10, ends, [])
+    assert v.verdict == report.NOT_YET_RUN
+    assert v.ours == ("no finished run decides it; at the paper's budget 1 run finished and 1 still training, the "
+                      "furthest at 230k of 600k steps")
+    v = report.verdict_of(fig10, ends[:1], [])
+    assert v.ours == "no finished run decides it; at the paper's budget 1 run finished"
 
 
 def test_claims_table_has_one_row_per_claim_and_its_rules():
