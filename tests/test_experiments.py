@@ -10,7 +10,9 @@ import io
 import json
 import re
 import shutil
+import subprocess
 import sys
+import time
 import warnings
 from dataclasses import replace
 
@@ -449,9 +451,47 @@ def test_finished_run_folder_is_recorded_without_training(swept, tmp_path):
 
 def test_second_sweep_on_the_same_folder_is_refused(swept):
     out, _, _ = swept
-    with sweeps._SweepLock(out):
+    with sweeps._sweep_lock(out):
         with pytest.raises(SweepError, match="another sweep"):
             run_sweep("sanity", "quick", out, only_env=IP, progress=False)
+
+
+def test_a_run_being_trained_by_another_process_is_refused_and_left_alone(swept, tmp_path):
+    """A second writer of one run folder (a sweep rerun while a killed sweep's worker still trains) is refused,
+    and writes nothing there: no error.txt in a folder that is not its own."""
+    out, records, _ = swept
+    spec = RunSpec.from_dict(records[0]["spec"])
+    fresh = tmp_path / "fresh"
+    with sweeps._Lock(fresh / ".locks" / f"{spec.run_id}.lock", "held by the test"):  # the other process
+        with pytest.raises(SweepError, match=f"another process is training {re.escape(spec.run_id)} in "):
+            run_one(spec, fresh)
+    assert not (fresh / "runs").exists()
+    (record,) = run_one(spec, out)  # unlocked: the finished run is read back, not trained again
+    assert record["final_eval"] == records[0]["final_eval"]
+
+
+_ORPHAN = """
+import os, sys, time
+from dacairl.lab.sweep import _exit_with_parent
+if os.fork():                        # the sweep: dies without a word once its worker runs
+    time.sleep(1.0)
+    os._exit(0)
+_exit_with_parent(poll_s=0.05, grace_s=30.0)
+try:
+    time.sleep(30)                   # the worker's run
+except KeyboardInterrupt:
+    open(sys.argv[1], "w").write("interrupted")
+"""
+
+
+def test_a_pool_worker_stops_when_its_sweep_dies(tmp_path):
+    """The worker's watcher sees its parent go (a killed sweep) and interrupts the worker's main thread."""
+    flag = tmp_path / "stopped"
+    subprocess.run([sys.executable, "-c", _ORPHAN, str(flag)], check=True, timeout=60)
+    deadline = time.monotonic() + 20
+    while not flag.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert flag.exists() and flag.read_text() == "interrupted"
 
 
 def test_a_sweep_on_ray_trains_the_same_runs_as_the_pool(swept, tmp_path):

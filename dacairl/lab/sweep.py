@@ -9,6 +9,7 @@ The sweep (``sweep(name, size, out_dir)``)::
       records.jsonl                   one JSON line per finished run, append-only, keyed by run_id; a
                                       pipeline run has one per arm: <run_id>/dac, <run_id>/dac-airl,
                                       <run_id>/airl-only
+      .sweep.lock, .locks/<run_id>.lock   held by the sweep, and by the process training that run
 
 1. Check the grid (a shipped expert for every environment in it; for reward-transfer, each arm's learned
    reward: the shipped AIRL g, and a finished domain-shift DAC run in ``out_dir`` or a ``reuse_from``
@@ -18,7 +19,9 @@ The sweep (``sweep(name, size, out_dir)``)::
 3. Run every spec whose records are not all in ``records.jsonl`` on a local process pool
    (``concurrent.futures.ProcessPoolExecutor``, ``spawn`` context, one torch thread per worker).
    A run always trains with ``resume=True``, so an interrupted run continues from its checkpoint;
-   a pipeline resumes at its first unfinished stage (its own markers).
+   a pipeline resumes at its first unfinished stage (its own markers). A worker stops when the sweep
+   that started it dies (killed, or its terminal closed), and a run folder is trained by one process at
+   a time: a second one is refused rather than left to write beside the first.
 4. As each run finishes, the parent process (only it) appends its records to ``records.jsonl``,
    flushed and fsynced. A crash can at worst leave a truncated last line, which ``read_records``
    ignores; rerunning the same sweep skips what is recorded and resumes what is not.
@@ -44,7 +47,9 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -67,7 +72,7 @@ from dacairl.lab.results import DISC_SUFFIX, RESULTS_DIR
 
 try:
     import fcntl
-except ImportError:  # not POSIX: sweeps run without the lock
+except ImportError:  # not POSIX: sweeps run without the locks
     fcntl = None
 
 #: Where a sweep's runs execute: a local process pool, or Ray tasks (``run_sweep(backend=...)``).
@@ -155,6 +160,14 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
     run_dir = out_dir / "runs" / spec.run_id
+    with _Lock(out_dir / ".locks" / f"{spec.run_id}.lock",
+               f"another process is training {spec.run_id} in {out_dir} (stop it, or wait for it to finish)"):
+        return _run_one(spec, out_dir, run_dir, progress, reuse_from, figure)
+
+
+def _run_one(spec: Spec, out_dir: Path, run_dir: Path, progress: bool, reuse_from: Iterable[str | os.PathLike],
+             figure: FigureWriter | None) -> list[dict[str, Any]]:
+    """``run_one``'s work, under the run's lock."""
     try:
         if isinstance(spec, PipelineSpec):
             # a pipeline folder must hold only what the pipeline writes: drop a failed try's traceback first
@@ -189,10 +202,38 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
 
 
 def _init_worker() -> None:
-    """Process-pool initializer: one torch (and BLAS) thread per worker."""
+    """A worker's setup (pool or Ray): one torch (and BLAS) thread."""
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[var] = "1"
     torch.set_num_threads(1)
+
+
+def _init_pool_worker() -> None:
+    """Process-pool initializer: ``_init_worker``, and the worker ends with the sweep that started it."""
+    _init_worker()
+    # a sweep started in the background (`nohup ... &`) hands its workers SIGINT ignored: the watcher's signal
+    # must raise KeyboardInterrupt all the same
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    _exit_with_parent()
+
+
+def _exit_with_parent(poll_s: float = 1.0, grace_s: float = 5.0) -> None:
+    """Stop this process soon after its parent dies. A killed sweep (SIGTERM, SIGKILL) leaves its pool workers
+    running, and rerunning the sweep would then train the same run folder twice at once: easy to overlook,
+    since nothing fails, the two just write over each other. A daemon thread notices the parent is gone (this
+    process is handed to another one) and sends this process SIGINT: the run unwinds (KeyboardInterrupt; atomic
+    writes clean up) within ``grace_s``, after which the process exits (a pool worker would otherwise go back
+    to wait for work that never comes)."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os.kill(os.getpid(), signal.SIGINT)  # a real signal: it also wakes a main thread blocked in a call
+        time.sleep(grace_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 class SweepError(RuntimeError):
@@ -275,7 +316,7 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
 
     reuse_from = [str(p) for p in reuse_from]
     records_path = out_dir / RECORDS_FILE
-    with _SweepLock(out_dir):
+    with _sweep_lock(out_dir):
         done = {r["run_id"] for r in read_records(records_path)}
         todo = [s for s in specs if not done.issuperset(s.record_ids)]
         skipped = [s.run_id for s in specs if done.issuperset(s.record_ids)]
@@ -318,7 +359,7 @@ def _run_pool(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Pat
               ) -> tuple[list[str], dict[str, str]]:
     collect = _Collector(len(todo), records_path, recorded, say)
     with ProcessPoolExecutor(max_workers=n_workers, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_init_worker) as pool:
+                             initializer=_init_pool_worker) as pool:
         futures = {pool.submit(run_one, spec, str(out_dir), False, reuse_from, figure): spec for spec in todo}
         for future in as_completed(futures):
             collect(futures[future], future.result)
@@ -440,29 +481,36 @@ def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, pr
                      reuse_from=reuse_from, backend=backend, ray_address=ray_address, figure=figure).records
 
 
-class _SweepLock:
-    """An exclusive lock on ``out_dir/.sweep.lock``: two sweeps must not train the same run folders at once."""
+class _Lock:
+    """An exclusive lock on the file ``path`` (created with its folder); ``busy`` is the error's message when
+    another process holds it. Without POSIX locks (Windows) it locks nothing."""
 
-    def __init__(self, out_dir: Path):
-        self.path = out_dir / ".sweep.lock"
+    def __init__(self, path: Path, busy: str):
+        self.path, self.busy = path, busy
         self.fd: int | None = None
 
-    def __enter__(self) -> _SweepLock:
-        if fcntl is None:  # not POSIX: no lock
+    def __enter__(self) -> _Lock:
+        if fcntl is None:
             return self
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
         try:
             fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             os.close(self.fd)
             self.fd = None
-            raise SweepError(f"another sweep is running in {self.path.parent} (it holds {self.path})") from None
+            raise SweepError(self.busy) from None
         return self
 
     def __exit__(self, *exc) -> None:
         if self.fd is not None:
             os.close(self.fd)  # closing releases the lock
             self.fd = None
+
+
+def _sweep_lock(out_dir: Path) -> _Lock:
+    """The lock on ``out_dir/.sweep.lock``: two sweeps must not train the same run folders at once."""
+    return _Lock(out_dir / ".sweep.lock", f"another sweep is running in {out_dir} (it holds {out_dir / '.sweep.lock'})")
 
 
 __all__ = ["BACKENDS", "SweepError", "SweepReport", "dataset_path", "ensure_dataset", "missing_experts", "run_one",
