@@ -471,12 +471,13 @@ def test_a_run_being_trained_by_another_process_is_refused_and_left_alone(swept,
 
 
 _ORPHAN = """
-import os, sys, time
-from dacairl.lab.sweep import _exit_with_parent
+import os, signal, sys, time
+from dacairl.lab.sweep import _init_pool_worker
+signal.signal(signal.SIGINT, signal.SIG_IGN)  # as `nohup python -m dacairl sweep ... &` starts it
 if os.fork():                        # the sweep: dies without a word once its worker runs
     time.sleep(1.0)
     os._exit(0)
-_exit_with_parent(poll_s=0.05, grace_s=30.0)
+_init_pool_worker()
 try:
     time.sleep(30)                   # the worker's run
 except KeyboardInterrupt:
@@ -485,7 +486,8 @@ except KeyboardInterrupt:
 
 
 def test_a_pool_worker_stops_when_its_sweep_dies(tmp_path):
-    """The worker's watcher sees its parent go (a killed sweep) and interrupts the worker's main thread."""
+    """A pool worker's watcher sees its parent go (a killed sweep) and interrupts the worker's main thread, also
+    when the sweep was started in the background with SIGINT ignored."""
     flag = tmp_path / "stopped"
     subprocess.run([sys.executable, "-c", _ORPHAN, str(flag)], check=True, timeout=60)
     deadline = time.monotonic() + 20
