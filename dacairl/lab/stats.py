@@ -4,7 +4,8 @@ methods' means with its interval.
 A table cell made from several seeds shows its seed count and the interval, and a verdict against the
 paper says whether the paper's number lies inside it. A claim that one method beats another also shows the
 difference of their means (``difference``): an interval that holds 0 says the seeds do not tell them apart.
-The bootstrap is ``scipy.stats.bootstrap`` (percentile method, a fixed random stream), so the same values give the same interval on every machine.
+The bootstrap is ``scipy.stats.bootstrap`` (percentile method, a fixed random stream), so the same values
+give the same interval on every machine.
 With one seed there is no interval; with two or three it is wide, and says so.
 """
 

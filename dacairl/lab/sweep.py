@@ -510,7 +510,8 @@ class _Lock:
 
 def _sweep_lock(out_dir: Path) -> _Lock:
     """The lock on ``out_dir/.sweep.lock``: two sweeps must not train the same run folders at once."""
-    return _Lock(out_dir / ".sweep.lock", f"another sweep is running in {out_dir} (it holds {out_dir / '.sweep.lock'})")
+    path = out_dir / ".sweep.lock"
+    return _Lock(path, f"another sweep is running in {out_dir} (it holds {path})")
 
 
 __all__ = ["BACKENDS", "SweepError", "SweepReport", "dataset_path", "ensure_dataset", "missing_experts", "run_one",

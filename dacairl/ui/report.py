@@ -1093,9 +1093,8 @@ def verdict_of(claim: Claim, paper_records: list[dict], lab_records: list[dict])
     at_lab = judge_by_rule_set(claim, lab_records)
     if at_lab is not None:
         return Verdict(f"`--size lab` only: {at_lab.ours}{_training(paper_records)}", LAB_SIZE_ONLY)
-    none = ("no finished run decides it" if any(r.get("complete") is not False for r in paper_records)
-            else "no finished run")
-    return Verdict(f"{none}{_training(paper_records)}", NOT_YET_RUN)
+    finished = any(r.get("complete") is not False for r in paper_records)
+    return Verdict(f"no finished run{' decides it' if finished else ''}{_training(paper_records)}", NOT_YET_RUN)
 
 
 def _training(paper_records: list[dict]) -> str:
@@ -1103,14 +1102,13 @@ def _training(paper_records: list[dict]) -> str:
     the paper's budget that finished without deciding the verdict (Fig. 10's alpha 0 and 1, which its rule does not
     read) are counted first: '; at the paper's budget 1 run finished and 1 still training, ...'."""
     running = [r for r in paper_records if r.get("complete") is False]
-    finished = [r for r in paper_records if r.get("complete") is not False]
-    done = f"{_plural(len(finished), 'run')} finished" if finished else ""
-    if not running:
-        return f"; at the paper's budget {done}" if done else ""
-    furthest = max(running, key=lambda r: r["steps"] / r["target_steps"])
-    count = (f"{done} and {len(running)}" if done else _plural(len(running), "run"))
-    return (f"; at the paper's budget {count} still training, the furthest at "
-            f"{_k(furthest['steps'])} of {_k(furthest['target_steps'])} steps")
+    n_finished = len(paper_records) - len(running)
+    parts = [f"{_plural(n_finished, 'run')} finished"] if n_finished else []
+    if running:
+        furthest = max(running, key=lambda r: r["steps"] / r["target_steps"])
+        parts.append(f"{len(running) if n_finished else _plural(len(running), 'run')} still training, the furthest "
+                     f"at {_k(furthest['steps'])} of {_k(furthest['target_steps'])} steps")
+    return f"; at the paper's budget {' and '.join(parts)}" if parts else ""
 
 
 def claims_section() -> str:
