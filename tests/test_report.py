@@ -146,7 +146,8 @@ def test_table1_verdict_judges_todays_airl_runs_and_names_the_old_ones():
     assert v.ours.endswith("600k steps; runs with AIRL reward f - log pi")
     new = [_run("airl", seed=0, hardcore=-50.0, normal=300.0, algorithm=TODAYS_AIRL)]
     v = report.verdict_of(claim, dac + old + new, [])
-    assert v.verdict == report.REPRODUCED and "AIRL -50.0 (1 seed)" in v.ours  # never pooled with the -90s
+    assert "AIRL -50.0 (1 seed)" in v.ours  # never pooled with the -90s
+    assert v.verdict == report.PARTIAL  # above DAC's -60, but one AIRL seed gives no interval
     assert v.ours.endswith("600k steps; runs of today's defaults")
     assert report.verdict_of(claim, dac + old + [dict(new[0], complete=False)], []).verdict == report.NOT_REPRODUCED
 
@@ -156,19 +157,23 @@ def _hardcore(mean, final_rewards):
 
 
 def test_table1_verdict_rests_on_the_mean_hardcore_returns_and_walking():
-    dac = [_run("dac", seed=s, hardcore=h, normal=300.0) for s, h in ((0, -70.0), (1, -50.0))]  # mean -60
+    dac = [_run("dac", seed=s, hardcore=h, normal=300.0) for s, h in ((0, -70.0), (1, -68.0))]  # mean -69
     airl = [_run("airl", seed=s, hardcore=h, normal=n) for s, h, n in ((0, -55.0, 300.0), (1, -63.0, -100.0))]
     airl[0]["final_hardcore_eval"] = _hardcore(-55.0, [-100.0, -100.0, 0.1, 0.2])  # an old record: no "fell"
     airl[1]["final_hardcore_eval"] = _hardcore(-63.0, [-100.0] * 4)
-    v = report.judge_domain_shift(dac + airl, _expert)  # mean -59, above -60; one AIRL seed of two walks
+    v = report.judge_domain_shift(dac + airl, _expert)  # mean -59, above -69 by +10 [+5, +15]; one AIRL seed walks
     assert v.verdict == report.REPRODUCED
     assert v.ours.startswith("hardcore return AIRL -59.0 [-63.0, -55.0] (2) (paper -56.6 inside the interval; "
-                             "falls 75% [50%, 100%] (2); walks on normal terrain in 1 of 2 seeds), DAC -60.0 "
-                             "[-70.0, -50.0] (2) (paper -77.2 outside the interval; falls not recorded; walks on "
+                             "falls 75% [50%, 100%] (2); walks on normal terrain in 1 of 2 seeds), DAC -69.0 "
+                             "[-70.0, -68.0] (2) (paper -77.2 outside the interval; falls not recorded; walks on "
                              "normal terrain in 2 of 2 seeds)")
+    assert "AIRL's mean minus DAC's +10.0 [+5.0, +15.0], the interval lies above 0" in v.ours
+    dac[1]["final_hardcore_eval"]["mean"] = -50.0  # DAC's mean -60: AIRL above by +1, the interval holds 0
+    assert report.judge_domain_shift(dac + airl, _expert).verdict == report.PARTIAL
+    dac[1]["final_hardcore_eval"]["mean"] = -68.0
     airl[0]["final_eval"]["mean"] = 200.0  # neither AIRL run walks: a higher return is not transfer
     assert report.judge_domain_shift(dac + airl, _expert).verdict == report.PARTIAL
-    airl[1]["final_hardcore_eval"]["mean"] = -65.0  # mean -60: not above DAC's
+    airl[1]["final_hardcore_eval"]["mean"] = -83.0  # mean -69: not above DAC's
     assert report.judge_domain_shift(dac + airl, _expert).verdict == report.NOT_REPRODUCED
     assert report.judge_domain_shift(dac) is None  # nothing to compare with
     assert report.judge_domain_shift([_run("dac", complete=False, hardcore=0.0)] + airl) is None
@@ -219,12 +224,17 @@ def test_augmentation_verdicts_need_every_scale(experiment, key, judge):
     if experiment == "augmentation-hardcore":  # Table 2 prints numbers: each is placed against the interval
         assert "DAC-AIRL paper -59.8, no interval with 1 seed" in v.ours
     every = [r for pair in scales for r in _pipeline(experiment, pair, 0, -50.0, -60.0, key)]
-    assert judge(every).verdict == report.REPRODUCED
-    worse = _pipeline(experiment, scales[1], 1, -90.0, -60.0, key)  # seed 1 of scale 2: mean -70 vs -60
+    assert judge(every).verdict == report.PARTIAL  # above at every scale, but one pair per scale: no interval
+    every += [r for pair in scales for r in _pipeline(experiment, pair, 2, -52.0, -58.0, key)]
+    assert judge(every).verdict == report.REPRODUCED  # per-seed differences +10 and +6 at every scale
+    tie = _pipeline(experiment, scales[0], 3, -60.0, -50.0, key)  # scale 1: +10, +6, -10: mean above, holds 0
+    v = judge(every + tie)
+    assert v.verdict == report.PARTIAL and "per-seed difference +2.0 [-10.0, +10.0], the interval holds 0" in v.ours
+    worse = _pipeline(experiment, scales[1], 1, -90.0, -60.0, key)  # seed 1 of scale 2: +10, +6, -30
     v = judge(every + worse)
     assert v.verdict == report.NOT_REPRODUCED
     # paired by seed: the differences +10 and -30, resampled as pairs
-    assert "-70.0 [-90.0, -50.0] (2) vs -60.0 [-60.0, -60.0] (2), per-seed difference -10.0 [-30.0, +10.0], the " \
+    assert "-64.0 [-90.0, -50.0] (3) vs -59.3 [-60.0, -58.0] (3), per-seed difference -4.7 [-30.0, +10.0], the " \
            "interval holds 0" in v.ours
     unpaired = [r for r in worse if r["algo"] != "airl-only"]  # a seed without its AIRL-only does not count
     assert judge(every + unpaired).verdict == report.REPRODUCED
@@ -282,6 +292,9 @@ def test_reward_transfer_verdict_compares_ppo_on_g_with_ppo_on_d():
     assert "on the env reward 10.0 (1 seed)" in v.ours and v.ours.endswith("; 600k steps")
     assert "; g's mean minus D's +35.0 [+20.0, +50.0], the interval lies above 0; 600k steps" in v.ours
     assert report.judge_reward_transfer([g[0]] + d[:1] + [arm("dac-d", 2, 0.0)]).verdict == report.NOT_REPRODUCED
+    close = [arm("dac-d", 0, -55.0), arm("dac-d", 1, -70.0)]  # g's mean above by +12.5, the interval holds 0
+    v = report.judge_reward_transfer(g + close)
+    assert v.verdict == report.PARTIAL and "the interval holds 0" in v.ours
     block = report.transfer_block([*g, *d, arm("env", 0, 10.0), arm("airl-g", 2, -300.0, complete=False)])
     rows = [line for line in block.splitlines() if line.startswith("| PPO on")]
     assert [r.split(" |")[0] for r in rows] == ["| PPO on AIRL's g (ppo)", "| PPO on AIRL's g (ppo)",
@@ -325,7 +338,7 @@ def test_a_claim_without_paper_runs_is_lab_size_only_or_not_yet_run():
     v = report.verdict_of(claim, running[:1], lab)  # the lab's verdict, and the paper-size run on its way
     assert v.verdict == report.LAB_SIZE_ONLY
     assert v.ours.endswith("; at the paper's budget 1 run still training, the furthest at 120k of 600k steps")
-    assert report.verdict_of(claim, lab, []).verdict == report.REPRODUCED
+    assert report.verdict_of(claim, lab, []).verdict == report.PARTIAL  # above, with one seed: no interval
     fig10 = next(c for c in report.CLAIMS if c.paper == "Fig. 10")  # its rule reads only 0 < alpha < 1
     ends = [_mixed(0.0, 0, [-30.0] * 5, [-20.0] * 5), _mixed(0.25, 0, [-30.0] * 5, [-20.0] * 5)]
     ends[1].update(complete=False, steps=230_000)
@@ -625,7 +638,7 @@ def test_table1_airl_row_of_todays_default_holds_the_airl_tuning_runs_that_train
     assert "`python -m dacairl sweep domain-shift --size paper --algo airl` would train them in domain-shift" in text
     claim = next(c for c in report.CLAIMS if c.paper == "Table 1")
     v = report.verdict_of(claim, report._records(claim, "paper"), [])
-    assert v.verdict == report.REPRODUCED and v.ours.startswith("hardcore return AIRL -42.0 (1 seed)")
+    assert v.verdict == report.PARTIAL and v.ours.startswith("hardcore return AIRL -42.0 (1 seed)")
     # once domain-shift has its own run of that spec, it is the row's run, not airl-tuning's
     with open(tmp_path / "domain-shift-paper.jsonl", "a") as f:
         f.write(record(airl, -55.5))

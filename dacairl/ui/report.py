@@ -755,6 +755,12 @@ def _difference(a: list[dict], b: list[dict], key: str, paired: bool = False) ->
     return difference([v for v in map(value, a) if v is not None], [v for v in map(value, b) if v is not None])
 
 
+def _above_zero(gap: Difference) -> bool:
+    """Whether the seeds tell "above" apart from a tie: the difference's 95% interval lies above 0 (an interval
+    needs 2 seeds, or 2 pairs). A mean above with an interval that holds 0 makes a claim of "beats" partial."""
+    return gap.low is not None and gap.low > 0
+
+
 def judge_domain_shift(records: list[dict], expert: Callable[[str], float] = expert_return) -> Verdict | None:
     """Table 1: AIRL's mean hardcore return is above DAC's, and AIRL walks on normal terrain."""
     finished = _finished(records)
@@ -773,7 +779,8 @@ def judge_domain_shift(records: list[dict], expert: Callable[[str], float] = exp
     text = "hardcore return " + ", ".join(parts) + f"; AIRL's mean minus DAC's {margin}; {_budget(dac + airl)}"
     if margin.mean <= 0:
         return Verdict(text, NOT_REPRODUCED)
-    return Verdict(text, REPRODUCED if 2 * _walking(airl, expert) >= len(airl) else PARTIAL)
+    walks = 2 * _walking(airl, expert) >= len(airl)
+    return Verdict(text, REPRODUCED if walks and _above_zero(margin) else PARTIAL)
 
 
 def judge_reward_transfer(records: list[dict]) -> Verdict | None:
@@ -791,7 +798,7 @@ def judge_reward_transfer(records: list[dict]) -> Verdict | None:
         return Verdict(f"{text}; {_budget(finished)}; no finished run {' or '.join(missing)} yet", NOT_YET_RUN)
     gap = _difference(arms["airl-g"], arms["dac-d"], "final_hardcore_eval")
     return Verdict(f"{text}; g's mean minus D's {gap}; {_budget(finished)}",
-                   REPRODUCED if gap.mean > 0 else NOT_REPRODUCED)
+                   NOT_REPRODUCED if gap.mean <= 0 else REPRODUCED if _above_zero(gap) else PARTIAL)
 
 
 def _paired(records: list[dict], pair: tuple[int, int]) -> list[dict[str, dict]]:
@@ -814,12 +821,13 @@ def _judge_augmentation(records: list[dict], scales: tuple[tuple[int, int], ...]
             break
     else:
         return None
-    parts, above = [], []
+    parts, above, told_apart = [], [], []
     for pair, both in done.items():
         label = augmentation_label(*pair)
         summaries = {arm: _returns((a[arm] for a in both), key) for arm in ("dac-airl", "airl-only")}
         above.append(summaries["dac-airl"].mean > summaries["airl-only"].mean)
         gap = _difference([a["dac-airl"] for a in both], [a["airl-only"] for a in both], key, paired=True)
+        told_apart.append(_above_zero(gap))
         text = f"{label} {summaries['dac-airl']} vs {summaries['airl-only']}, per-seed difference {gap}"
         if paper is not None:
             text += " (" + "; ".join(
@@ -833,7 +841,7 @@ def _judge_augmentation(records: list[dict], scales: tuple[tuple[int, int], ...]
     text += (f"; not run: {', '.join(missing)}" if missing else "") + f"; {_budget(_finished(group))}"
     if not all(above):
         return Verdict(text, NOT_REPRODUCED)
-    return Verdict(text, PARTIAL if missing else REPRODUCED)
+    return Verdict(text, REPRODUCED if not missing and all(told_apart) else PARTIAL)
 
 
 def judge_augmentation_normal(records: list[dict]) -> Verdict | None:
@@ -987,8 +995,8 @@ CLAIMS: tuple[Claim, ...] = (
           "reproduced if the finished AIRL runs' mean final return on the hardcore terrain seeds "
           f"{', '.join(map(str, HARDCORE_SEEDS))} is above the finished DAC runs' and at least half the AIRL runs "
           f"walk on normal terrain (final return at least {REACHED_SHARE:.0%} of the expert's: a 'transfer' that "
-          "does not walk there is not transfer); partial if the return is above but AIRL does not walk; else not "
-          "reproduced. The runs of other experiments that train exactly as domain-shift's do now count as its "
+          "does not walk there is not transfer), with the 95% interval of AIRL's mean minus DAC's above 0; partial "
+          "if the return is above but AIRL does not walk or the interval holds 0; else not reproduced. The runs of other experiments that train exactly as domain-shift's do now count as its "
           "runs (airl-tuning's entropy_weight=0.1 runs: AIRL's of today's default). The falls on hardcore are "
           "shown, not judged",
           judge_domain_shift, decided_by="mean hardcore return; walking on normal terrain", stand_ins=True),
@@ -996,7 +1004,8 @@ CLAIMS: tuple[Claim, ...] = (
           "DAC-AIRL converges faster and more stably at every scale (curves)", ("augmentation-normal",),
           "at each scale " + ", ".join(augmentation_label(*p) for p in AUGMENTATIONS_NORMAL) + ", over the seeds "
           "where both arms finished: DAC-AIRL's mean final normal-terrain return above AIRL-only's. Reproduced if "
-          "so at every scale, partial if so at every scale run but not all are run, not reproduced if not at one",
+          "so at every scale with the 95% interval of the per-seed difference above 0 (2 seeds at least), partial "
+          "if so at every scale run but not all are run or an interval holds 0, not reproduced if not at one",
           judge_augmentation_normal, decided_by="mean final normal return (the paper: curves only)"),
     Claim("Table 2", "augmentation, domain shift: DAC-AIRL transfers better than AIRL-only at every scale",
           f"hardcore DAC-AIRL {_T2['average']['dac-airl']:.1f}, AIRL-only {_T2['average']['airl-only']:.1f} "
@@ -1025,8 +1034,8 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("beyond", "reward transfer: a fresh policy trained on AIRL's g in the new domain beats one trained on "
           "DAC's D (Fu et al.; beyond the paper)", "(not in the paper)", ("reward-transfer",),
           "over the finished runs of each arm (PPO on hardcore terrain, the same budget and seeds): reproduced if "
-          "the mean final hardcore return of the runs on AIRL's g is above that of the runs on DAC's D, else not "
-          "reproduced; the env reward's runs are the ceiling, shown with the falls, not judged; not yet run until "
+          "the mean final hardcore return of the runs on AIRL's g is above that of the runs on DAC's D with the 95% "
+          "interval of the difference above 0, partial if above with an interval that holds 0, else not reproduced; the env reward's runs are the ceiling, shown with the falls, not judged; not yet run until "
           "both learned-reward arms have a finished run",
           judge_reward_transfer, decided_by="mean hardcore return"),
 )
@@ -1121,8 +1130,8 @@ def claims_section() -> str:
                   "'-94.5 [-105.8, -83.5] (4)'; beside it, whether the paper's number lies inside that interval "
                   "(with one seed there is none). Where a claim says one method beats another, the difference "
                   "of their means is shown with its 95% bootstrap interval (per seed for the two arms of one "
-                  "seed's pipeline): an interval that holds 0 says these seeds do not tell the two apart, whatever "
-                  "the verdict, which compares the means. Falls are the share of the final evaluation's hardcore episodes "
+                  "seed's pipeline): an interval that holds 0 says these seeds do not tell the two apart, and such "
+                  "a claim is at most partial: reproduced needs the mean above and the interval above 0. Falls are the share of the final evaluation's hardcore episodes "
                   "that end in a fall; on hardcore a policy that stands still scores about -15 to -40 and one that "
                   "falls at the first obstacle -60 to -100, so a verdict on hardcore returns also names the falls "
                   "and whether the runs walk on normal terrain.", "", "Only finished runs of the paper's budget (`--size paper`) decide a verdict; where only lab-size "
