@@ -996,9 +996,9 @@ CLAIMS: tuple[Claim, ...] = (
           f"{', '.join(map(str, HARDCORE_SEEDS))} is above the finished DAC runs' and at least half the AIRL runs "
           f"walk on normal terrain (final return at least {REACHED_SHARE:.0%} of the expert's: a 'transfer' that "
           "does not walk there is not transfer), with the 95% interval of AIRL's mean minus DAC's above 0; partial "
-          "if the return is above but AIRL does not walk or the interval holds 0; else not reproduced. The runs of other experiments that train exactly as domain-shift's do now count as its "
-          "runs (airl-tuning's entropy_weight=0.1 runs: AIRL's of today's default). The falls on hardcore are "
-          "shown, not judged",
+          "if the return is above but AIRL does not walk or the interval holds 0; else not reproduced. The runs "
+          "of other experiments that train exactly as domain-shift's do now count as its runs (airl-tuning's "
+          "entropy_weight=0.1 runs: AIRL's of today's default). The falls on hardcore are shown, not judged",
           judge_domain_shift, decided_by="mean hardcore return; walking on normal terrain", stand_ins=True),
     Claim("Fig. 8", "augmentation, normal terrain: DAC-AIRL beats AIRL on the original data at every scale",
           "DAC-AIRL converges faster and more stably at every scale (curves)", ("augmentation-normal",),
@@ -1035,7 +1035,8 @@ CLAIMS: tuple[Claim, ...] = (
           "DAC's D (Fu et al.; beyond the paper)", "(not in the paper)", ("reward-transfer",),
           "over the finished runs of each arm (PPO on hardcore terrain, the same budget and seeds): reproduced if "
           "the mean final hardcore return of the runs on AIRL's g is above that of the runs on DAC's D with the 95% "
-          "interval of the difference above 0, partial if above with an interval that holds 0, else not reproduced; the env reward's runs are the ceiling, shown with the falls, not judged; not yet run until "
+          "interval of the difference above 0, partial if above with an interval that holds 0, else not reproduced; "
+          "the env reward's runs are the ceiling, shown with the falls, not judged; not yet run until "
           "both learned-reward arms have a finished run",
           judge_reward_transfer, decided_by="mean hardcore return"),
 )
@@ -1131,7 +1132,8 @@ def claims_section() -> str:
                   "(with one seed there is none). Where a claim says one method beats another, the difference "
                   "of their means is shown with its 95% bootstrap interval (per seed for the two arms of one "
                   "seed's pipeline): an interval that holds 0 (or none, with one seed) says these seeds do not tell "
-                  "the two apart, and such a claim is at most partial: reproduced needs the interval above 0. Falls are the share of the final evaluation's hardcore episodes "
+                  "the two apart, and such a claim is at most partial: reproduced needs the interval above 0. "
+                  "Falls are the share of the final evaluation's hardcore episodes "
                   "that end in a fall; on hardcore a policy that stands still scores about -15 to -40 and one that "
                   "falls at the first obstacle -60 to -100, so a verdict on hardcore returns also names the falls "
                   "and whether the runs walk on normal terrain.", "", "Only finished runs of the paper's budget (`--size paper`) decide a verdict; where only lab-size "
