@@ -241,6 +241,15 @@ def test_cli_labs_errors_are_one_line(case, needle, monkeypatch, tmp_path, capsy
     assert not (tmp_path / "student").exists()
 
 
+def test_sweep_before_refuses_an_unknown_default_and_writes_nothing(capsys, tmp_path):
+    out = tmp_path / "sweep"
+    assert main(["sweep", "sanity", "--size", "paper", "--algo", "airl", "--before", "entropy", "--out",
+                 str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "'entropy' is not a changed default of airl (ppo)" in err and "theirs: entropy_weight" in err
+    assert not out.exists()
+
+
 def test_sweep_variant_reads_back_each_variant_and_refuses_others(capsys):
     from dacairl.lab.experiments import EXPERIMENTS, variant_text
     from dacairl.ui.cli import _variant

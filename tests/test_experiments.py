@@ -143,6 +143,32 @@ def test_airl_ppo_pins_its_entropy_weight_and_old_runs_keep_theirs():
     assert "entropy_weight" not in dict(compat.pin("airl", "sac", ()))  # SAC's reward is f: nothing to pin
 
 
+def test_before_runs_a_grid_run_as_it_ran_before_a_default_changed():
+    """``select_runs(..., before=KEY)``: the run of the rules before that pin (and every later one), which
+    ``spec_for`` knows and which computes with the old values; a run the pin does not apply to is refused."""
+    from dacairl.lab.results import spec_for
+
+    airl = sweeps.select_runs("sanity", "paper", "Hopper-v5", lambda s: s.algo == "airl", before="entropy_weight")
+    assert [s.seed for s in airl] == [0, 1, 2, 3]
+    for spec in airl:
+        assert "entropy_weight" not in dict(spec.overrides) and spec.algorithm_config().entropy_weight == 1.0
+        assert spec_for(spec.run_id) == spec
+    assert airl[0].run_id == "sanity_paper_airl-ppo_Hopper-v5_x50k_t600k_s0_5783a872"  # published, ran 1.0
+    # an era-2 pin: it and the later ones go back, the era-1 zero action stays; its pipeline field names it too
+    for key in ("disc.bce_weight", "dac_bce_weight"):
+        (dac,) = sweeps.select_runs("domain-shift", "paper", None, lambda s: s.algo == "dac" and s.seed == 0,
+                                    before=key)
+        config = dac.algorithm_config()
+        assert (config.disc.bce_weight, config.absorbing_in_actor_loss, config.absorbing_action) == (0.5, True, "zero")
+        assert dac.overrides == (("absorbing_action", "zero"),) and spec_for(dac.run_id) == dac
+    with pytest.raises(ValueError, match="not a changed default of dac .td3."):
+        sweeps.select_runs("sanity", "paper", "Hopper-v5", before="entropy_weight")  # DAC has no entropy weight
+    with pytest.raises(ValueError, match="theirs: none"):  # airl-tuning sets the weight itself: no pin to undo
+        sweeps.select_runs("airl-tuning", "paper", select=lambda s: s.seed == 0, before="entropy_weight")
+    with pytest.raises(ValueError, match="only training runs"):
+        sweeps.select_runs("augmentation-normal", "paper", before="absorbing_action")
+
+
 def test_airl_tuning_keeps_its_published_run_ids_and_its_variants_entropy_weights():
     """airl-tuning sets the entropy weight in some variants: no run of it gets the pin, every published record is
     a run of its grid, and the variants that leave the weight out run 1.0, the value they were compared at."""

@@ -113,6 +113,25 @@ def unpinned(algo: str, learner: str, overrides: tuple[Override, ...],
     return out
 
 
+def before_pin(algo: str, learner: str, overrides: tuple[Override, ...], key: str,
+               kept: Iterable[str] = ()) -> tuple[Override, ...]:
+    """``overrides`` of a new grid run as the run was recorded before the pin of ``key`` (its config key or its
+    ``PipelineConfig`` field): that pin and every later one left out where they hold their value now, so they
+    run with their value before (``with_before``); the entry of that era in ``unpinned``, so the run id is one
+    that ``dacairl.lab.results.spec_for`` knows. ``kept``: as in ``pin``. ValueError where no such pin applies
+    to ``algo`` with ``learner``, or the experiment sets the key itself."""
+    kept = set(kept)
+    pins = [p for p in pins_for(algo, learner) if p.key not in kept]
+    match = [p for p in pins if key in (p.key, p.name)]
+    if not match:
+        known = sorted({p.key for p in PINS})
+        applies = sorted(p.key for p in pins)
+        raise ValueError(f"{key!r} is not a changed default of {algo} ({learner}) runs here; "
+                         f"theirs: {', '.join(applies) or 'none'} (all changed defaults: {', '.join(known)})")
+    dropped = {(p.key, p.now) for p in pins if p.era >= match[0].era}
+    return tuple(o for o in overrides if o not in dropped)
+
+
 def unpinned_pipeline(settings: dict[str, Any]) -> list[dict[str, Any]]:
     """The ``PipelineConfig`` settings a pipeline with ``settings`` had when recorded before each era of the
     pins, latest era first: the settings of that era and later at their value before."""
@@ -230,6 +249,6 @@ def _copy(d: Any) -> Any:
     return {k: _copy(v) for k, v in d.items()} if isinstance(d, dict) else d
 
 
-__all__ = ["ABSORBING_ACTION_BEFORE", "PINS", "PIPELINE_BEFORE", "Pin", "fill_before", "pin", "pins_for",
-           "STAGE_ALGOS", "record_rules", "rule_set", "rules_age", "rules_label", "rules_of", "unpinned",
+__all__ = ["ABSORBING_ACTION_BEFORE", "PINS", "PIPELINE_BEFORE", "Pin", "before_pin", "fill_before", "pin",
+           "pins_for", "STAGE_ALGOS", "record_rules", "rule_set", "rules_age", "rules_label", "rules_of", "unpinned",
            "unpinned_pipeline", "with_before"]

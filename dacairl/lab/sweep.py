@@ -53,7 +53,7 @@ import threading
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Iterable, TextIO
@@ -64,8 +64,9 @@ from dacairl.data import collect_expert_dataset, load_dataset
 from dacairl.expert import expert_path
 from dacairl.algorithms.reward_transfer import load_transfer_reward, train_on_reward
 from dacairl.expert import ASSETS
-from dacairl.lab.experiments import (ALGO_NAMES, PipelineSpec, RunSpec, Spec, TransferSpec, dac_source_command,
-                                     get_experiment, size_label)
+from dacairl.lab import compat
+from dacairl.lab.experiments import (ALGO_NAMES, Experiment, PipelineSpec, RunSpec, Spec, TransferSpec,
+                                     dac_source_command, get_experiment, size_label)
 from dacairl.lab.pipeline import FigureWriter, is_results_folder, run_pipeline
 from dacairl.lab.records import RECORDS_FILE, append_record, make_pipeline_records, make_record, read_records
 from dacairl.lab.results import DISC_SUFFIX, RESULTS_DIR
@@ -265,8 +266,11 @@ def missing_message(envs: list[str]) -> str:
 
 
 def select_runs(name: str, size: str, only_env: str | Iterable[str] | None = None,
-                select: Callable[[Spec], bool] | None = None) -> list[Spec]:
-    """The runs of ``grid(name, size)`` on the environments ``only_env`` (all if None) that ``select`` keeps."""
+                select: Callable[[Spec], bool] | None = None, before: str | None = None) -> list[Spec]:
+    """The runs of ``grid(name, size)`` on the environments ``only_env`` (all if None) that ``select`` keeps;
+    with ``before`` (a changed default's key, ``dacairl.lab.compat.PINS``), each as it ran before that default
+    changed (``compat.before_pin``: a run id of its own, publishable beside today's), to measure the old value
+    over more seeds. ValueError where the default does not apply to a selected run."""
     experiment = get_experiment(name)
     specs = experiment.grid(size)
     if only_env is not None:
@@ -280,17 +284,29 @@ def select_runs(name: str, size: str, only_env: str | Iterable[str] | None = Non
         specs = [s for s in specs if select(s)]
     if not specs:
         raise ValueError(f"the selection leaves no run of {name!r} ({size})")
+    if before is not None:
+        specs = [_before(experiment, s, before) for s in specs]
     return specs
+
+
+def _before(experiment: Experiment, spec: Spec, key: str) -> RunSpec:
+    """``spec`` as recorded before the default ``key`` changed (``select_runs``)."""
+    if not isinstance(spec, RunSpec):
+        raise ValueError(f"before {key!r}: only training runs have a run of the rules before here, not the "
+                         f"{spec.algo} run {spec.run_id} (select training runs with --algo)")
+    kept = experiment.set_keys(spec.size, spec.env_id, spec.algo)
+    return replace(spec, overrides=compat.before_pin(spec.algo, spec.learner, spec.overrides, key, kept))
 
 
 def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
               only_env: str | Iterable[str] | None = None, select: Callable[[Spec], bool] | None = None,
               file: TextIO | None = None, reuse_from: Iterable[str | os.PathLike] = (),
               backend: str = "local", ray_address: str | None = None,
-              figure: FigureWriter | None = None) -> SweepReport:
+              figure: FigureWriter | None = None, before: str | None = None) -> SweepReport:
     """``sweep``, returning a ``SweepReport`` (records, and which runs ran, were skipped or failed).
     ``reuse_from``: other sweep folders whose finished runs a pipeline may copy (``run_one``); ``figure``: what
-    draws each pipeline's comparison figure (a module-level function: it goes to the workers).
+    draws each pipeline's comparison figure (a module-level function: it goes to the workers); ``before``: run
+    the selected runs as they ran before this default changed (``select_runs``).
 
     Raises ``SweepError`` after recording the others if some runs failed.
     """
@@ -300,7 +316,7 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if ray_address is not None and backend != "ray":
         raise ValueError("ray_address is for backend='ray'")
-    specs = select_runs(name, size, only_env, select)
+    specs = select_runs(name, size, only_env, select, before)
     missing = missing_experts(s.env_id for s in specs)
     if missing:
         raise FileNotFoundError(missing_message(missing))
@@ -454,7 +470,8 @@ def _describe(record: dict[str, Any]) -> str:
 def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
           only_env: str | Iterable[str] | None = None, select: Callable[[Spec], bool] | None = None,
           file: TextIO | None = None, reuse_from: Iterable[str | os.PathLike] = (), backend: str = "local",
-          ray_address: str | None = None, figure: FigureWriter | None = None) -> list[dict[str, Any]]:
+          ray_address: str | None = None, figure: FigureWriter | None = None,
+          before: str | None = None) -> list[dict[str, Any]]:
     """Run the grid of experiment ``name`` at ``size`` into ``out_dir``; returns the grid's records.
 
     | argument | meaning |
@@ -470,6 +487,7 @@ def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, pr
     | backend  | 'local' (a process pool of ``workers``) or 'ray' (one Ray task per run; the optional ``ray`` dependency) |
     | ray_address | with 'ray': the cluster to join ('auto', 'ray://host:10001'); None starts a local Ray of ``workers`` CPUs |
     | figure   | draws each pipeline's comparison.png (``dacairl.ui.plots.save_comparison_figure``); None: none |
+    | before   | a changed default's key (``dacairl.lab.compat.PINS``): the runs as they ran before it changed |
 
     Runs already in ``records.jsonl`` are skipped; the others train with ``resume=True`` (a pipeline
     resumes at its first unfinished stage). The grid's
@@ -478,7 +496,8 @@ def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, pr
     Returns the records of the selected runs (from this call and earlier ones), in grid order.
     """
     return run_sweep(name, size, out_dir, workers, progress, only_env=only_env, select=select, file=file,
-                     reuse_from=reuse_from, backend=backend, ray_address=ray_address, figure=figure).records
+                     reuse_from=reuse_from, backend=backend, ray_address=ray_address, figure=figure,
+                     before=before).records
 
 
 class _Lock:

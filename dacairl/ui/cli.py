@@ -22,6 +22,7 @@ from dacairl.data import collect_expert_dataset, load_dataset
 from dacairl.envs import HARDCORE_SEEDS, SUPPORTED_ENVS, env_info, make_env
 from dacairl.evaluate import evaluate
 from dacairl.lab.live import BUDGETS as LIVE_BUDGETS, LESSONS, publish_live, run_lesson
+from dacairl.lab import compat
 from dacairl.lab.experiments import ALGO_NAMES, EXPERIMENTS, PIPELINE_ALGO, SIZES, get_experiment, variant_text
 from dacairl.lab.pipeline import STAGES, PipelineConfig, PipelineError, is_results_folder, run_pipeline
 from dacairl.lab.results import publish
@@ -437,6 +438,12 @@ def _add_sweep(sub) -> None:
     p.add_argument("--augmentation", type=_augmentation, action="append", default=None, dest="augmentations",
                    metavar="N->M", help="only the DAC-AIRL pipelines of this augmentation scale, e.g. 30k->300k "
                                         "(repeatable; quote it in a shell: '30k->300k')")
+    p.add_argument("--before", metavar="KEY", default=None,
+                   help="run the selected training runs as they ran before the default KEY changed (that setting "
+                        "and any changed after it at their old values; a run id of its own, published beside "
+                        "today's), to measure an old value over more seeds, e.g. `sweep sanity --size paper --env "
+                        "Hopper-v5 --algo airl --seed 1 --before entropy_weight`; the keys: "
+                        + ", ".join(dict.fromkeys(pin.key for pin in compat.PINS)))
     p.add_argument("--reuse-from", type=Path, action="append", default=[], metavar="SWEEP",
                    help="another sweep folder (repeatable): a DAC-AIRL pipeline copies a DAC or AIRL run of it "
                         "that trained with the same settings, data and seed instead of training it again, e.g. "
@@ -840,7 +847,8 @@ def cmd_sweep(args) -> dict:
         report = run_sweep(args.experiment, args.size, args.out, workers=args.workers,
                            progress=not args.no_progress, only_env=args.env, select=select,
                            file=sys.stderr if args.json else sys.stdout, reuse_from=args.reuse_from,
-                           backend=args.backend, ray_address=args.ray_address, figure=save_comparison_figure)
+                           backend=args.backend, ray_address=args.ray_address, figure=save_comparison_figure,
+                           before=args.before)
     except SweepError as exc:
         raise CLIError(str(exc)) from None
     if not args.json:
