@@ -342,7 +342,8 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
         n_workers = min(workers, len(todo)) if todo else 0
         where = (f"{n_workers} worker(s)" if backend == "local" else
                  f"Ray ({ray_address or f'a local cluster of {n_workers} CPU(s)'})")
-        say(f"sweep {name} ({size}): {len(specs)} runs, {len(skipped)} already recorded in {records_path}, "
+        rules = "" if before is None else f" (as they ran before the default {before} changed)"
+        say(f"sweep {name} ({size}){rules}: {len(specs)} runs, {len(skipped)} already recorded in {records_path}, "
             f"{len(todo)} to run on {where}")
         failed: dict[str, str] = {}
         ran: list[str] = []
