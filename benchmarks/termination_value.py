@@ -1,0 +1,108 @@
+#!/usr/bin/env python
+"""What ending an episode is worth under the reward that AIRL-PPO runs learned, beside what living is worth.
+
+With absorbing states (``AIRLConfig.absorbing``) a termination leads to s_a, and PPO's reward at a termination
+gains the absorbing state's discounted future ``gamma r(s_a) / (1 - gamma)``, where
+``r(s_a) = g(s_a) + (gamma - 1) h(s_a)`` (``dacairl.algorithms.airl.AIRL.absorbing_reward``). A policy whose
+own steps earn less than ``r(s_a)`` each is paid to fall. For each published AIRL-PPO run of an experiment on
+one environment whose reward file holds the potential h (version 2), this prints ``r(s_a)``, the mean learned
+``f(s, a, s') = g(s) + gamma h(s') - h(s)`` on the expert's transitions, and the mean ``f`` along episodes of
+the run's final policy (deterministic actions, the next state s_a where an episode terminates), with their
+lengths. The numbers in docs/findings/airl-tuning.md (Hopper-v5) come from
+
+    python benchmarks/termination_value.py --experiment sanity --env Hopper-v5
+
+It collects the expert data as the runs' sweep did (the shipped expert, data seed 0, the runs' expert size; a
+minute on one core) unless ``--expert FILE`` names that file (a sweep's ``data/<env>-<size>-seed0.npz``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dacairl.algorithms.airl import load_reward
+from dacairl.data import collect_expert_dataset, load_dataset
+from dacairl.envs import make_env
+from dacairl.lab.compat import record_rules
+from dacairl.lab.results import RESULTS_DIR, load_results
+from dacairl.policy import load_policy
+
+
+def learned_f(reward, obs: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray) -> np.ndarray:
+    """``f = g(s) + gamma h(s') - h(s)`` per transition, with s' = s_a where it terminated."""
+    s, s2 = reward._states(obs), reward._states(next_obs)
+    s2[torch.as_tensor(terminated > 0)] = absorbing_state(reward)
+    with torch.no_grad():
+        return (reward.g(s) + reward.gamma * reward.h(s2) - reward.h(s)).squeeze(-1).numpy()
+
+
+def absorbing_state(reward) -> torch.Tensor:
+    """The indicator state ``[0..0, 1]`` of the discriminator's inputs."""
+    s_a = torch.zeros(reward.obs_dim + 1)
+    s_a[-1] = 1.0
+    return s_a
+
+
+def absorbing_value(reward) -> float:
+    """``r(s_a) = g(s_a) + (gamma - 1) h(s_a)``: one step in the absorbing state, as AIRL trained with it."""
+    s_a = absorbing_state(reward)[None]
+    with torch.no_grad():
+        return float(reward.g(s_a) + (reward.gamma - 1.0) * reward.h(s_a))
+
+
+def own_episodes(reward, policy_path: Path, env_id: str, episodes: int) -> tuple[float, list[int]]:
+    """Mean ``f`` over ``episodes`` deterministic episodes of the policy (seeds 30,000,000 + i), and their lengths."""
+    policy, env = load_policy(policy_path), make_env(env_id)
+    rows, lengths = [], []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=30_000_000 + i)
+        done, n = False, 0
+        while not done:
+            next_obs, _, terminated, truncated, _ = env.step(policy.act(obs, deterministic=True))
+            rows.append((obs, next_obs, float(terminated)))
+            obs, n, done = next_obs, n + 1, terminated or truncated
+        lengths.append(n)
+    obs, next_obs, terminated = (np.array(c) for c in zip(*rows))
+    return float(learned_f(reward, obs, next_obs, terminated).mean()), lengths
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--experiment", default="sanity")
+    parser.add_argument("--size", default="paper")
+    parser.add_argument("--env", default="Hopper-v5")
+    parser.add_argument("--expert", type=Path, default=None, help="the runs' expert data (.npz); default: collect")
+    parser.add_argument("--episodes", type=int, default=3, help="episodes of each run's final policy")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    records = [r for r in load_results(args.experiment, args.size, complete_only=True)
+               if r["env_id"] == args.env and (r["algo"], r["learner"]) == ("airl", "ppo")]
+    if not records:
+        raise SystemExit(f"no finished AIRL-PPO run of {args.experiment} ({args.size}) on {args.env} is published")
+    size = records[0]["expert_size"]
+    data = (load_dataset(args.expert, env_id=args.env) if args.expert is not None
+            else collect_expert_dataset(args.env, size, seed=0))
+    print(f"expert data: {len(data.obs)} transitions, {int(data.terminated.sum())} of them terminations\n")
+    print("| run | entropy weight | final return | r(s_a) | mean f, expert | mean f, own policy | own episode lengths |")
+    print("|---|---|---|---|---|---|---|")
+    policies = Path(RESULTS_DIR) / "policies"
+    for r in sorted(records, key=lambda r: (dict(record_rules(r))["entropy_weight"], r["seed"])):
+        weight = dict(record_rules(r))["entropy_weight"]
+        reward = load_reward(policies / f"{r['run_id']}.reward_g.pt")
+        if reward.h is None or not reward.absorbing:
+            print(f"| seed {r['seed']} | {weight:g} | {r['final_eval']['mean']:.1f} | (a reward file of version "
+                  f"{reward.version}: no h) | | | |")
+            continue
+        r_sa = absorbing_value(reward)
+        f_expert = learned_f(reward, data.obs, data.next_obs, data.terminated).mean()
+        f_own, lengths = own_episodes(reward, policies / f"{r['run_id']}.pt", args.env, args.episodes)
+        print(f"| seed {r['seed']} | {weight:g} | {r['final_eval']['mean']:.1f} | {r_sa:.2f} | "
+              f"{f_expert:.2f} | {f_own:.2f} | {', '.join(map(str, lengths))} |")
+
+
+if __name__ == "__main__":
+    main()
