@@ -32,26 +32,22 @@ from dacairl.lab.results import RESULTS_DIR, load_results
 from dacairl.policy import load_policy
 
 
+def absorbing_potential(reward) -> float:
+    """h(s_a), the potential of the indicator state ``[0..0, 1]`` of the discriminator's inputs."""
+    s_a = torch.cat([torch.zeros(1, reward.obs_dim), torch.ones(1, 1)], dim=-1)
+    with torch.no_grad():
+        return float(reward.h(s_a)[0])
+
+
 def learned_f(reward, obs: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray) -> np.ndarray:
     """``f = g(s) + gamma h(s') - h(s)`` per transition, with s' = s_a where it terminated."""
-    s, s2 = reward._states(obs), reward._states(next_obs)
-    s2[torch.as_tensor(terminated > 0)] = absorbing_state(reward)
-    with torch.no_grad():
-        return (reward.g(s) + reward.gamma * reward.h(s2) - reward.h(s)).squeeze(-1).numpy()
-
-
-def absorbing_state(reward) -> torch.Tensor:
-    """The indicator state ``[0..0, 1]`` of the discriminator's inputs."""
-    s_a = torch.zeros(reward.obs_dim + 1)
-    s_a[-1] = 1.0
-    return s_a
+    h_next = np.where(terminated > 0, absorbing_potential(reward), reward.potential(next_obs))
+    return reward(obs) + reward.gamma * h_next - reward.potential(obs)
 
 
 def absorbing_value(reward) -> float:
     """``r(s_a) = g(s_a) + (gamma - 1) h(s_a)``: one step in the absorbing state, as AIRL trained with it."""
-    s_a = absorbing_state(reward)[None]
-    with torch.no_grad():
-        return float(reward.g(s_a) + (reward.gamma - 1.0) * reward.h(s_a))
+    return reward.absorbing_reward + (reward.gamma - 1.0) * absorbing_potential(reward)
 
 
 def own_episodes(reward, policy_path: Path, env_id: str, episodes: int) -> tuple[float, list[int]]:
@@ -93,9 +89,9 @@ def main() -> None:
     for r in sorted(records, key=lambda r: (dict(record_rules(r))["entropy_weight"], r["seed"])):
         weight = dict(record_rules(r))["entropy_weight"]
         reward = load_reward(policies / f"{r['run_id']}.reward_g.pt")
-        if reward.h is None or not reward.absorbing:
-            print(f"| seed {r['seed']} | {weight:g} | {r['final_eval']['mean']:.1f} | (a reward file of version "
-                  f"{reward.version}: no h) | | | |")
+        if reward.h is None or not reward.absorbing or not reward.state_only:
+            why = f"a reward file of version {reward.version}: no h" if reward.h is None else "not g(s) with s_a"
+            print(f"| seed {r['seed']} | {weight:g} | {r['final_eval']['mean']:.1f} | ({why}) | | | |")
             continue
         r_sa = absorbing_value(reward)
         f_expert = learned_f(reward, data.obs, data.next_obs, data.terminated).mean()

@@ -106,11 +106,16 @@ def unpinned(algo: str, learner: str, overrides: tuple[Override, ...],
     pins = [p for p in pins_for(algo, learner) if p.key not in kept]
     out = []
     for era in sorted({p.era for p in pins}, reverse=True):
-        dropped = {(p.key, p.now) for p in pins if p.era >= era}
-        before = tuple(o for o in overrides if o not in dropped)
+        before = _without_pins_from(era, pins, overrides)
         if before != overrides and before not in out:
             out.append(before)
     return out
+
+
+def _without_pins_from(era: int, pins: list[Pin], overrides: tuple[Override, ...]) -> tuple[Override, ...]:
+    """``overrides`` without the ``pins`` of ``era`` and later where they hold their value now."""
+    dropped = {(p.key, p.now) for p in pins if p.era >= era}
+    return tuple(o for o in overrides if o not in dropped)
 
 
 def before_pin(algo: str, learner: str, overrides: tuple[Override, ...], key: str,
@@ -128,8 +133,7 @@ def before_pin(algo: str, learner: str, overrides: tuple[Override, ...], key: st
         applies = sorted(p.key for p in pins)
         raise ValueError(f"{key!r} is not a changed default of {algo} ({learner}) runs here; "
                          f"theirs: {', '.join(applies) or 'none'} (all changed defaults: {', '.join(known)})")
-    dropped = {(p.key, p.now) for p in pins if p.era >= match[0].era}
-    return tuple(o for o in overrides if o not in dropped)
+    return _without_pins_from(match[0].era, pins, overrides)
 
 
 def unpinned_pipeline(settings: dict[str, Any]) -> list[dict[str, Any]]:
