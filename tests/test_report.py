@@ -744,3 +744,19 @@ def test_airl_horizon_section_lists_each_run_and_each_setting(monkeypatch, tmp_p
     assert f"| go on after a fall | 0.1 | 0 | 600k | 3300.0 | {3300 / expert:.0%} | 900 | 50% |" in text
     assert "| go on after a fall | 0.1 | 1 | 200k (training) | 1000.0 |" in text
     assert f"| go on after a fall | 0.1 | 1 | {3300 / expert:.0%} (1 seed) | 1 |" in text  # one finished seed
+
+
+def test_claim_text_gives_the_readme_verdict_of_the_claims_at_a_place():
+    text = report.claim_text("Table 2")
+    claim = next(c for c in report.CLAIMS if c.paper == "Table 2")
+    v = report.claim_verdict(claim)
+    assert text.startswith("Table 2: " + claim.claim[:40]) and text.rstrip().endswith(f"verdict: {v.verdict}")
+    assert " ".join(text.split()).count(" ".join(v.ours.split())) == 1  # this project's number, only wrapped
+    assert all(len(line) <= 110 for line in text.splitlines())
+    beyond = report.claim_text("beyond", about="reward transfer")
+    assert beyond.count("verdict:") == 1 and "g's mean minus D's" in beyond
+    assert report.claim_text("beyond").count("verdict:") == sum(c.paper == "beyond" for c in report.CLAIMS)
+    with pytest.raises(KeyError, match="no claim at 'Fig. 99'; claims at: Fig. 2"):
+        report.claim_text("Fig. 99")
+    with pytest.raises(KeyError, match="about 'nothing like this'"):
+        report.claim_text("Fig. 8", about="nothing like this")

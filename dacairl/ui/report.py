@@ -25,6 +25,7 @@ import json
 import math
 import re
 import statistics
+import textwrap
 from dataclasses import dataclass
 from itertools import product
 from pathlib import Path
@@ -1227,10 +1228,34 @@ def _training(paper_records: list[dict]) -> str:
     return f"; at the paper's budget {' and '.join(parts)}" if parts else ""
 
 
+def claim_verdict(claim: Claim) -> Verdict:
+    """The verdict the README's claims table gives ``claim``, from the published records."""
+    return verdict_of(claim, _records(claim, "paper"), _records(claim, "lab"))
+
+
+def claim_text(paper: str, about: str | None = None, width: int = 110) -> str:
+    """The README's verdict on each claim made at ``paper`` ('Table 2', 'Fig. 8', 'beyond', ...) whose text
+    holds ``about`` (any, if None), as plain text for a notebook, wrapped at ``width``: the claim, the paper's
+    number, this project's, what decides it, and the verdict."""
+    chosen = [claim for claim in CLAIMS if claim.paper == paper and (about is None or about in claim.claim)]
+    if not chosen:
+        raise KeyError(f"no claim at {paper!r}{'' if about is None else f' about {about!r}'}; claims at: "
+                       f"{', '.join(dict.fromkeys(c.paper for c in CLAIMS))}")
+    parts = []
+    for claim in chosen:
+        v = claim_verdict(claim)
+        fields = (("the paper", claim.paper_number), ("this project", v.ours), ("decided by", claim.decided_by),
+                  ("verdict", v.verdict))
+        parts.append("\n".join([textwrap.fill(f"{claim.paper}: {claim.claim}", width)]
+                               + [textwrap.fill(f"{name}: {text}", width, initial_indent="  ",
+                                                subsequent_indent="    ") for name, text in fields]))
+    return "\n\n".join(parts)
+
+
 def claims_section() -> str:
     lines = ["| paper | claim | the paper | this project | decided by | verdict |", "|---|---|---|---|---|---|"]
     for claim in CLAIMS:
-        v = verdict_of(claim, _records(claim, "paper"), _records(claim, "lab"))
+        v = claim_verdict(claim)
         lines.append(f"| {claim.paper} | {claim.claim} | {claim.paper_number} | {v.ours} | {claim.decided_by} | "
                      f"**{v.verdict}** |")
     lines += ["", "A number over several run seeds is their mean, its 95% bootstrap interval and the seed count, "
