@@ -64,3 +64,13 @@ def test_record_panels_draw_one_panel_per_value_with_every_seed():
         assert sorted(ln.get_ydata()[-1] for ln in curves) == [-41.0, -40.0]
     with pytest.raises(ValueError, match="at least one record"):
         plots.record_panels([], alpha_of)
+
+
+def test_reward_surface_shows_the_absorbing_reward_with_a_given_title_too():
+    grid_ = {"angles": [-0.1, 0.0, 0.1], "velocities": [-1.0, 1.0], "g": [[0.0, 1.0, 0.0], [0.0, 0.5, 0.0]],
+             "absorbing": -1.234}
+    assert plots.reward_surface(grid_).get_title().endswith("; after a fall g(s_a) = -1.23")
+    titled = plots.reward_surface(grid_, title="this live run's g(s)").get_title()
+    assert titled == "this live run's g(s); after a fall g(s_a) = -1.23"
+    without = plots.reward_surface({**grid_, "absorbing": None}, title="no absorbing state").get_title()
+    assert without == "no absorbing state"

@@ -1,5 +1,7 @@
 """Adversarial Inverse Reinforcement Learning (Fu et al., 2018), with PPO (default) or SAC.
 
+Fu et al. train the policy with TRPO (inverse_rl's ``IRLTRPO``); PPO stands in for it, as in ``imitation``.
+
 The discriminator is ``D(s, a, s') = sigmoid(f(s, a, s') - log pi(a|s))`` with the shaped reward
 ``f = g(s) + gamma (1 - terminated) h(s') - h(s)`` (``AIRLDiscriminator``; a state-only g by default, the
 reward that transfers to new dynamics). ``gamma`` is the learner's discount, so f differs from g by
@@ -72,7 +74,8 @@ class AIRLConfig(AdversarialConfig):
     """
 
     learner: str = "ppo"
-    """Policy optimiser: 'ppo' (as in the AIRL paper and ``imitation``) or 'sac'."""
+    """Policy optimiser: 'ppo' (standing in for the AIRL paper's TRPO, inverse_rl's ``IRLTRPO``, as in
+    ``imitation``) or 'sac'."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO settings (learner='ppo'): SB3's defaults (no entropy bonus: the reward carries -log pi)."""
     sac: SACConfig = field(default_factory=SACConfig)

@@ -247,7 +247,9 @@ def shift_curve(curve: Mapping[str, Any], ax=None, title: str | None = None):
 
 
 def reward_surface(grid: Mapping[str, Any], ax=None, title: str | None = None):
-    """AIRL's recovered reward g over the pole's angle and angular velocity (``dacairl.lab.live.reward_grid``)."""
+    """AIRL's recovered reward g over the pole's angle and angular velocity (``dacairl.lab.live.reward_grid``).
+
+    The title (``title``, or a default) always ends with g(s_a), the absorbing state's reward, when the grid has it."""
     plt = _plt()
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 4))
@@ -258,8 +260,9 @@ def reward_surface(grid: Mapping[str, Any], ax=None, title: str | None = None):
     ax.set_xlabel("pole angle (rad)")
     ax.set_ylabel("pole angular velocity (rad/s)")
     absorbing = grid.get("absorbing")
-    ax.set_title(title or "AIRL's recovered reward g(s), cart at rest"
-                 + ("" if absorbing is None else f"; after a fall g(s_a) = {absorbing:.2f}"), fontsize=9)
+    # g(s_a) is part of every title, a given one included (the labs read it there)
+    base = title or "AIRL's recovered reward g(s), cart at rest"
+    ax.set_title(base + ("" if absorbing is None else f"; after a fall g(s_a) = {absorbing:.2f}"), fontsize=9)
     return ax
 
 
