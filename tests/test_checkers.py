@@ -42,7 +42,10 @@ WRONG_ANSWERS = [
     ("dac_discriminator_loss", "missing lambda", [("bce + grad_penalty * penalty", "bce + penalty")],
      "missing its weight"),
     ("dac_discriminator_loss", "eps on the policy rows",
-     [("w * expert_x + (1 - w) * policy_x", "w * policy_x + (1 - w) * expert_x")], "eps on the policy rows"),
+     [("w * expert_x + (1 - w) * policy_x", "w * policy_x + (1 - w) * expert_x")],
+     "this exercise's convention"),
+    ("dac_discriminator_loss", "one-sided penalty",
+     [("((grad.norm(dim=1) - 1) ** 2)", "((grad.norm(dim=1) - 1).clamp(min=0) ** 2)")], "one-sided"),
     ("dac_discriminator_loss", "no create_graph", [("create_graph=True", "create_graph=False")],
      "create_graph=True"),
     ("dac_discriminator_loss", "norm of the whole batch", [("grad.norm(dim=1)", "grad.norm()")],
@@ -111,7 +114,9 @@ WRONG_ANSWERS = [
      "lacks 1 of the 12 expert"),
     ("augmented_set", "replaces the expert set",
      [("rows, need = [], m - len(expert[\"obs\"])", "rows, need = [], m"),
-      ("np.concatenate([expert[key], pool[key][rows]])", "pool[key][rows]")], "keep the expert set whole"),
+      ("np.concatenate([expert[key], pool[key][rows]])", "pool[key][rows]"),
+      ("np.concatenate([expert[\"episode_ids\"], pool[\"episode_ids\"][rows] + offset])",
+       "pool[\"episode_ids\"][rows]")], "keep the expert set whole"),
     ("augmented_set", "overshoots m",
      [("take = min(lengths[e], need - len(rows))", "take = lengths[e]"),
       ("if len(rows) == need:", "if len(rows) >= need:")], "more than m"),
@@ -122,6 +127,96 @@ WRONG_ANSWERS = [
        "np.add.reduceat(pool[\"rewards\"], starts)")], "environment's return"),
     ("augmented_set", "worst first", [("np.argsort(-mean_score", "np.argsort(mean_score")], "lowest-scored"),
     ("augmented_set", "total score", [("starts) / lengths", "starts)")], "total score"),
+    ("augmented_set", "actions and rewards misaligned",
+     [("pool[key][rows]])", "(pool[key][rows] if key == 'obs' else pool[key][:len(rows)])])")],
+     "'actions' are not the rows you chose"),
+    ("augmented_set", "rewards misaligned",
+     [("pool[key][rows]])", "(pool[key][:len(rows)] if key == 'rewards' else pool[key][rows])])")],
+     "'rewards' are not the rows you chose"),
+    ("augmented_set", "obs only", [("return out", "return {'obs': out['obs']}")],
+     "lacks 'actions', 'rewards', 'episode_ids'"),
+    ("augmented_set", "episode ids not shifted",
+     [("offset = expert[\"episode_ids\"].max() + 1", "offset = 0")],
+     "episode ids clash"),
+    ("augmented_set", "skips an episode that does not fit",
+     [("""    for e in order:
+        take = min(lengths[e], need - len(rows))
+        rows.extend(range(starts[e], starts[e] + take))
+        if len(rows) == need:
+            break
+""", """    for e in order:
+        if lengths[e] <= need - len(rows):
+            rows.extend(range(starts[e], starts[e] + lengths[e]))
+    for e in order:
+        if len(rows) < need and starts[e] not in rows:
+            rows.extend(range(starts[e], starts[e] + need - len(rows)))
+""")], "did not fit whole"),
+    ("augmented_set", "cut keeps the episode's end",
+     [("rows.extend(range(starts[e], starts[e] + take))",
+       "rows.extend(range(starts[e] + lengths[e] - take, starts[e] + lengths[e]))")], "FIRST transitions"),
+    ("augmented_set", "rank order", [("rows = np.sort(rows)", "rows = np.asarray(rows)")], "not in id order"),
+    ("augmented_set", "score of zero actions",
+     [("score(pool[\"obs\"], pool[\"actions\"])", "score(pool[\"obs\"], np.zeros_like(pool[\"actions\"]))")],
+     "zero actions"),
+    ("augmented_set", "ignores the score", [("if score is not None:", "if False:")], "rank them by it"),
+    # 6. SAC's target and actor loss
+    ("sac_losses", "max of the twins", [("q_next.min(dim=0).values", "q_next.max(dim=0).values")],
+     "larger twin"),
+    ("sac_losses", "mean of the twins", [("q_next.min(dim=0).values", "q_next.mean(dim=0)")],
+     "averages the twins"),
+    ("sac_losses", "missing (1 - terminated)",
+     [("gamma * (1 - terminated) * soft_value", "gamma * soft_value")], "(1 - terminated)"),
+    ("sac_losses", "truncated as done", [("(1 - terminated)", "(1 - truncated)")],
+     "truncated as the done flag"),
+    ("sac_losses", "stops at truncations too",
+     [("(1 - terminated)", "(1 - torch.maximum(terminated, truncated))")], "truncations as well"),
+    ("sac_losses", "+ log pi in the target",
+     [("- temperature * next_log_prob", "+ temperature * next_log_prob")], "wrong sign"),
+    ("sac_losses", "log pi of the current action in the target",
+     [("temperature * next_log_prob", "temperature * log_prob")], "log pi(a'|s') of the next action"),
+    ("sac_losses", "target not detached", [("with torch.no_grad():", "if True:")], "carries a gradient"),
+    ("sac_losses", "missing gamma", [("rewards + gamma * (1", "rewards + (1")], "missing gamma"),
+    ("sac_losses", "no temperature in the target",
+     [("- temperature * next_log_prob", "- next_log_prob")], "missing the temperature"),
+    ("sac_losses", "actor: max of the twins",
+     [("q_new.min(dim=0).values", "q_new.max(dim=0).values")], "actor loss takes the larger twin"),
+    ("sac_losses", "actor: mean of the twins", [("q_new.min(dim=0).values", "q_new.mean(dim=0)")],
+     "actor loss averages"),
+    ("sac_losses", "actor: signs flipped",
+     [("(temperature * log_prob - q_new.min(dim=0).values)",
+       "(q_new.min(dim=0).values - temperature * log_prob)")],
+     "signs flipped"),
+    ("sac_losses", "actor: next log pi",
+     [("(temperature * log_prob -", "(temperature * next_log_prob -")], "of the next state"),
+    ("sac_losses", "actor: no temperature", [("(temperature * log_prob -", "(log_prob -")],
+     "actor loss is missing the temperature"),
+    ("sac_losses", "actor: detached", [(".mean()\n    return", ".mean().detach()\n    return")],
+     "no gradient"),
+    # 7. The termination term of a transferred reward
+    ("transfer_reward", "missing gamma",
+     [("terminated * gamma * g_absorbing", "terminated * g_absorbing")], "missing gamma in its numerator"),
+    ("transfer_reward", "one step of the self-loop",
+     [("gamma * g_absorbing / (1 - gamma)", "gamma * g_absorbing")], "one step of the self-loop"),
+    ("transfer_reward", "applied on truncation too",
+     [("terminated * gamma", "np.maximum(terminated, truncated) * gamma")], "at truncations too"),
+    ("transfer_reward", "truncation instead of termination",
+     [("terminated * gamma", "truncated * gamma")], "instead of terminations"),
+    ("transfer_reward", "sign", [("return g + terminated", "return g - terminated")], "wrong sign"),
+    ("transfer_reward", "replaces g(s_t)",
+     [("return g + terminated * gamma * g_absorbing / (1 - gamma)",
+       "return np.where(terminated > 0, gamma * g_absorbing / (1 - gamma), g)")], "do not replace it"),
+    ("transfer_reward", "g(s_t) instead of g(s_a)", [("gamma * g_absorbing", "gamma * g")],
+     "g(s_t) of the terminating"),
+    ("transfer_reward", "gamma hard-coded",
+     [("terminated * gamma * g_absorbing / (1 - gamma)", "terminated * 0.99 * g_absorbing / (1 - 0.99)")],
+     "not a fixed 0.99"),
+    ("augmented_set", "ranks single transitions",
+     [("""        mean_score = np.add.reduceat(score(pool["obs"], pool["actions"]), starts) / lengths
+        order = np.argsort(-mean_score, kind="stable")
+""", """        need = m - len(expert["obs"])
+        best = np.argsort(-score(pool["obs"], pool["actions"]), kind="stable")[:need]
+        starts, lengths, order = best, np.ones_like(best), np.arange(len(best))
+""")], "single transitions"),
 ]
 
 
@@ -180,7 +275,9 @@ def test_a_return_value_the_checker_cannot_use_gets_one_sentence():
     assert not result and "Return three arrays" in result.message
     result = CHECKERS["mixed_actor_loss"](lambda logp, *rest: "0.5")
     assert not result and result.message == "Your loss should be a tensor of shape (), got str."
-    result = CHECKERS["augmented_set"](lambda expert, pool, m, score: {"obs": np.zeros((m, 4)), "actions": 5})
+    solve = solution_function("augmented_set")
+    result = CHECKERS["augmented_set"](lambda expert, pool, m, score: {**solve(expert, pool, m, score),
+                                                                      "actions": 5})
     assert not result and result.message.startswith("The checker could not use what your function returned "
                                                     "(TypeError: object of type 'int' has no len()")
 
@@ -214,10 +311,10 @@ def test_dac_reference_is_the_hand_formula():
     """
     from dacairl.ui.checkers import _dac_reference
 
-    for seed, batch, obs_dim, act_dim, lam, activation, _ in DAC_CASES:
+    for seed, batch, obs_dim, act_dim, lam, activation, steepness, _ in DAC_CASES:
         if activation != "tanh":
             continue
-        disc, expert, policy = _dac_case(seed, batch, obs_dim, act_dim, lam, activation)
+        disc, expert, policy = _dac_case(seed, batch, obs_dim, act_dim, lam, activation, steepness)
         eps = torch.rand(batch, generator=torch.Generator().manual_seed(2000 + seed))
         l1, _, l2, _, l3 = disc.net
         with torch.no_grad():
@@ -265,3 +362,60 @@ def test_result_repr_and_notebook_display():
     result = CheckResult("x", True, "Correct!")
     assert repr(result) == "CheckResult('x', passed=True)"
     assert result._ipython_display_() is None
+
+
+def test_augmented_reference_is_the_library_and_its_score_reads_the_actions():
+    """The solution returns the library's augmented set (take_episodes + concatenate) on every case, ids
+    included, and the checker's score changes with the actions (so score(obs, zeros) is caught)."""
+    from dacairl.ui.checkers import AUGMENT_CASES, _augment_data, _augment_reference, _augment_score, _plain
+
+    expert, pool = _augment_data()
+    solve = solution_function("augmented_set")
+    for extra, with_score, _ in AUGMENT_CASES:
+        score = _augment_score if with_score else None
+        mine = solve(_plain(expert), _plain(pool), len(expert) + extra, score)
+        ref = _augment_reference(expert, pool, extra, score)
+        assert set(ref) == set(mine)
+        for key in ref:
+            np.testing.assert_array_equal(mine[key], ref[key])
+        ids = ref["episode_ids"]
+        assert not set(ids[:len(expert)]) & set(ids[len(expert):]), "no expert and DAC episode share an id"
+    assert not np.allclose(_augment_score(pool.obs, pool.actions), _augment_score(pool.obs, 0 * pool.actions))
+
+
+def test_sac_reference_target_is_the_library():
+    """The checker's target y, put into the critics' loss, gives SAC.compute_loss_q's loss (same a' ~ pi)."""
+    from dacairl.ui.checkers import SAC_CASES, _sac_case
+
+    for seed, batch, gamma, temperature, term_rows, trunc_rows, _ in SAC_CASES:
+        agent, data, inputs, reference_y, _ = _sac_case(seed, batch, gamma, temperature, term_rows,
+                                                        trunc_rows)
+        assert float(agent.temperature) == pytest.approx(temperature)
+        torch.manual_seed(8000 + seed)  # the a' the checker drew
+        loss, _ = agent.compute_loss_q(data, data.rewards)
+        with torch.no_grad():
+            mine = (agent.critic(data.obs, data.actions) - reference_y).pow(2).mean(dim=1).sum()
+        assert torch.allclose(loss, mine, rtol=1e-6, atol=1e-7)
+        # a truncated row bootstraps (the library's batch has no truncation flag at all)
+        truncated = inputs[2].bool()
+        assert (data.terminated[truncated] == 0).all()
+
+
+def test_transfer_reference_is_the_shipped_reward_files_rule():
+    """The in-memory rewards of the checker have the g(s_a) each case asks for, and a shipped reward file adds
+    the same gamma g(s_a) / (1 - gamma) as the solution at a termination."""
+    from pathlib import Path
+
+    from dacairl.algorithms.airl import load_reward
+    from dacairl.ui.checkers import TRANSFER_CASES, _transfer_reward_of
+
+    for seed, _, _, absorbing_value, _, _, _ in TRANSFER_CASES:
+        reward = _transfer_reward_of(seed, absorbing_value)
+        assert reward.absorbing_reward == pytest.approx(absorbing_value, abs=1e-6)
+    files = sorted((Path(__file__).resolve().parent.parent / "assets/results/policies").glob("*.reward_g.pt"))
+    reward = load_reward(files[0])
+    obs = np.random.default_rng(0).normal(size=(4, reward.obs_dim)).astype(np.float32)
+    flags = np.array([0, 1, 0, 1], np.float32)
+    solve = solution_function("transfer_reward")
+    mine = solve(reward(obs), reward.absorbing_reward, flags, np.zeros(4, np.float32), 0.99)
+    np.testing.assert_allclose(mine, reward(obs, terminated=flags, gamma=0.99), rtol=1e-5, atol=1e-4)

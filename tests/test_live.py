@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -110,6 +111,10 @@ def test_reward_transfer_quick(lesson, tmp_path):
     for run in record["runs"].values():
         assert run["steps"] >= live.budget("quick").airl_steps
         assert run["final_eval"]["mean"] > 0 and "shifted" not in run["final_eval"]  # trained on the shifted one
+    paths = {"AIRL's g": record["sources"]["airl"], "DAC's D": record["sources"]["dac"], "env reward": None}
+    for name, run in record["runs"].items():  # each run's config.json names the reward file it trained on
+        transfer = json.loads((Path(run["run_dir"]) / "config.json").read_text())["transfer"]
+        assert transfer["reward_path"] == paths[name]
 
 
 def test_workflow_quick(tmp_path):

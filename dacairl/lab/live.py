@@ -313,13 +313,14 @@ def reward_transfer(size: str = "lab", seed: int = 0, out: str | os.PathLike = "
     (the ceiling); each evaluated on the shifted pendulum with the true return."""
     started, b, out = time.perf_counter(), budget(size), Path(out)
     paths = source_paths(size, seed, out, sources, progress=progress)
-    rewards = {"AIRL's g": ("airl-g", load_transfer_reward(paths["airl"], LIVE_ENV)),
-               "DAC's D": ("dac-d", load_transfer_reward(paths["dac"], LIVE_ENV)), "env reward": ("env", None)}
+    rewards = {"AIRL's g": ("airl-g", paths["airl"]), "DAC's D": ("dac-d", paths["dac"]), "env reward": ("env", None)}
     runs = {}
-    for name, (arm, reward) in rewards.items():
+    for name, (arm, path) in rewards.items():
         folder = out / arm
+        reward = None if path is None else load_transfer_reward(path, LIVE_ENV)
         run = replace(run_config(size, seed, b.airl_steps, shift=SHIFT), eval_shift=None)
-        r = train_on_reward(reward, run, PPOConfig(n_steps=b.ppo_n_steps), run_dir=folder, progress=progress)
+        r = train_on_reward(reward, run, PPOConfig(n_steps=b.ppo_n_steps), run_dir=folder, progress=progress,
+                            reward_path=None if path is None else str(path))
         runs[name] = run_entry(r, folder)
     return _record("reward-transfer", size, seed, started, runs=runs,
                    sources={k: str(p) for k, p in paths.items()})

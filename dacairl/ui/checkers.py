@@ -18,7 +18,9 @@ checker returns a ``CheckResult``, truthy on a pass, so tests and graders can in
 | ``check_wrap_absorbing`` | the absorbing-state form of transitions | ``dacairl.envs.wrap_absorbing`` |
 | ``check_airl_discriminator`` | AIRL's f, logit and reward | ``AIRLDiscriminator`` f / logits / reward |
 | ``check_mixed_actor_loss`` | ``alpha L_DAC + (1 - alpha) L_AIRL`` | ``MixedSAC.compute_loss_pi`` |
-| ``check_augmented_set`` | the DAC-augmented expert set of size m | ``rank_episodes`` + ``take_episodes`` |
+| ``check_augmented_set`` | the DAC-augmented expert set of size m | ``take_episodes``, ``concatenate`` |
+| ``check_sac_losses`` | SAC's soft Bellman target and actor loss | ``SAC`` ``compute_loss_q`` / ``_pi`` |
+| ``check_transfer_reward`` | g(s) plus the termination term gamma g(s_a) / (1 - gamma) | ``AIRLReward`` |
 
 Every checker is deterministic (its own seeds; the caller's torch random state is left as it was) and
 takes well under a second on a CPU. ``dacairl.ui.labs`` holds the reference solutions and builds the
@@ -30,18 +32,21 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable
 
+import math
+
 import numpy as np
 import torch
 from torch.nn import functional as F
 
+from dacairl.algorithms.airl import AIRLReward
 from dacairl.algorithms.augment import rank_episodes
 from dacairl.algorithms.discriminators import (AIRLDiscriminator, AIRLDiscriminatorConfig, DACDiscriminator,
                                                DACDiscriminatorConfig, DiscBatch)
 from dacairl.algorithms.mixed import MixedSAC
-from dacairl.data import TransitionDataset, take_episodes
+from dacairl.data import TransitionDataset, concatenate, take_episodes
 from dacairl.envs import env_info, wrap_absorbing
 from dacairl.learners.replay import Batch
-from dacairl.learners.sac import SACConfig
+from dacairl.learners.sac import SAC, SACConfig
 
 #: Relative and absolute tolerance of every comparison (float32 arithmetic in another order).
 RTOL, ATOL = 1e-4, 1e-5
@@ -159,11 +164,14 @@ def _matching_everywhere(values: list[torch.Tensor], variants: list[dict[str, An
 # 1. DAC's discriminator loss
 
 
-def _dac_case(seed: int, batch: int, obs_dim: int, act_dim: int, grad_penalty: float, activation: str):
+def _dac_case(seed: int, batch: int, obs_dim: int, act_dim: int, grad_penalty: float, activation: str,
+              steepness: float = 1.0):
     torch.manual_seed(seed)
     config = DACDiscriminatorConfig(hidden=(16, 16), activation=activation, grad_penalty=grad_penalty,
                                     bce_weight=1.0)
     disc = DACDiscriminator(obs_dim, act_dim, config)
+    with torch.no_grad():  # a steeper D: its input gradients scale with the output layer's weights
+        disc.net[-1].weight.mul_(steepness)
     gen = torch.Generator().manual_seed(1000 + seed)
     expert = torch.randn(batch, obs_dim + act_dim, generator=gen) + 0.5
     policy = torch.randn(batch, obs_dim + act_dim, generator=gen) - 0.5
@@ -223,8 +231,13 @@ def _dac_variants(D: Callable, expert: torch.Tensor, policy: torch.Tensor, eps: 
             + F.binary_cross_entropy_with_logits(logit_p, ones) + lam * gp,
         "Your penalty is missing its weight: multiply it by lambda (the grad_penalty argument).": bce + gp,
         "Use the grad_penalty argument as lambda, not a fixed 10.": bce + 10.0 * gp,
+        "Your penalty is one-sided (it only penalises norms above 1); DAC's is two-sided, "
+        "mean((||grad|| - 1)^2), which pulls every norm towards 1.":
+            bce + lam * (grad.norm(dim=1) - 1).clamp(min=0).pow(2).mean(),
         "Your loss has no gradient penalty: add lambda * mean((||grad D(x~)|| - 1)^2).": bce,
-        "Your interpolation puts eps on the policy rows; use x~ = eps * expert + (1 - eps) * policy.":
+        "Your interpolation puts eps on the policy rows. Either side gives a valid random interpolate "
+        "(google-research dac's gail.py puts it on the policy rows), but this exercise's convention, which "
+        "the checker's eps follows, is x~ = eps * expert + (1 - eps) * policy.":
             bce + lam * penalty(w * policy + (1 - w) * expert),
         "D returns logits: use binary_cross_entropy_with_logits on them as they are "
         "(you applied a sigmoid first).":
@@ -238,19 +251,22 @@ def _dac_variants(D: Callable, expert: torch.Tensor, policy: torch.Tensor, eps: 
     }
 
 
-#: (seed, batch, obs_dim, act_dim, lambda, activation, what the case is) of ``check_dac_discriminator_loss``.
+#: (seed, batch, obs_dim, act_dim, lambda, activation, steepness, what the case is) of
+#: ``check_dac_discriminator_loss``; a steepness above 1 scales D's output layer, so that some gradient norms
+#: at x~ lie above 1 and some below (a one-sided penalty then differs from the two-sided one).
 DAC_CASES = (
-    (0, 16, 3, 2, 10.0, "tanh", "a random batch of 16 rows with lambda = 10"),
-    (1, 1, 2, 1, 10.0, "tanh", "a batch of one row"),
-    (2, 8, 4, 2, 3.0, "relu", "lambda = 3 and a ReLU discriminator"),
-    (3, 8, 3, 1, 0.0, "tanh", "lambda = 0 (no penalty)"),
+    (0, 16, 3, 2, 10.0, "tanh", 1.0, "a random batch of 16 rows with lambda = 10"),
+    (1, 1, 2, 1, 10.0, "tanh", 1.0, "a batch of one row"),
+    (2, 8, 4, 2, 3.0, "relu", 1.0, "lambda = 3 and a ReLU discriminator"),
+    (3, 8, 3, 1, 0.0, "tanh", 1.0, "lambda = 0 (no penalty)"),
+    (4, 16, 3, 2, 10.0, "tanh", 6.0, "a steep discriminator (gradient norms on both sides of 1)"),
 )
 
 
 def _dac_problem(fn: Callable) -> None:
     runs = []
-    for seed, batch, obs_dim, act_dim, lam, activation, what in DAC_CASES:
-        disc, expert, policy = _dac_case(seed, batch, obs_dim, act_dim, lam, activation)
+    for seed, batch, obs_dim, act_dim, lam, activation, steepness, what in DAC_CASES:
+        disc, expert, policy = _dac_case(seed, batch, obs_dim, act_dim, lam, activation, steepness)
         eps_seed = 2000 + seed
         eps = torch.rand(batch, generator=torch.Generator().manual_seed(eps_seed))
         loss = _tensor(_call(fn, disc.score, expert.clone(), policy.clone(), eps.clone(), lam),
@@ -585,6 +601,9 @@ def check_mixed_actor_loss(fn: Callable) -> CheckResult:
 #: The environment whose shapes the augmentation checker's synthetic data has.
 AUGMENT_ENV = "InvertedPendulum-v5"
 
+#: The arrays of the exercise's dicts (the expert set's keys), in the order the checker compares them.
+AUGMENT_KEYS = ("obs", "actions", "rewards", "episode_ids")
+
 
 def _dataset(seed: int, lengths: tuple[int, ...], episode_rewards: tuple[float, ...]) -> TransitionDataset:
     """Whole episodes of the given lengths; each reward is its episode's value plus noise of 0.01."""
@@ -602,62 +621,162 @@ def _dataset(seed: int, lengths: tuple[int, ...], episode_rewards: tuple[float, 
         episode_ids=ids.astype(np.int64), meta={"env_id": AUGMENT_ENV})
 
 
-def _first_feature(obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """The synthetic discriminator score of ``check_augmented_set``: the first observation feature."""
-    return np.asarray(obs)[:, 0].astype(np.float64)
+def _augment_score(obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """The synthetic discriminator score of ``check_augmented_set``: it reads the observations and the actions
+    (a score of the observations alone would let ``score(obs, zeros)`` pass)."""
+    return (np.asarray(obs)[:, 0] + np.asarray(actions)[:, 0]).astype(np.float64)
 
 
 #: (m - n, with a score?, what the case is) of ``check_augmented_set``; the pool has 23 transitions.
 AUGMENT_CASES = ((10, False, "no filter, m = n + 10"), (10, True, "ranking by score, m = n + 10"),
-                 (1, True, "m = n + 1"), (6, True, "m where the two best episodes fit exactly"))
+                 (1, True, "m = n + 1"), (6, True, "m = n + 6"), (13, True, "m = n + 13"))
 
 
 def _augment_data() -> tuple[TransitionDataset, TransitionDataset]:
     """The expert set (12 transitions) and the pool of DAC rollouts (23) of ``check_augmented_set``: ranking
-    the pool by mean reward, by return, by mean score, by total score, or worst first all keep other rows."""
+    the pool by mean reward, by return, by mean score, by total score, by the score of zero actions, or worst
+    first all keep other rows, and so does skipping an episode that does not fit whole."""
     return (_dataset(6000, (4, 3, 5), (1.0, 1.0, 1.0)),
-            _dataset(6046, (3, 5, 2, 4, 6, 3), (0.9, 0.2, 1.0, -0.5, 0.5, 0.1)))
+            _dataset(6005, (3, 5, 2, 4, 6, 3), (0.9, 0.2, 1.0, -0.5, 0.5, 0.1)))
 
 
 def _plain(ds: TransitionDataset) -> dict[str, np.ndarray]:
-    return {"obs": ds.obs.copy(), "actions": ds.actions.copy(), "rewards": ds.rewards.copy(),
-            "episode_ids": ds.episode_ids.copy()}
+    return {key: getattr(ds, key).copy() for key in AUGMENT_KEYS}
 
 
-def _augment_reference(expert: TransitionDataset, pool: TransitionDataset, need: int, score) -> np.ndarray:
-    if score is None:
-        order = np.unique(pool.episode_ids)
-    else:
-        order, _ = rank_episodes(pool, score)
-    return np.concatenate([expert.obs, take_episodes(pool, order, need).obs])
+def _episodes_of(pool: TransitionDataset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ids, first rows, lengths) of the pool's episodes, ids ascending."""
+    return np.unique(pool.episode_ids, return_index=True, return_counts=True)
+
+
+def _ranked(pool: TransitionDataset, values: np.ndarray | None) -> np.ndarray:
+    """Episode positions from the highest ``values`` down (ties: lower id first); id order without values."""
+    ids, _, _ = _episodes_of(pool)
+    return np.arange(len(ids)) if values is None else np.argsort(-values, kind="stable")
+
+
+def _take_rows(pool: TransitionDataset, order: np.ndarray, need: int, *, skip_unfit: bool = False,
+               cut_keeps_end: bool = False) -> np.ndarray:
+    """Pool rows of whole episodes in ``order`` until ``need``, the last one cut, in id order; the variants
+    skip episodes that do not fit whole (then cut the first skipped one) or keep a cut episode's last rows."""
+    _, starts, lengths = _episodes_of(pool)
+    rows: list[int] = []
+    for e in order:
+        room = need - len(rows)
+        if room <= 0:
+            break
+        if skip_unfit and lengths[e] > room:
+            continue
+        take = min(int(lengths[e]), room)
+        first = starts[e] + lengths[e] - take if cut_keeps_end else starts[e]
+        rows.extend(range(first, first + take))
+    if skip_unfit and len(rows) < need:  # nothing fitted whole any more: cut the best one not taken
+        for e in order:
+            if starts[e] not in rows:
+                rows.extend(range(starts[e], starts[e] + need - len(rows)))
+                break
+    return np.sort(np.asarray(rows, dtype=np.int64))
+
+
+def _augment_reference(expert: TransitionDataset, pool: TransitionDataset, need: int,
+                       score) -> dict[str, np.ndarray]:
+    """The library's augmented set: ``rank_episodes`` (or id order), ``take_episodes``, ``concatenate``."""
+    order = np.unique(pool.episode_ids) if score is None else rank_episodes(pool, score)[0]
+    return _plain(concatenate([expert, take_episodes(pool, order, need)]))
+
+
+def _reference_rows(pool: TransitionDataset, need: int, score) -> np.ndarray:
+    _, starts, lengths = _episodes_of(pool)
+    values = None if score is None else np.add.reduceat(score(pool.obs, pool.actions), starts) / lengths
+    return _take_rows(pool, _ranked(pool, values), need)
+
+
+def _row_variants(pool: TransitionDataset, need: int, score) -> dict[str, np.ndarray]:
+    """The pool rows the usual mistakes choose (sorted), keyed by the hint that names each mistake."""
+    _, starts, lengths = _episodes_of(pool)
+    mean_reward = np.add.reduceat(pool.rewards.astype(np.float64), starts) / lengths
+    s = _augment_score(pool.obs, pool.actions)
+    s_zero = _augment_score(pool.obs, np.zeros_like(pool.actions))
+    mean_score = None if score is None else np.add.reduceat(s, starts) / lengths
+
+    def by(values: np.ndarray | None, **kind: bool) -> np.ndarray:
+        return _take_rows(pool, _ranked(pool, values), need, **kind)
+
+    return {
+        "You ranked episodes by the environment's reward; an imitation learner has no reward: rank them by "
+        "the discriminator's score.": by(mean_reward),
+        "You ranked episodes by the environment's return; an imitation learner has no reward: rank them by "
+        "the discriminator's mean score.": by(mean_reward * lengths),
+        "You kept the lowest-scored episodes: rank from the best (highest) mean score down.":
+            by(-np.add.reduceat(s, starts) / lengths),
+        "You ranked episodes by their total score, which favours long episodes; rank by the mean score.":
+            by(np.add.reduceat(s, starts)),
+        "You called score with zero actions; pass the pool's own actions: score(pool['obs'], "
+        "pool['actions']).": by(np.add.reduceat(s_zero, starts) / lengths),
+        "You ranked single transitions; rank whole episodes by their mean score, then take them in that "
+        "order.": np.sort(np.argsort(-s, kind="stable")[:need]),
+        "Without a score, take the rollouts' episodes in order (their ids), from the first; with one, rank "
+        "them by it.": by(None),
+        "You skipped an episode that did not fit whole and took a lower-ranked one; take the episodes "
+        "strictly in rank order and cut the one that does not fit.": by(mean_score, skip_unfit=True),
+        "You cut the last episode at its end; keep its FIRST transitions (a cut episode is its beginning, "
+        "as dacairl.data.take_episodes cuts it).": by(mean_score, cut_keeps_end=True),
+    }
+
+
+def _pool_index(rows: np.ndarray, pool_obs: np.ndarray) -> np.ndarray | None:
+    """Where each of ``rows`` is in ``pool_obs`` (exact: the data is continuous); None if one is not."""
+    where = {r.tobytes(): i for i, r in enumerate(pool_obs)}
+    index = [where.get(np.ascontiguousarray(r).tobytes()) for r in rows]
+    return None if any(i is None for i in index) else np.asarray(index, dtype=np.int64)
 
 
 def _augment_problem(fn: Callable) -> None:
     expert, pool = _augment_data()
     n = len(expert)
+    runs = []
     for extra, with_score, what in AUGMENT_CASES:
-        m, score = n + extra, (_first_feature if with_score else None)
-        ref_obs = _augment_reference(expert, pool, extra, score)
+        m, score = n + extra, (_augment_score if with_score else None)
         out = _call(fn, _plain(expert), _plain(pool), m, score)
         if not isinstance(out, dict) or "obs" not in out:
             raise _Hint("Return a dict of arrays with the same keys as the expert set ('obs', 'actions', "
-                        "...).")
+                        "'rewards', 'episode_ids').")
+        missing = [key for key in AUGMENT_KEYS if key not in out]
+        if missing:
+            raise _Hint(f"Your dict lacks {', '.join(repr(k) for k in missing)}: return every array of the "
+                        "expert set, each with the same rows.")
         got = np.asarray(out["obs"], dtype=np.float32)
         if got.ndim != 2 or got.shape[1] != expert.obs.shape[1]:
             raise _Hint(f"Your 'obs' has shape {got.shape}; expected ({m}, {expert.obs.shape[1]}).")
-        for key in ("actions", "rewards"):
-            if key in out and len(out[key]) != len(got):
+        _augment_structure(got, expert, pool, m)
+        for key in AUGMENT_KEYS[1:]:
+            if len(out[key]) != len(got):
                 raise _Hint(f"Your '{key}' has {len(out[key])} rows but 'obs' has {len(got)}: take the same "
                             "rows of every array.")
-        _augment_diagnose(got, expert, pool, m, score, ref_obs, what)
+        runs.append((out, got, extra, score, what))
+    _augment_rows(pool, n, runs)
+    refs = [_augment_reference(expert, pool, extra, score) for _, _, extra, score, _ in runs]
+    for (out, _, _, _, what), ref in zip(runs, refs):
+        for key in ("actions", "rewards"):
+            mine = np.asarray(out[key], dtype=ref[key].dtype).reshape(ref[key].shape)
+            if not np.array_equal(mine, ref[key]):
+                raise _Hint(f"Your '{key}' are not the rows you chose for 'obs' (on {what}): index every "
+                            "array with the same rows, pool[key][rows].")
+    for (out, got, _, _, what), ref in zip(runs, refs):
+        ids = np.asarray(out["episode_ids"])
+        if not np.array_equal(ids, ref["episode_ids"]):
+            rows = _pool_index(got[n:], pool.obs)
+            plain_ids = np.concatenate([expert.episode_ids, pool.episode_ids[rows]])
+            if np.array_equal(ids, plain_ids):
+                raise _Hint("Your episode ids clash: an expert episode and a DAC episode share an id. Shift "
+                            "the pool's ids past the expert's (by its largest id + 1), as "
+                            "dacairl.data.concatenate does.")
+            raise _Hint(f"On {what} your 'episode_ids' differ from the reference: the expert's as they are, "
+                        "then the pool's rows' ids shifted by the expert's largest id + 1.")
 
 
-def _rows_in(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
-    """Which of ``rows`` occur in ``table`` (exactly; the data is continuous, so rows are unique)."""
-    return np.array([bool(np.all(table == r, axis=1).any()) for r in rows], dtype=bool)
-
-
-def _augment_diagnose(got, expert, pool, m, score, ref_obs, what) -> None:
+def _augment_structure(got: np.ndarray, expert: TransitionDataset, pool: TransitionDataset, m: int) -> None:
+    """The expert set first and whole, exactly m rows, the rest rows of the pool."""
     n = len(expert)
     in_expert = _rows_in(expert.obs, got)
     if not in_expert.all():
@@ -671,40 +790,34 @@ def _augment_diagnose(got, expert, pool, m, score, ref_obs, what) -> None:
     if len(got) < m:
         raise _Hint(f"Your set has {len(got)} transitions, fewer than m = {m}: add DAC rollouts until it "
                     "has m.")
-    if not np.all(_rows_in(got[n:], pool.obs)):
+    if _pool_index(got[n:], pool.obs) is None:
         raise _Hint("The rows after the expert set must be transitions of the DAC rollouts (the pool).")
-    added, want = got[n:], ref_obs[n:]
-    if np.array_equal(np.sort(added, axis=0), np.sort(want, axis=0)):
+
+
+def _rows_in(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """Which of ``rows`` occur in ``table`` (exactly; the data is continuous, so rows are unique)."""
+    return np.array([bool(np.all(table == r, axis=1).any()) for r in rows], dtype=bool)
+
+
+def _augment_rows(pool: TransitionDataset, n: int, runs: list) -> None:
+    """Which pool rows each case added, against the library's rule; a wrong choice is matched to a mistake
+    that makes it on every case (without a score, the library's id order also counts as that mistake's)."""
+    chosen = [_pool_index(got[n:], pool.obs) for _, got, _, _, _ in runs]
+    wanted = [_reference_rows(pool, extra, score) for _, _, extra, score, _ in runs]
+    if all(np.array_equal(np.sort(c), w) for c, w in zip(chosen, wanted)):
+        for c, w in zip(chosen, wanted):
+            if not np.array_equal(c, w):
+                raise _Hint("Your rows are the right ones but not in id order: keep the added episodes in "
+                            "the pool's order (dacairl.data.take_episodes sorts them back by id), not in "
+                            "rank order.")
         return
-    need = m - n
-    ids, starts, lengths = np.unique(pool.episode_ids, return_index=True, return_counts=True)
-    mean_reward = np.add.reduceat(pool.rewards.astype(np.float64), starts) / lengths
-
-    def by(values: np.ndarray) -> np.ndarray:
-        """The first ``need`` pool rows of the episodes from the highest ``values`` down."""
-        return take_episodes(pool, ids[np.argsort(-values, kind="stable")], need).obs
-
-    scores = _first_feature(pool.obs, pool.actions)
-    variants = {
-        "You ranked episodes by the environment's reward; an imitation learner has no reward: rank them by "
-        "the discriminator's score.": by(mean_reward),
-        "You ranked episodes by the environment's return; an imitation learner has no reward: rank them by "
-        "the discriminator's mean score.": by(mean_reward * lengths),
-        "You kept the lowest-scored episodes: rank from the best (highest) mean score down.":
-            by(-np.add.reduceat(scores, starts) / lengths),
-        "You ranked episodes by their total score, which favours long episodes; rank by the mean score.":
-            by(np.add.reduceat(scores, starts)),
-        "You ranked single transitions; rank whole episodes by their mean score, then take them in that "
-        "order.":
-            pool.obs[np.argsort(-scores, kind="stable")[:need]],
-        "Without a score, take the rollouts' episodes in order (their ids), from the first.":
-            pool.obs[:need],
-    }
-    if score is None:
-        variants = {k: v for k, v in variants.items() if "(their ids)" not in k}
-    for hint, rows in variants.items():
-        if len(rows) == need and np.array_equal(np.sort(added, axis=0), np.sort(rows, axis=0)):
+    variants = [_row_variants(pool, extra, score) for _, _, extra, score, _ in runs]
+    for hint in variants[0]:
+        if all(np.array_equal(np.sort(c), v[hint]) or (run[3] is None and np.array_equal(np.sort(c), w))
+               for c, w, v, run in zip(chosen, wanted, variants, runs)):
             raise _Hint(hint)
+    what, score = next((run[4], run[3]) for c, w, run in zip(chosen, wanted, runs)
+                       if not np.array_equal(np.sort(c), w))
     if score is None:
         raise _Hint(f"On {what}: without a score, add the rollouts' episodes in id order until the set has "
                     "m rows.")
@@ -716,7 +829,248 @@ def check_augmented_set(fn: Callable) -> CheckResult:
     """Check ``fn(expert, pool, m, score=None) -> augmented set`` (dicts of arrays), as ``augment`` does."""
     return _run("augmented_set", _augment_problem, fn,
                 "The expert set is kept whole and DAC rollouts fill it to exactly m, ranked by score, never "
-                "by reward.")
+                "by reward, every array on the same rows and the episode ids kept unique.")
+
+
+# ---------------------------------------------------------------------------------------------------
+# 6. SAC's soft Bellman target and actor loss
+
+
+#: (seed, batch, gamma, temperature, terminated rows, truncated rows, what the case is) of
+#: ``check_sac_losses``.
+SAC_CASES = (
+    (0, 12, 0.99, 0.2, (0, 5), (3, 9), "a batch of 12 with terminations and truncations"),
+    (1, 6, 0.9, 1.0, (), (2,), "gamma = 0.9, no termination"),
+    (2, 1, 0.99, 0.5, (0,), (), "a batch of one terminated transition"),
+    (3, 8, 0.99, 0.0, (1, 4), (6,), "temperature 0 (no entropy term)"),
+    (4, 10, 0.95, 0.05, (3,), (0, 7), "gamma = 0.95 and a small temperature"),
+)
+
+
+def _sac_agent(seed: int, temperature: float) -> SAC:
+    torch.manual_seed(seed)
+    agent = SAC(3, 2, [-1.0, -1.0], [1.0, 1.0], SACConfig(hidden=(16, 16)))
+    with torch.no_grad():  # the temperature of the case (log 0 = -inf: temperature 0)
+        agent.log_temperature.fill_(math.log(temperature) if temperature > 0 else -math.inf)
+    return agent
+
+
+def _sac_case(seed: int, batch: int, gamma: float, temperature: float, term_rows, trunc_rows):
+    """The agent, its batch, truncation flags, the student's inputs (with their graphs) and the references."""
+    agent = _sac_agent(seed, temperature)
+    agent.config.gamma = gamma
+    gen = torch.Generator().manual_seed(7000 + seed)
+    obs, next_obs = torch.randn(batch, 3, generator=gen), torch.randn(batch, 3, generator=gen)
+    actions, rewards = torch.rand(batch, 2, generator=gen) * 2 - 1, torch.randn(batch, generator=gen)
+    terminated, truncated = torch.zeros(batch), torch.zeros(batch)
+    terminated[list(term_rows)], truncated[list(trunc_rows)] = 1.0, 1.0
+    data = Batch(obs, actions, rewards, next_obs, terminated)
+    torch.manual_seed(8000 + seed)  # the library's a' ~ pi(.|s'), drawn again below with a graph
+    next_action, next_logp = agent.next_action(next_obs)
+    q_next = agent.critic_target(next_obs, next_action)
+    torch.manual_seed(9000 + seed)
+    reference_pi, _ = agent.compute_loss_pi(data)
+    torch.manual_seed(9000 + seed)  # the same a~ ~ pi(.|s) as the library's
+    action, logp = agent.actor(obs)
+    q_new = agent.critic(obs, action)
+    with torch.no_grad():
+        soft_value = q_next.min(0).values - agent.temperature * next_logp
+        reference_y = rewards + gamma * (1 - terminated) * soft_value
+    inputs = (rewards, terminated, truncated, q_next, next_logp, q_new, logp, gamma, float(agent.temperature))
+    return agent, data, inputs, reference_y, reference_pi
+
+
+def _sac_target_variants(rewards, terminated, truncated, q_next, next_logp, q_new, logp, gamma,
+                         temperature) -> dict[str, torch.Tensor]:
+    """The target as the usual mistakes compute it, keyed by the hint that names each mistake."""
+    q_next, next_logp, logp = q_next.detach(), next_logp.detach(), logp.detach()
+    q_min = q_next.min(0).values
+    soft = q_min - temperature * next_logp
+
+    def y(value: torch.Tensor, done: torch.Tensor = terminated, discount: float = gamma) -> torch.Tensor:
+        return rewards + discount * (1 - done) * value
+
+    return {
+        "Your target takes the larger twin; SAC's clipped double-Q takes the minimum, min_i Q'_i(s', a').":
+            y(q_next.max(0).values - temperature * next_logp),
+        "Your target averages the twins; take their minimum, min_i Q'_i(s', a') (clipped double-Q).":
+            y(q_next.mean(0) - temperature * next_logp),
+        "Your target uses the first target critic only; take the minimum of both, min_i Q'_i(s', a').":
+            y(q_next[0] - temperature * next_logp),
+        "Your target bootstraps after a true termination: multiply the bootstrap by (1 - terminated).":
+            rewards + gamma * soft,
+        "You used truncated as the done flag: a time-limit truncation still bootstraps; only terminated "
+        "stops it, (1 - terminated).": y(soft, truncated),
+        "You stopped the bootstrap at truncations as well as terminations; a truncation still bootstraps, "
+        "only terminated stops it, (1 - terminated).": y(soft, torch.maximum(terminated, truncated)),
+        "Your entropy term has the wrong sign: the soft value is min Q' - temperature * log pi(a'|s') "
+        "(-log pi is the entropy bonus).": y(q_min + temperature * next_logp),
+        "Your target uses log pi(a~|s) of the current state's action; the soft value of s' needs "
+        "log pi(a'|s') of the next action (next_log_prob).": y(q_min - temperature * logp),
+        "Your target is missing gamma: y = r + gamma (1 - terminated) (min Q' - temperature log pi').":
+            y(soft, discount=1.0),
+        "Use the gamma argument, not a fixed 0.99.": y(soft, discount=0.99),
+        "Your entropy term is missing the temperature: subtract temperature * log pi(a'|s').":
+            y(q_min - next_logp),
+        "Your target has no entropy term: the soft value is min Q' - temperature * log pi(a'|s').": y(q_min),
+    }
+
+
+def _sac_actor_variants(rewards, terminated, truncated, q_next, next_logp, q_new, logp, gamma,
+                        temperature) -> dict[str, torch.Tensor]:
+    """The actor loss as the usual mistakes compute it, keyed by the hint that names each mistake."""
+    q_next, next_logp, q_new, logp = q_next.detach(), next_logp.detach(), q_new.detach(), logp.detach()
+    q_min = q_new.min(0).values
+    return {
+        "Your actor loss takes the larger twin; use the minimum, min_i Q_i(s, a~), as the target does.":
+            (temperature * logp - q_new.max(0).values).mean(),
+        "Your actor loss averages the twins; use their minimum, min_i Q_i(s, a~).":
+            (temperature * logp - q_new.mean(0)).mean(),
+        "Your actor loss uses the first critic only; use the minimum of both, min_i Q_i(s, a~).":
+            (temperature * logp - q_new[0]).mean(),
+        "Your actor loss has its signs flipped: the actor minimises mean(temperature * log pi(a~|s) - "
+        "min Q), which raises Q and the entropy.": (q_min - temperature * logp).mean(),
+        "Your actor loss adds Q; it is mean(temperature * log pi(a~|s) - min_i Q_i(s, a~)).":
+            (temperature * logp + q_min).mean(),
+        "Your actor loss is missing the temperature: mean(temperature * log pi(a~|s) - min Q).":
+            (logp - q_min).mean(),
+        "Your actor loss uses log pi(a'|s') of the next state; it needs log_prob, log pi(a~|s) of the fresh "
+        "action at s.": (temperature * next_logp - q_min).mean(),
+        "Your actor loss uses the target critics at s'; it needs the critics at (s, a~), q_new.":
+            (temperature * logp - q_next.min(0).values).mean(),
+        "Your actor loss is a sum over the batch; it must be the mean.": (temperature * logp - q_min).sum(),
+    }
+
+
+def _sac_problem(fn: Callable) -> None:
+    runs = []
+    for seed, batch, gamma, temperature, term_rows, trunc_rows, what in SAC_CASES:
+        agent, data, inputs, reference_y, reference_pi = _sac_case(seed, batch, gamma, temperature, term_rows,
+                                                                   trunc_rows)
+        out = _call(fn, *inputs)
+        if not isinstance(out, (tuple, list)) or len(out) != 2:
+            raise _Hint("Return two things: (target, actor_loss), a (B,) tensor and a scalar.")
+        target = _tensor(out[0], "Your target", (batch,))
+        actor_loss = _tensor(out[1], "Your actor loss", ())
+        runs.append((agent, inputs, target, actor_loss, reference_y, reference_pi, what))
+    for agent, inputs, target, _, reference_y, _, what in runs:
+        if not _close(target.detach(), reference_y):
+            hint = _matching_everywhere([r[2] for r in runs], [_sac_target_variants(*r[1]) for r in runs])
+            raise _Hint(hint or f"On {what} your target differs from r + gamma (1 - terminated) "
+                                "(min_i Q'_i(s', a') - temperature log pi(a'|s')).")
+    for _, _, target, _, _, _, _ in runs:
+        if target.requires_grad:
+            raise _Hint("Your target has the right value but carries a gradient: compute it under "
+                        "torch.no_grad() (or .detach() it); the critics regress onto y, y does not move.")
+    for agent, inputs, _, actor_loss, _, reference_pi, what in runs:
+        if not _close(actor_loss.detach(), reference_pi.detach()):
+            hint = _matching_everywhere([r[3] for r in runs], [_sac_actor_variants(*r[1]) for r in runs])
+            raise _Hint(hint or f"On {what} your actor loss is {actor_loss.item():.5f}, the reference "
+                                f"{reference_pi.item():.5f}; it is mean(temperature log pi(a~|s) - min_i "
+                                "Q_i(s, a~)).")
+    for agent, _, _, actor_loss, _, reference_pi, _ in runs:
+        if not actor_loss.requires_grad:
+            raise _Hint("Your actor loss has the right value but no gradient: do not detach it or use "
+                        ".item().")
+        params = list(agent.actor.parameters())
+        got = torch.autograd.grad(actor_loss, params, allow_unused=True, retain_graph=True)
+        want = torch.autograd.grad(reference_pi, params, retain_graph=True)
+        if any(g is None or not _close(g, w) for g, w in zip(got, want)):
+            raise _Hint("Your actor loss has the right value but the wrong gradient for the actor: keep "
+                        "log pi and the critics' values of a~ in the graph (no .detach()).")
+
+
+def check_sac_losses(fn: Callable) -> CheckResult:
+    """Check ``fn(rewards, terminated, truncated, q_next, next_log_prob, q_new, log_prob, gamma, temperature)
+    -> (target, actor_loss)`` against ``SAC.compute_loss_q`` / ``compute_loss_pi``."""
+    return _run("sac_losses", _sac_problem, fn,
+                "y = r + gamma (1 - terminated) (min Q' - temp log pi'), detached; the actor minimises "
+                "mean(temp log pi - min Q).")
+
+
+# ---------------------------------------------------------------------------------------------------
+# 7. The termination term of a transferred reward
+
+
+#: (seed, batch, gamma, g(s_a) wanted, terminated rows, truncated rows, what the case is) of
+#: ``check_transfer_reward``.
+TRANSFER_CASES = (
+    (0, 10, 0.99, -0.4, (2, 7), (5,), "gamma = 0.99, a negative g(s_a), terminations and a truncation"),
+    (1, 6, 0.9, 0.6, (0,), (3,), "gamma = 0.9 and a positive g(s_a)"),
+    (2, 1, 0.99, -0.2, (0,), (), "a batch of one terminated step"),
+    (3, 5, 0.99, -0.5, (), (1, 4), "truncations only (no termination)"),
+    (4, 8, 0.5, 1.5, (1, 6), (3,), "gamma = 0.5"),
+)
+
+
+def _transfer_reward_of(seed: int, absorbing_value: float, obs_dim: int = 3) -> AIRLReward:
+    """An AIRL reward file's ``AIRLReward`` (state-only g, absorbing states, no normaliser), built in memory,
+    with g's output bias set so that g(s_a) = ``absorbing_value``."""
+    torch.manual_seed(seed)
+    config = AIRLDiscriminatorConfig(reward_hidden=(16,), potential_hidden=(16,))
+    disc = AIRLDiscriminator(obs_dim + 1, 2, 0.99, config)
+    s_a = torch.cat([torch.zeros(1, obs_dim), torch.ones(1, 1)], dim=-1)
+    with torch.no_grad():
+        last = [m for m in disc.g.modules() if isinstance(m, torch.nn.Linear)][-1]
+        last.bias += absorbing_value - disc.g(s_a).squeeze()
+    return AIRLReward({
+        "version": 2, "env_id": AUGMENT_ENV, "absorbing": True, "obs_dim": obs_dim, "act_dim": 2,
+        "state_only": config.state_only, "hidden": list(config.reward_hidden),
+        "activation": config.activation,
+        "obs_mean": None, "obs_std": None, "obs_clip": None, "gamma": 0.99, "meta": {},
+        "state_dict": {k: v.detach().clone() for k, v in disc.g.state_dict().items()}})
+
+
+def _transfer_variants(g, g_a, terminated, truncated, gamma) -> dict[str, np.ndarray]:
+    """The reward as the usual mistakes compute it, keyed by the hint that names each mistake."""
+    value = gamma * g_a / (1 - gamma)
+    return {
+        "Your termination term is missing gamma in its numerator: the absorbing state's rewards start one "
+        "step after s_t, sum_{k>=1} gamma^k g(s_a) = gamma g(s_a) / (1 - gamma).":
+            g + terminated * g_a / (1 - gamma),
+        "Your termination term counts one step of the self-loop; s_a loops forever: sum_{k>=1} gamma^k "
+        "g(s_a) = gamma g(s_a) / (1 - gamma).": g + terminated * gamma * g_a,
+        "You added the term at truncations too: PPO bootstraps its value at a time limit, so only a true "
+        "termination (terminated = 1) gets gamma g(s_a) / (1 - gamma).":
+            g + np.maximum(terminated, truncated) * value,
+        "You added the term at truncations instead of terminations: only terminated = 1 leads to s_a.":
+            g + truncated * value,
+        "Your termination term has the wrong sign: the absorbing state's future is ADDED, "
+        "+ gamma g(s_a) / (1 - gamma).": g - terminated * value,
+        "At a termination the step still earns g(s_t): add the absorbing state's future to it, do not "
+        "replace it.": np.where(terminated > 0, value, g),
+        "Your term uses g(s_t) of the terminating step; the future after it is the absorbing state's, "
+        "gamma g(s_a) / (1 - gamma).": g + terminated * gamma * g / (1 - gamma),
+        "Use the gamma argument, not a fixed 0.99.": g + terminated * 0.99 * g_a / 0.01,
+        "Your reward is missing g(s_t): r_t = g(s_t) + terminated * gamma g(s_a) / (1 - gamma).":
+            terminated * value,
+    }
+
+
+def _transfer_problem(fn: Callable) -> None:
+    runs = []
+    for seed, batch, gamma, absorbing_value, term_rows, trunc_rows, what in TRANSFER_CASES:
+        reward = _transfer_reward_of(seed, absorbing_value)
+        obs = np.random.default_rng(7500 + seed).normal(size=(batch, reward.obs_dim)).astype(np.float32)
+        terminated, truncated = np.zeros(batch, np.float32), np.zeros(batch, np.float32)
+        terminated[list(term_rows)], truncated[list(trunc_rows)] = 1.0, 1.0
+        g, g_a = reward(obs), float(reward.absorbing_reward)
+        reference = reward(obs, terminated=terminated, gamma=gamma)
+        out = _call(fn, g.copy(), g_a, terminated.copy(), truncated.copy(), gamma)
+        got = _tensor(out, "Your reward", (batch,)).detach()
+        runs.append((got, reference, (g.astype(np.float64), g_a, terminated, truncated, gamma), what))
+    for got, reference, _, what in runs:
+        if not _close(got, reference):
+            hint = _matching_everywhere([r[0] for r in runs], [_transfer_variants(*r[2]) for r in runs])
+            raise _Hint(hint or f"On {what} your reward differs from g(s_t) + terminated * gamma g(s_a) / "
+                                "(1 - gamma).")
+
+
+def check_transfer_reward(fn: Callable) -> CheckResult:
+    """Check ``fn(g, g_absorbing, terminated, truncated, gamma) -> (B,) rewards`` against ``AIRLReward``."""
+    return _run("transfer_reward", _transfer_problem, fn,
+                "r_t = g(s_t) + terminated_t * gamma g(s_a) / (1 - gamma): the absorbing state's discounted "
+                "future, at true terminations only.")
 
 
 #: Every checker by the name of the exercise it checks (the function the student completes).
@@ -726,7 +1080,10 @@ CHECKERS: dict[str, Callable[[Callable], CheckResult]] = {
     "airl_discriminator": check_airl_discriminator,
     "mixed_actor_loss": check_mixed_actor_loss,
     "augmented_set": check_augmented_set,
+    "sac_losses": check_sac_losses,
+    "transfer_reward": check_transfer_reward,
 }
 
 __all__ = ["CHECKERS", "CheckResult", "check_airl_discriminator", "check_augmented_set",
-           "check_dac_discriminator_loss", "check_mixed_actor_loss", "check_wrap_absorbing"]
+           "check_dac_discriminator_loss", "check_mixed_actor_loss", "check_sac_losses",
+           "check_transfer_reward", "check_wrap_absorbing"]

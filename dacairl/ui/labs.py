@@ -127,7 +127,9 @@ def augmented_set(expert, pool, m, score=None):
     expert, pool: dicts of arrays with the same keys ('obs', 'actions', 'rewards', 'episode_ids');
     pool holds whole DAC rollout episodes, ids ascending. score: None (take the pool's episodes in
     id order) or score(obs, actions) -> (N,), higher = more expert-like (rank episodes by their mean
-    score, best first). The last episode taken is cut to fit. Returns a dict with the same keys.
+    score, best first). The last episode taken is cut to fit, and the episodes stay in id order.
+    Returns a dict with the same keys, every array on the same rows; the pool's episode ids are shifted
+    past the expert's (by its largest id + 1) so that no two episodes share an id.
     """
     # BEGIN SOLUTION (choose the pool's rows, then append them to the expert set)
     ids, starts, lengths = np.unique(pool["episode_ids"], return_index=True, return_counts=True)
@@ -142,7 +144,48 @@ def augmented_set(expert, pool, m, score=None):
         if len(rows) == need:
             break
     rows = np.sort(rows)
-    return {key: np.concatenate([expert[key], pool[key][rows]]) for key in expert}
+    out = {key: np.concatenate([expert[key], pool[key][rows]]) for key in expert}
+    offset = expert["episode_ids"].max() + 1
+    out["episode_ids"] = np.concatenate([expert["episode_ids"], pool["episode_ids"][rows] + offset])
+    return out
+    # END SOLUTION
+''',
+    "sac_losses": '''\
+import torch
+
+
+def sac_losses(rewards, terminated, truncated, q_next, next_log_prob, q_new, log_prob, gamma, temperature):
+    """SAC's soft Bellman target y (B,) and its actor loss (a scalar tensor), as dacairl.learners.sac.
+
+    rewards, terminated, truncated: (B,) floats; terminated / truncated are 1.0 where the step ended the
+    episode by a true termination / by the time limit.
+    q_next: (2, B) the target critics Q'_i(s', a') at a' ~ pi(.|s'); next_log_prob: (B,) log pi(a'|s').
+    q_new: (2, B) the critics Q_i(s, a~) at a fresh sample a~ ~ pi(.|s); log_prob: (B,) log pi(a~|s).
+    The inputs come with their autograd graphs. Returns (target, actor_loss).
+    """
+    # BEGIN SOLUTION (the soft Bellman target, without a gradient, then the actor loss)
+    # As Spinning Up's SAC: clipped double-Q, the entropy term at a' ~ pi(.|s'), no bootstrap after a
+    # true termination (a truncation still bootstraps: truncated is not used).
+    with torch.no_grad():
+        soft_value = q_next.min(dim=0).values - temperature * next_log_prob
+        target = rewards + gamma * (1 - terminated) * soft_value
+    actor_loss = (temperature * log_prob - q_new.min(dim=0).values).mean()
+    return target, actor_loss
+    # END SOLUTION
+''',
+    "transfer_reward": '''\
+def transfer_reward(g, g_absorbing, terminated, truncated, gamma):
+    """The reward a learner that does not bootstrap at a termination (PPO) gets from AIRL's g, (B,).
+
+    g: (B,) g(s_t) of each step's state; g_absorbing: g(s_a), the reward of one step in the absorbing state.
+    terminated, truncated: (B,) floats, 1.0 where the step ended the episode by a true termination / by
+    the time limit. gamma: the learner's discount.
+    """
+    # BEGIN SOLUTION (g, plus the absorbing state's discounted future where a step truly terminates)
+    # After s_t comes s_a forever, each step earning g(s_a):
+    # sum_{k>=1} gamma^k g(s_a) = gamma g(s_a) / (1 - gamma).
+    # At a truncation PPO bootstraps its own value: nothing is added.
+    return g + terminated * gamma * g_absorbing / (1 - gamma)
     # END SOLUTION
 ''',
 }
