@@ -21,6 +21,8 @@ checker returns a ``CheckResult``, truthy on a pass, so tests and graders can in
 | ``check_augmented_set`` | the DAC-augmented expert set of size m | ``take_episodes``, ``concatenate`` |
 | ``check_sac_losses`` | SAC's soft Bellman target and actor loss | ``SAC`` ``compute_loss_q`` / ``_pi`` |
 | ``check_transfer_reward`` | g(s) plus the termination term gamma g(s_a) / (1 - gamma) | ``AIRLReward`` |
+| ``check_walker_reward`` | BipedalWalker's reward of one step | the environment's own rewards |
+| ``check_bootstrap_interval`` | the percentile-bootstrap interval of a mean over seeds | every resample |
 
 Every checker is deterministic (its own seeds; the caller's torch random state is left as it was) and
 takes well under a second on a CPU. ``dacairl.ui.labs`` holds the reference solutions and builds the
@@ -44,7 +46,7 @@ from dacairl.algorithms.discriminators import (AIRLDiscriminator, AIRLDiscrimina
                                                DACDiscriminatorConfig, DiscBatch)
 from dacairl.algorithms.mixed import MixedSAC
 from dacairl.data import TransitionDataset, concatenate, take_episodes
-from dacairl.envs import env_info, wrap_absorbing
+from dacairl.envs import env_info, make_env, wrap_absorbing
 from dacairl.learners.replay import Batch
 from dacairl.learners.sac import SAC, SACConfig
 
@@ -1073,6 +1075,226 @@ def check_transfer_reward(fn: Callable) -> CheckResult:
                 "future, at true terminations only.")
 
 
+# ---------------------------------------------------------------------------------------------------
+# 8. BipedalWalker's reward of one step
+# ---------------------------------------------------------------------------------------------------
+
+#: gymnasium's ``bipedal_walker.py`` constants the reward uses: the world's scale and the motors' torque.
+WALKER_SCALE, WALKER_MOTORS_TORQUE = 30.0, 80.0
+#: Seeds of the random rollouts ``check_walker_reward`` replays (each ends in a fall within 100 steps).
+WALKER_SEEDS = (3, 7)
+
+
+def _walker_steps(seed: int, steps: int = 400) -> list[tuple]:
+    """(hull x, obs, action, hull on the ground, env reward) of each step of a random rollout on normal
+    terrain, the reset first (zero action, no reward). The actions reach beyond [-1, 1], as a policy's may."""
+    env = make_env("BipedalWalker-v3")
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    walker = env.unwrapped
+    rows = [(float(walker.hull.position.x), obs, np.zeros(4), False, None)]
+    for _ in range(steps):
+        action = rng.uniform(-1.5, 1.5, size=4)
+        obs, reward, terminated, truncated, _ = env.step(action.astype(np.float32))
+        rows.append((float(walker.hull.position.x), obs, action, bool(walker.game_over), float(reward)))
+        if terminated or truncated:
+            break
+    env.close()
+    return rows
+
+
+def _walker_shaping_hint(x: float, angle: float, got: float) -> str:
+    """What is wrong with the student's shaping ``got`` of a step at ``x``, hull angle ``angle``."""
+    right = 130 * x / WALKER_SCALE - 5.0 * abs(angle)
+    variants = {
+        "The hull angle term is -5 |angle|: a tilt either way costs.": 130 * x / WALKER_SCALE - 5.0 * angle,
+        "The position term is 130 x / SCALE (SCALE = 30).": 130 * x - 5.0 * abs(angle),
+        "The shaping has both terms: 130 x / SCALE for progress and -5 |hull angle| (obs[0]) for the tilt.":
+            130 * x / WALKER_SCALE,
+    }
+    for hint, value in variants.items():
+        if np.isclose(got, value, rtol=1e-5, atol=1e-5):
+            return hint
+    return (f"The shaping is 130 x / SCALE - 5 |hull angle| (SCALE = 30, the hull angle is obs[0]): at "
+            f"x = {x:.3f} and angle {angle:.4f} it is {right:.4f}, got {got:.4f}.")
+
+
+def _walker_variants(x: float, angle: float, action: np.ndarray, prev: float,
+                     touched: bool) -> dict[str, float]:
+    """The step's reward as the usual mistakes compute it (with the right shaping), keyed by the hint."""
+    shaping = 130 * x / WALKER_SCALE - 5.0 * abs(angle)
+    cost = 0.00035 * WALKER_MOTORS_TORQUE * np.clip(np.abs(action), 0, 1).sum()
+    fell = touched or x < 0
+
+    def ends(value: float) -> float:
+        return -100.0 if fell else value
+
+    return {
+        "The reward is the change of the shaping, shaping_t - shaping_(t-1), not the shaping itself.":
+            ends(shaping - cost),
+        "The torque cost is missing: subtract 0.00035 * MOTORS_TORQUE * clip(|a_i|, 0, 1) for each motor.":
+            ends(shaping - prev),
+        "Clip |a_i| to [0, 1] in the torque cost: a command beyond 1 gets no more than the full torque.":
+            ends(shaping - prev - 0.00035 * WALKER_MOTORS_TORQUE * np.abs(action).sum()),
+        "The torque cost is 0.00035 * MOTORS_TORQUE (80) per unit of |a_i|: the factor 80 is missing.":
+            ends(shaping - prev - 0.00035 * np.clip(np.abs(action), 0, 1).sum()),
+        "The torque cost is paid, not earned: subtract it.": ends(shaping - prev + cost),
+        "On a fall the reward is -100 alone: it replaces the step's reward rather than adding to it.":
+            shaping - prev - cost - (100.0 if fell else 0.0),
+    }
+
+
+def _walker_problem(fn: Callable) -> None:
+    for seed in WALKER_SEEDS:
+        rows = _walker_steps(seed)
+        x, obs, action, _, _ = rows[0]
+        got = _call(fn, x, obs.copy(), action.copy(), None, False)
+        if not (isinstance(got, (tuple, list)) and len(got) == 2):
+            raise _Hint(f"Return the pair (reward, shaping), got {type(got).__name__}.")
+        reward, prev = (float(v) for v in got)
+        if not np.isclose(prev, 130 * x / WALKER_SCALE - 5.0 * abs(float(obs[0])), rtol=1e-5, atol=1e-5):
+            raise _Hint(_walker_shaping_hint(x, float(obs[0]), prev))
+        if np.isclose(reward, prev, rtol=1e-5, atol=1e-5):
+            raise _Hint("The reward is the change of the shaping, shaping_t - shaping_(t-1), not the shaping "
+                        "itself.")
+        if not np.isclose(reward, 0.0, atol=1e-9):
+            raise _Hint("Right after reset (prev_shaping None) there is no change of shaping yet: the reset "
+                        "step's zero action earns 0.")
+        for x, obs, action, touched, env_reward in rows[1:]:
+            got = _call(fn, x, obs.copy(), action.copy(), prev, touched)
+            reward, shaping = (float(v) for v in got)
+            angle = float(obs[0])
+            if not np.isclose(shaping, 130 * x / WALKER_SCALE - 5.0 * abs(angle), rtol=1e-5, atol=1e-5):
+                raise _Hint(_walker_shaping_hint(x, angle, shaping))
+            if not np.isclose(reward, env_reward, rtol=1e-5, atol=1e-5):
+                for hint, value in _walker_variants(x, angle, action, prev, touched).items():
+                    if np.isclose(reward, value, rtol=1e-5, atol=1e-5):
+                        raise _Hint(hint)
+                ground = " and the hull on the ground" if touched else ""
+                raise _Hint(f"On a step at x = {x:.3f}, hull angle {angle:.4f}, action "
+                            f"{np.round(action, 2).tolist()}{ground}, the environment paid {env_reward:.4f}, "
+                            f"your function {reward:.4f}.")
+            prev = shaping
+    # a fall at a known state, whatever the rollouts above did on this CPU (Box2D is chaotic)
+    obs, action = np.zeros(24, np.float32), np.full(4, 0.5)
+    reward, _ = (float(v) for v in _call(fn, 12.0, obs, action, 51.0, True))
+    if reward != -100.0:
+        for hint, value in _walker_variants(12.0, 0.0, action, 51.0, True).items():
+            if np.isclose(reward, value, rtol=1e-5, atol=1e-5):
+                raise _Hint(hint)
+        raise _Hint(f"A step whose hull touches the ground ends the episode with -100, got {reward:.4f}.")
+    reward, _ = (float(v) for v in _call(fn, -0.5, obs, np.zeros(4), 0.0, False))
+    if reward != -100.0:
+        raise _Hint("Walking off the course backwards (x < 0) also ends the episode with -100, as a fall "
+                    "does.")
+
+
+def check_walker_reward(fn: Callable) -> CheckResult:
+    """Check ``fn(x, obs, action, prev_shaping, hull_touched) -> (reward, shaping)`` against
+    BipedalWalker-v3's own rewards, step by step along two random rollouts that end in a fall, and at
+    x < 0."""
+    return _run("walker_reward", _walker_problem, fn,
+                "r_t = Phi_t - Phi_(t-1) - 0.00035 * 80 * sum_i min(|a_i|, 1), with "
+                "Phi = 130 x / 30 - 5 |hull angle|, and -100 instead when the hull touches the ground or "
+                "x < 0.")
+
+
+# ---------------------------------------------------------------------------------------------------
+# 9. A bootstrap interval of the mean over run seeds
+# ---------------------------------------------------------------------------------------------------
+
+#: (values, confidence) of ``check_bootstrap_interval``: 3 to 5 seeds, as the published tables have.
+BOOTSTRAP_CASES = (
+    ((250.1, 30.5, 280.2, 120.0), 0.95), ((-80.5, -106.2, -95.0, -60.3, -101.1), 0.95),
+    ((12.0, 15.0, 40.0, 11.0), 0.9), ((-20.0, 300.0, 310.0), 0.95),
+)
+#: How far (in probability) an interval's end may sit from its quantile of the exact bootstrap distribution:
+#: the Monte Carlo error of a few thousand resamples, far below what any of the named mistakes moves it.
+BOOTSTRAP_SLACK = 0.01
+
+
+def _resamples(values: np.ndarray) -> np.ndarray:
+    """Every equally likely bootstrap resample of ``values``: all n**n index tuples (with replacement)."""
+    n = len(values)
+    index = np.stack(np.meshgrid(*[np.arange(n)] * n, indexing="ij"), -1).reshape(-1, n)
+    return values[index]
+
+
+def _is_quantile(x: float, statistics: np.ndarray, q: float) -> bool:
+    """Whether ``x`` is the ``q`` quantile of the equally likely ``statistics`` (within BOOTSTRAP_SLACK)."""
+    return (np.mean(statistics < x - 1e-9) <= q + BOOTSTRAP_SLACK
+            and np.mean(statistics <= x + 1e-9) >= q - BOOTSTRAP_SLACK)
+
+
+def _bootstrap_hint(low: float, high: float, values: np.ndarray, confidence: float) -> str | None:
+    """What is wrong with (low, high) as the percentile-bootstrap interval of the mean of ``values``, if
+    anything (None)."""
+    resamples, tail = _resamples(values), (1 - confidence) / 2
+    means, medians = resamples.mean(axis=1), np.median(resamples, axis=1)
+    if _is_quantile(low, means, tail) and _is_quantile(high, means, 1 - tail):
+        return None
+    mean, n = values.mean(), len(values)
+    named = {
+        "Every resample has the same mean: draw the resample's indices with replacement "
+        "(rng.integers(0, n, size=n)), not as a permutation.": (mean, mean),
+        "That is the normal approximation mean +- 1.96 std / sqrt(n); the percentile bootstrap takes the "
+        "percentiles of the resampled means instead.":
+            (mean - 1.96 * values.std(ddof=1) / np.sqrt(n), mean + 1.96 * values.std(ddof=1) / np.sqrt(n)),
+        "That is the normal approximation mean +- 1.96 std / sqrt(n) (with the population std); the "
+        "percentile bootstrap takes the percentiles of the resampled means instead.":
+            (mean - 1.96 * values.std() / np.sqrt(n), mean + 1.96 * values.std() / np.sqrt(n)),
+        "Those are percentiles of the values themselves: take them of the resamples' means.":
+            tuple(np.percentile(values, [100 * tail, 100 * (1 - tail)])),
+    }
+    for hint, (a, b) in named.items():
+        if np.isclose(low, a, rtol=1e-6, atol=1e-6) and np.isclose(high, b, rtol=1e-6, atol=1e-6):
+            return hint
+    if low > high:
+        return "The interval's low end is above its high end."
+    if _is_quantile(low, means, 1 - confidence) and _is_quantile(high, means, confidence):
+        return (f"Those ends leave {1 - confidence:.0%} in each tail: each tail holds (1 - confidence) / 2, "
+                f"so a {confidence:.0%} interval runs from the {100 * tail:g}th to the "
+                f"{100 * (1 - tail):g}th percentile.")
+    if _is_quantile(low, medians, tail) and _is_quantile(high, medians, 1 - tail):
+        return "Those are percentiles of the resamples' medians: take the mean of each resample."
+    return (f"For the values {values.tolist()} the {confidence:.0%} interval is about "
+            f"[{np.quantile(means, tail):.1f}, {np.quantile(means, 1 - tail):.1f}], "
+            f"got [{low:.1f}, {high:.1f}].")
+
+
+def _bootstrap_problem(fn: Callable) -> None:
+    for values, confidence in BOOTSTRAP_CASES:
+        kwargs = {} if confidence == 0.95 else {"confidence": confidence}
+        got = _call(fn, list(values), np.random.default_rng(1), **kwargs)
+        if not (isinstance(got, (tuple, list, np.ndarray)) and len(got) == 2):
+            raise _Hint(f"Return the pair (low, high), got {type(got).__name__}.")
+        low, high = (float(v) for v in got)
+        if not (np.isfinite(low) and np.isfinite(high)):
+            raise _Hint("The interval's ends should be finite numbers.")
+        hint = _bootstrap_hint(low, high, np.asarray(values, dtype=np.float64), confidence)
+        if hint is not None:
+            raise _Hint(hint)
+    # a few resamples make the ends vary from draw to draw: the same rng seed must still give the same ends
+    values = BOOTSTRAP_CASES[1][0]
+    first, second = ([float(v) for v in _call(fn, list(values), np.random.default_rng(2), n_resamples=40)]
+                     for _ in range(2))
+    if first != second:
+        raise _Hint("The same rng gave another interval: draw every resample from the rng you are given, "
+                    "not from np.random's global state.")
+    same = [float(v) for v in _call(fn, [5.0, 5.0, 5.0], np.random.default_rng(0))]
+    if not np.allclose(same, [5.0, 5.0]):
+        raise _Hint(f"Three equal values have the interval [5, 5] (every resample's mean is 5), got {same}.")
+
+
+def check_bootstrap_interval(fn: Callable) -> CheckResult:
+    """Check ``fn(values, rng, n_resamples=10_000, confidence=0.95) -> (low, high)``, the percentile-bootstrap
+    interval of a mean over run seeds, against the exact bootstrap distribution (every resample of 3-5
+    values)."""
+    return _run("bootstrap_interval", _bootstrap_problem, fn,
+                "Resample the seeds with replacement and take the percentiles of the resamples' means: the "
+                "interval `dacairl.lab.stats.summarize` gives every table cell.")
+
+
 #: Every checker by the name of the exercise it checks (the function the student completes).
 CHECKERS: dict[str, Callable[[Callable], CheckResult]] = {
     "dac_discriminator_loss": check_dac_discriminator_loss,
@@ -1082,8 +1304,10 @@ CHECKERS: dict[str, Callable[[Callable], CheckResult]] = {
     "augmented_set": check_augmented_set,
     "sac_losses": check_sac_losses,
     "transfer_reward": check_transfer_reward,
+    "walker_reward": check_walker_reward,
+    "bootstrap_interval": check_bootstrap_interval,
 }
 
 __all__ = ["CHECKERS", "CheckResult", "check_airl_discriminator", "check_augmented_set",
-           "check_dac_discriminator_loss", "check_mixed_actor_loss", "check_sac_losses",
-           "check_transfer_reward", "check_wrap_absorbing"]
+           "check_bootstrap_interval", "check_dac_discriminator_loss", "check_mixed_actor_loss",
+           "check_sac_losses", "check_transfer_reward", "check_walker_reward", "check_wrap_absorbing"]

@@ -188,6 +188,47 @@ def transfer_reward(g, g_absorbing, terminated, truncated, gamma):
     return g + terminated * gamma * g_absorbing / (1 - gamma)
     # END SOLUTION
 ''',
+    "walker_reward": '''\
+import numpy as np
+
+SCALE, MOTORS_TORQUE = 30.0, 80.0   # gymnasium's bipedal_walker.py
+
+
+def walker_reward(x, obs, action, prev_shaping, hull_touched):
+    """BipedalWalker-v3's reward of one step, as gymnasium computes it, and the step's shaping Phi_t.
+
+    x: the hull's x position after the step; obs: the observation after it (obs[0] is the hull angle);
+    action: the 4 motor commands sent (a policy may send values beyond [-1, 1]); prev_shaping: Phi_(t-1),
+    None right after reset; hull_touched: whether the hull hit the ground in this step.
+    Returns (reward, shaping).
+    """
+    # BEGIN SOLUTION (the shaping, its change, the torque cost, and the -100 of a fall)
+    shaping = 130 * x / SCALE - 5.0 * abs(obs[0])
+    reward = 0.0 if prev_shaping is None else shaping - prev_shaping
+    reward -= 0.00035 * MOTORS_TORQUE * np.clip(np.abs(action), 0, 1).sum()
+    if hull_touched or x < 0:   # a fall, or off the course backwards: -100 replaces the step's reward
+        reward = -100.0
+    return reward, shaping
+    # END SOLUTION
+''',
+    "bootstrap_interval": '''\
+import numpy as np
+
+
+def bootstrap_interval(values, rng, n_resamples=10_000, confidence=0.95):
+    """The percentile-bootstrap interval of the mean of values (one number per run seed): (low, high).
+
+    rng: a numpy Generator; every resample is drawn from it, so the same rng seed gives the same interval.
+    """
+    # BEGIN SOLUTION (resample the seeds with replacement, then the percentiles of the resamples' means)
+    x = np.asarray(values, dtype=float)
+    index = rng.integers(0, len(x), size=(n_resamples, len(x)))   # each row: n seeds, with replacement
+    means = x[index].mean(axis=1)
+    tail = (1 - confidence) / 2
+    low, high = np.quantile(means, [tail, 1 - tail])
+    return float(low), float(high)
+    # END SOLUTION
+''',
 }
 
 
