@@ -249,6 +249,18 @@ WRONG_ANSWERS = [
        "index = np.random.randint(0, len(x), size=(n_resamples, len(x)))")], "global state"),
     ("bootstrap_interval", "one resample per seed", [("size=(n_resamples, len(x))", "size=(len(x), len(x))")],
      "interval is about"),
+    # 10. What h adds to a return
+    ("shaping_gap", "sign", [("return end - h_start", "return h_start - end")], "sign is flipped"),
+    ("shaping_gap", "one discount short", [("gamma ** steps * h_end", "gamma ** (steps - 1) * h_end")],
+     "gamma^(T-1) * gamma"),
+    ("shaping_gap", "end undiscounted", [("gamma ** steps * h_end", "h_end")], "not h(s_T)"),
+    ("shaping_gap", "termination ignored", [("0.0 if terminated else gamma", "gamma")], "-h(s_0) alone"),
+    ("shaping_gap", "the end always dropped", [("0.0 if terminated else gamma ** steps * h_end", "0.0")],
+     "time limit keeps"),
+    ("shaping_gap", "start discounted", [("return end - h_start", "return end - gamma * h_start")],
+     "gamma^0 = 1"),
+    ("shaping_gap", "gamma^t summed as T", [("gamma ** steps * h_end", "gamma * steps * h_end")],
+     "the return of f minus that of g is"),
     ("augmented_set", "ranks single transitions",
      [("""        mean_score = np.add.reduceat(score(pool["obs"], pool["actions"]), starts) / lengths
         order = np.argsort(-mean_score, kind="stable")

@@ -23,6 +23,7 @@ checker returns a ``CheckResult``, truthy on a pass, so tests and graders can in
 | ``check_transfer_reward`` | g(s) plus the termination term gamma g(s_a) / (1 - gamma) | ``AIRLReward`` |
 | ``check_walker_reward`` | BipedalWalker's reward of one step | the environment's own rewards |
 | ``check_bootstrap_interval`` | the percentile-bootstrap interval of a mean over seeds | every resample |
+| ``check_shaping_gap`` | what h adds to a return of f, in closed form | ``AIRLDiscriminator`` f and g |
 
 Every checker is deterministic (its own seeds; the caller's torch random state is left as it was) and
 takes well under a second on a CPU. ``dacairl.ui.labs`` holds the reference solutions and builds the
@@ -1295,6 +1296,81 @@ def check_bootstrap_interval(fn: Callable) -> CheckResult:
                 "interval `dacairl.lab.stats.summarize` gives every table cell.")
 
 
+# ---------------------------------------------------------------------------------------------------
+# 10. What AIRL's shaping term h adds to a return
+# ---------------------------------------------------------------------------------------------------
+
+#: (seed, steps T, gamma, last step a true termination) of the trajectories ``check_shaping_gap`` scores.
+SHAPING_CASES = ((0, 12, 0.99, False), (1, 12, 0.99, True), (2, 1, 0.9, False), (3, 30, 0.9, True),
+                 (4, 7, 0.5, False), (5, 1, 0.99, True))
+
+
+def _shaping_case(seed: int, steps: int, gamma: float, terminated: bool) -> tuple[float, float, float]:
+    """(h(s_0), h(s_T), the return of f minus the return of g) on a random trajectory of ``steps`` steps,
+    f and g from ``AIRLDiscriminator`` (the library's f = g + gamma (1 - terminated) h(s') - h(s))."""
+    torch.manual_seed(seed)
+    config = AIRLDiscriminatorConfig(reward_hidden=(16,), potential_hidden=(16,))
+    disc = AIRLDiscriminator(3, 2, gamma, config)
+    with torch.no_grad():
+        h_last = [m for m in disc.h.modules() if isinstance(m, torch.nn.Linear)][-1]
+        h_last.bias += 2.0  # an h far from 0 at both ends, so that every mistake shows
+        states = torch.randn(steps + 1, 3, generator=torch.Generator().manual_seed(4000 + seed))
+        done = torch.zeros(steps)
+        done[-1] = float(terminated)
+        batch = DiscBatch(states[:-1], torch.zeros(steps, 2), states[1:], done)
+        discount = gamma ** torch.arange(steps, dtype=torch.float64)
+        gap = float((discount * (disc.f(batch) - disc.reward_test(states[:-1])).double()).sum())
+        h = disc.h(states).squeeze(-1).double()
+    return float(h[0]), float(h[-1]), gap
+
+
+def _shaping_variants(h0: float, h_end: float, gamma: float, steps: int,
+                      terminated: bool) -> dict[str, float]:
+    """The gap as the usual mistakes compute it, keyed by the hint that names each."""
+    end = 0.0 if terminated else 1.0
+    return {
+        "The sign is flipped: f - g sums gamma^t (gamma h(s_(t+1)) - h(s_t)), which telescopes to "
+        "gamma^T h(s_T) - h(s_0).": -(end * gamma ** steps * h_end - h0),
+        "The end term is gamma^T h(s_T), T steps after s_0: each step's gamma h(s_(t+1)) is discounted by "
+        "gamma^t, so the last one by gamma^(T-1) * gamma.": end * gamma ** (steps - 1) * h_end - h0,
+        "The end state's h is discounted: gamma^T h(s_T), not h(s_T).": end * h_end - h0,
+        "At a true termination h(s_T) is dropped ((1 - terminated) in f): the gap is -h(s_0) alone.":
+            gamma ** steps * h_end - h0,
+        "Only a true termination drops h(s_T): a trajectory cut by a time limit keeps gamma^T h(s_T).":
+            -h0,
+        "h(s_0) is not discounted: it enters at t = 0 with gamma^0 = 1.":
+            end * gamma ** steps * h_end - gamma * h0,
+    }
+
+
+def _shaping_problem(fn: Callable) -> None:
+    for seed, steps, gamma, terminated in SHAPING_CASES:
+        h0, h_end, gap = _shaping_case(seed, steps, gamma, terminated)
+        got = _call(fn, h0, h_end, gamma, steps, terminated)
+        try:
+            got = float(got)
+        except (TypeError, ValueError):
+            raise _Hint(f"Return one number, the gap, got {type(got).__name__}.") from None
+        if np.isclose(got, gap, rtol=1e-6, atol=1e-6):
+            continue
+        for hint, value in _shaping_variants(h0, h_end, gamma, steps, terminated).items():
+            if np.isclose(got, value, rtol=1e-6, atol=1e-6):
+                raise _Hint(hint)
+        where = "ends in a true termination" if terminated else "is cut by the time limit"
+        raise _Hint(f"On a trajectory of {steps} steps (gamma = {gamma}) that {where}, with "
+                    f"h(s_0) = {h0:.3f} and h(s_T) = {h_end:.3f}, the return of f minus that of g is {gap:.4f}, "
+                    f"got {got:.4f}.")
+
+
+def check_shaping_gap(fn: Callable) -> CheckResult:
+    """Check ``fn(h_start, h_end, gamma, steps, terminated) -> float``: the discounted return of AIRL's f
+    minus that of g over a trajectory, in closed form, against the sum over ``AIRLDiscriminator``'s f and
+    g."""
+    return _run("shaping_gap", _shaping_problem, fn,
+                "The shaping terms telescope: gamma^T (1 - terminated) h(s_T) - h(s_0). Only the two ends "
+                "count, never the actions in between.")
+
+
 #: Every checker by the name of the exercise it checks (the function the student completes).
 CHECKERS: dict[str, Callable[[Callable], CheckResult]] = {
     "dac_discriminator_loss": check_dac_discriminator_loss,
@@ -1306,8 +1382,10 @@ CHECKERS: dict[str, Callable[[Callable], CheckResult]] = {
     "transfer_reward": check_transfer_reward,
     "walker_reward": check_walker_reward,
     "bootstrap_interval": check_bootstrap_interval,
+    "shaping_gap": check_shaping_gap,
 }
 
 __all__ = ["CHECKERS", "CheckResult", "check_airl_discriminator", "check_augmented_set",
            "check_bootstrap_interval", "check_dac_discriminator_loss", "check_mixed_actor_loss",
-           "check_sac_losses", "check_transfer_reward", "check_walker_reward", "check_wrap_absorbing"]
+           "check_sac_losses", "check_shaping_gap", "check_transfer_reward", "check_walker_reward",
+           "check_wrap_absorbing"]

@@ -229,6 +229,19 @@ def bootstrap_interval(values, rng, n_resamples=10_000, confidence=0.95):
     return float(low), float(high)
     # END SOLUTION
 ''',
+    "shaping_gap": '''\
+def shaping_gap(h_start, h_end, gamma, steps, terminated):
+    """The discounted return of AIRL's f = g + gamma (1 - d) h(s') - h(s) minus that of g, over a trajectory
+    s_0 ... s_T of T = steps steps, in closed form.
+
+    h_start, h_end: h(s_0) and h(s_T); gamma: the discount; terminated: whether the last step is a true
+    termination (d = 1 there; a time limit keeps d = 0).
+    """
+    # BEGIN SOLUTION (sum_t gamma^t (gamma (1 - d_t) h(s_(t+1)) - h(s_t)) telescopes: keep its two ends)
+    end = 0.0 if terminated else gamma ** steps * h_end
+    return end - h_start
+    # END SOLUTION
+''',
 }
 
 
