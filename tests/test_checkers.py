@@ -261,6 +261,25 @@ WRONG_ANSWERS = [
      "gamma^0 = 1"),
     ("shaping_gap", "gamma^t summed as T", [("gamma ** steps * h_end", "gamma * steps * h_end")],
      "the return of f minus that of g is"),
+    ("sac_losses", "a truncation cancels a termination",
+     [("target = rewards + gamma * (1 - terminated) * soft_value",
+       "target = rewards + gamma * (1 - terminated * (1 - truncated)) * soft_value")], "On a batch of 12"),
+    ("transfer_reward", "a truncation cancels a termination",
+     [("return g + terminated * gamma", "return g + terminated * (1 - truncated) * gamma")], "differs"),
+    ("walker_reward", "None read as a shaping of 0",
+     [("reward = 0.0 if prev_shaping is None else shaping - prev_shaping",
+       "reward = shaping - (prev_shaping or 0.0)")], "None is not a shaping of 0"),
+    ("walker_reward", "-100 before the torque cost",
+     [("    reward -= 0.00035 * MOTORS_TORQUE * np.clip(np.abs(action), 0, 1).sum()\n", ""),
+      ("        reward = -100.0\n",
+       "        reward = -100.0\n    reward -= 0.00035 * MOTORS_TORQUE * np.clip(np.abs(action), 0, 1).sum()\n")],
+     "set it last"),
+    ("bootstrap_interval", "95% whatever the confidence", [("tail = (1 - confidence) / 2", "tail = 0.025")],
+     "use the confidence argument"),
+    ("bootstrap_interval", "confidence / 2 tails", [("tail = (1 - confidence) / 2", "tail = confidence / 2")],
+     "not confidence / 2"),
+    ("bootstrap_interval", "a generator of its own",
+     [("index = rng.integers(", "index = np.random.default_rng(0).integers(")], "generator of your own"),
     ("augmented_set", "ranks single transitions",
      [("""        mean_score = np.add.reduceat(score(pool["obs"], pool["actions"]), starts) / lengths
         order = np.argsort(-mean_score, kind="stable")
@@ -447,9 +466,11 @@ def test_sac_reference_target_is_the_library():
         with torch.no_grad():
             mine = (agent.critic(data.obs, data.actions) - reference_y).pow(2).mean(dim=1).sum()
         assert torch.allclose(loss, mine, rtol=1e-6, atol=1e-7)
-        # a truncated row bootstraps (the library's batch has no truncation flag at all)
-        truncated = inputs[2].bool()
-        assert (data.terminated[truncated] == 0).all()
+        # a row only truncated bootstraps (the library's batch has no truncation flag at all); one both
+        # truncated and terminated does not
+        truncated, terminated = inputs[2].bool(), inputs[1].bool()
+        assert (data.terminated[truncated & ~terminated] == 0).all()
+        assert (data.terminated[truncated & terminated] == 1).all()
 
 
 def test_transfer_reference_is_the_shipped_reward_files_rule():

@@ -842,7 +842,8 @@ def check_augmented_set(fn: Callable) -> CheckResult:
 #: (seed, batch, gamma, temperature, terminated rows, truncated rows, what the case is) of
 #: ``check_sac_losses``.
 SAC_CASES = (
-    (0, 12, 0.99, 0.2, (0, 5), (3, 9), "a batch of 12 with terminations and truncations"),
+    (0, 12, 0.99, 0.2, (0, 5), (3, 5, 9), "a batch of 12 with terminations and truncations (row 5 both: a "
+                                          "fall on the last step of the time limit)"),
     (1, 6, 0.9, 1.0, (), (2,), "gamma = 0.9, no termination"),
     (2, 1, 0.99, 0.5, (0,), (), "a batch of one terminated transition"),
     (3, 8, 0.99, 0.0, (1, 4), (6,), "temperature 0 (no entropy term)"),
@@ -973,8 +974,8 @@ def _sac_problem(fn: Callable) -> None:
                                 "Q_i(s, a~)).")
     for agent, _, _, actor_loss, _, reference_pi, _ in runs:
         if not actor_loss.requires_grad:
-            raise _Hint("Your actor loss has the right value but no gradient: do not detach it or use "
-                        ".item().")
+            raise _Hint("Your actor loss has the right value but no gradient: do not detach it, use .item(), "
+                        "or compute it inside the target's torch.no_grad() block.")
         params = list(agent.actor.parameters())
         got = torch.autograd.grad(actor_loss, params, allow_unused=True, retain_graph=True)
         want = torch.autograd.grad(reference_pi, params, retain_graph=True)
@@ -998,7 +999,9 @@ def check_sac_losses(fn: Callable) -> CheckResult:
 #: (seed, batch, gamma, g(s_a) wanted, terminated rows, truncated rows, what the case is) of
 #: ``check_transfer_reward``.
 TRANSFER_CASES = (
-    (0, 10, 0.99, -0.4, (2, 7), (5,), "gamma = 0.99, a negative g(s_a), terminations and a truncation"),
+    (0, 10, 0.99, -0.4, (2, 7), (5, 7),
+     "gamma = 0.99, a negative g(s_a), terminations and truncations (row 7 both: a fall on the last step "
+     "of the time limit)"),
     (1, 6, 0.9, 0.6, (0,), (3,), "gamma = 0.9 and a positive g(s_a)"),
     (2, 1, 0.99, -0.2, (0,), (), "a batch of one terminated step"),
     (3, 5, 0.99, -0.5, (), (1, 4), "truncations only (no termination)"),
@@ -1142,6 +1145,8 @@ def _walker_variants(x: float, angle: float, action: np.ndarray, prev: float,
         "The torque cost is paid, not earned: subtract it.": ends(shaping - prev + cost),
         "On a fall the reward is -100 alone: it replaces the step's reward rather than adding to it.":
             shaping - prev - cost - (100.0 if fell else 0.0),
+        "The -100 of a fall replaces the torque cost too: set it last, after the cost.":
+            -100.0 - cost if fell else shaping - prev - cost,
     }
 
 
@@ -1155,7 +1160,12 @@ def _walker_problem(fn: Callable) -> None:
         reward, prev = (float(v) for v in got)
         if not np.isclose(prev, 130 * x / WALKER_SCALE - 5.0 * abs(float(obs[0])), rtol=1e-5, atol=1e-5):
             raise _Hint(_walker_shaping_hint(x, float(obs[0]), prev))
-        if np.isclose(reward, prev, rtol=1e-5, atol=1e-5):
+        if np.isclose(reward, prev, rtol=1e-5, atol=1e-5):  # the shaping itself, or None read as 0?
+            x1, obs1, action1, touched1, paid = rows[1]
+            first, _ = (float(v) for v in _call(fn, x1, obs1.copy(), action1.copy(), prev, touched1))
+            if np.isclose(first, paid, rtol=1e-5, atol=1e-5):
+                raise _Hint("Right after reset (prev_shaping None) there is no change of shaping yet: the "
+                            "reset step earns 0, not the shaping itself (None is not a shaping of 0).")
             raise _Hint("The reward is the change of the shaping, shaping_t - shaping_(t-1), not the shaping "
                         "itself.")
         if not np.isclose(reward, 0.0, atol=1e-9):
@@ -1206,7 +1216,7 @@ def check_walker_reward(fn: Callable) -> CheckResult:
 
 #: (values, confidence) of ``check_bootstrap_interval``: 3 to 5 seeds, as the published tables have.
 BOOTSTRAP_CASES = (
-    ((250.1, 30.5, 280.2, 120.0), 0.95), ((-80.5, -106.2, -95.0, -60.3, -101.1), 0.95),
+    ((-80.5, -106.2, -95.0, -60.3, -101.1), 0.95), ((250.1, 30.5, 280.2, 120.0), 0.95),
     ((12.0, 15.0, 40.0, 11.0), 0.9), ((-20.0, 300.0, 310.0), 0.95),
 )
 #: How far (in probability) an interval's end may sit from its quantile of the exact bootstrap distribution:
@@ -1252,11 +1262,18 @@ def _bootstrap_hint(low: float, high: float, values: np.ndarray, confidence: flo
             return hint
     if low > high:
         return "The interval's low end is above its high end."
+    if confidence != 0.95 and _is_quantile(low, means, 0.025) and _is_quantile(high, means, 0.975):
+        return (f"Those are the 2.5th and 97.5th percentiles whatever the confidence: use the confidence "
+                f"argument (here {confidence:g}), each tail holds (1 - confidence) / 2.")
+    if _is_quantile(low, means, confidence / 2) and _is_quantile(high, means, 1 - confidence / 2):
+        return ("Each tail holds (1 - confidence) / 2, not confidence / 2: the interval runs from the "
+                f"{100 * tail:g}th to the {100 * (1 - tail):g}th percentile.")
     if _is_quantile(low, means, 1 - confidence) and _is_quantile(high, means, confidence):
         return (f"Those ends leave {1 - confidence:.0%} in each tail: each tail holds (1 - confidence) / 2, "
                 f"so a {confidence:.0%} interval runs from the {100 * tail:g}th to the "
                 f"{100 * (1 - tail):g}th percentile.")
-    if _is_quantile(low, medians, tail) and _is_quantile(high, medians, 1 - tail):
+    if (_is_quantile(low, medians, tail) and _is_quantile(high, medians, 1 - tail)
+            and not (_is_quantile(low, means, 0.025) and _is_quantile(high, means, 0.975))):
         return "Those are percentiles of the resamples' medians: take the mean of each resample."
     return (f"For the values {values.tolist()} the {confidence:.0%} interval is about "
             f"[{np.quantile(means, tail):.1f}, {np.quantile(means, 1 - tail):.1f}], "
@@ -1276,12 +1293,15 @@ def _bootstrap_problem(fn: Callable) -> None:
         if hint is not None:
             raise _Hint(hint)
     # a few resamples make the ends vary from draw to draw: the same rng seed must still give the same ends
-    values = BOOTSTRAP_CASES[1][0]
-    first, second = ([float(v) for v in _call(fn, list(values), np.random.default_rng(2), n_resamples=40)]
-                     for _ in range(2))
+    values = BOOTSTRAP_CASES[0][0]
+    first, second, other = ([float(v) for v in _call(fn, list(values), np.random.default_rng(seed),
+                                                     n_resamples=40)] for seed in (2, 2, 3))
     if first != second:
         raise _Hint("The same rng gave another interval: draw every resample from the rng you are given, "
                     "not from np.random's global state.")
+    if first == other:
+        raise _Hint("Two rngs of other seeds gave the same interval from 40 resamples: draw every resample "
+                    "from the rng you are given, not from a generator of your own.")
     same = [float(v) for v in _call(fn, [5.0, 5.0, 5.0], np.random.default_rng(0))]
     if not np.allclose(same, [5.0, 5.0]):
         raise _Hint(f"Three equal values have the interval [5, 5] (every resample's mean is 5), got {same}.")
@@ -1358,7 +1378,8 @@ def _shaping_problem(fn: Callable) -> None:
                 raise _Hint(hint)
         where = "ends in a true termination" if terminated else "is cut by the time limit"
         raise _Hint(f"On a trajectory of {steps} steps (gamma = {gamma}) that {where}, with "
-                    f"h(s_0) = {h0:.3f} and h(s_T) = {h_end:.3f}, the return of f minus that of g is {gap:.4f}, "
+                    f"h(s_0) = {h0:.3f} and h(s_T) = {h_end:.3f}, the return of f minus that of g is "
+                    f"{gap:.4f}, "
                     f"got {got:.4f}.")
 
 

@@ -219,6 +219,8 @@ def bootstrap_interval(values, rng, n_resamples=10_000, confidence=0.95):
     """The percentile-bootstrap interval of the mean of values (one number per run seed): (low, high).
 
     rng: a numpy Generator; every resample is drawn from it, so the same rng seed gives the same interval.
+    n_resamples: how many resamples; confidence: the interval's level, (1 - confidence) / 2 in each tail
+    (0.95: from the 2.5th to the 97.5th percentile).
     """
     # BEGIN SOLUTION (resample the seeds with replacement, then the percentiles of the resamples' means)
     x = np.asarray(values, dtype=float)
