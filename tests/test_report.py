@@ -311,8 +311,18 @@ def _mixed(alpha, seed, normal_curve, hardcore_curve):
 
 def test_alpha_sweep_verdict_needs_a_walking_mix_near_minus_40():
     standing = _mixed(0.25, 0, [-20.0] * 5, [-25.0] * 5)
-    v = report.judge_alpha_sweep([standing], _expert)
-    assert v.verdict == report.NOT_REPRODUCED and v.ours.startswith("no 0 < alpha < 1 walks")
+    v = report.judge_alpha_sweep([standing], _expert)  # 0.5 and 0.75 could still meet it
+    assert v.verdict == report.PARTIAL and v.ours.startswith("no 0 < alpha < 1 walks")
+    assert v.ours.endswith("; alpha 0.5, 0.75 not finished yet")
+    training = dict(_mixed(0.5, 0, [300.0] * 5, [-30.0] * 5), complete=False)  # a run still training counts not
+    assert report.judge_alpha_sweep([standing, training], _expert).verdict == report.PARTIAL
+    every = [standing, _mixed(0.5, 0, [-100.0] * 5, [-100.0] * 5), _mixed(0.75, 0, [100.0] * 5, [-70.0] * 5)]
+    v = report.judge_alpha_sweep(every, _expert)
+    assert v.verdict == report.NOT_REPRODUCED and "the closest, alpha 0.75" in v.ours and "not finished" not in v.ours
+    walks_short = every[:2] + [_mixed(0.75, 0, [290.0] * 5, [-70.0] * 5)]
+    assert report.judge_alpha_sweep(walks_short, _expert).verdict == report.NOT_REPRODUCED
+    v = report.judge_alpha_sweep(walks_short[1:], _expert)  # alpha 0.25 not finished: it could still
+    assert v.verdict == report.PARTIAL and v.ours.endswith("; alpha 0.25 not finished yet")
     walking = _mixed(0.75, 0, [290.0] * 5, [-45.0] * 5)
     v = report.judge_alpha_sweep([standing, walking], _expert)
     assert v.verdict == report.REPRODUCED and "alpha 0.75: hardcore -45.0 (1 seed), normal 290.0 (1 seed)" in v.ours
@@ -321,7 +331,8 @@ def test_alpha_sweep_verdict_needs_a_walking_mix_near_minus_40():
     assert "hardcore -40.0 [-45.0, -35.0] (2)" in report.judge_alpha_sweep([walking, second], _expert).ours
     assert "paper -40.0 inside the interval" in report.judge_alpha_sweep([walking, second], _expert).ours
     falling = _mixed(0.75, 0, [290.0] * 5, [-80.0] * 5)
-    assert report.judge_alpha_sweep([standing, falling], _expert).verdict == report.NOT_REPRODUCED
+    assert report.judge_alpha_sweep([standing, falling], _expert).verdict == report.PARTIAL  # 0.5 to come
+    assert report.judge_alpha_sweep([standing, falling, every[1]], _expert).verdict == report.NOT_REPRODUCED
     assert report.judge_alpha_sweep([_mixed(1.0, 0, [300.0] * 5, [-30.0] * 5)], _expert) is None  # pure DAC
 
 

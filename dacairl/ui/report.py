@@ -35,8 +35,8 @@ from dacairl.envs import HARDCORE_SEEDS, SUPPORTED_ENVS
 from dacairl.io import atomic_write_bytes
 from dacairl.lab import results as published
 from dacairl.lab import compat
-from dacairl.lab.experiments import (ALGO_NAMES, AUGMENTATIONS_HARDCORE, AUGMENTATIONS_NORMAL, EXPERIMENTS,
-                                     PIPELINE_ARMS, augmentation_label)
+from dacairl.lab.experiments import (ALGO_NAMES, ALPHAS, AUGMENTATIONS_HARDCORE, AUGMENTATIONS_NORMAL,
+                                     EXPERIMENTS, PIPELINE_ARMS, augmentation_label)
 from dacairl.lab.live import LESSONS, first_at, load_live, published_seeds
 from dacairl.lab.pipeline import REACHED_SHARE
 from dacairl.lab.results import (LAST_EVALS, alpha_of, arm_of, augmentation_of, episode_outcomes, final_table,
@@ -873,13 +873,18 @@ def judge_alpha_sweep(records: list[dict], expert: Callable[[str], float] = expe
                 f"{hardcore.versus(FIG10_PAPER)}; final hardcore "
                 + ("falls not recorded" if falls == "-" else f"falls {falls}") + ")")
 
+    # an alpha of the sweep with no finished run yet could still meet the bar: no final 'not reproduced' before
+    pending = [a for a in ALPHAS if 0.0 < a < 1.0 and a not in {row["alpha"] for row in rows}]
+    short = (PARTIAL, f"; alpha {', '.join(f'{a:g}' for a in pending)} not finished yet") if pending \
+        else (NOT_REPRODUCED, "")
     if not walking:
         best = max(rows, key=lambda row: row["normal_last"] or -math.inf)
         return Verdict(f"no 0 < alpha < 1 walks (normal terrain at least {walk:.1f}); the closest, "
-                       + describe(best), NOT_REPRODUCED)
+                       + describe(best) + short[1], short[0])
     best = max(walking, key=lambda row: row["hardcore_last"])
-    return Verdict("best walking 0 < alpha < 1, " + describe(best),
-                   REPRODUCED if best["hardcore_last"] >= FIG10_HARDCORE_BAR else NOT_REPRODUCED)
+    if best["hardcore_last"] >= FIG10_HARDCORE_BAR:
+        return Verdict("best walking 0 < alpha < 1, " + describe(best), REPRODUCED)
+    return Verdict("best walking 0 < alpha < 1, " + describe(best) + short[1], short[0])
 
 
 def _overrides(record: dict) -> tuple:
@@ -1115,7 +1120,8 @@ CLAIMS: tuple[Claim, ...] = (
           f"reproduced if some 0 < alpha < 1, averaged over its finished runs' last {LAST_EVALS} evaluations, has "
           f"a hardcore return of at least {FIG10_HARDCORE_BAR:g} and walks on normal terrain (at least "
           f"{REACHED_SHARE:.0%} of the expert's return: a policy that only stands scores -15 to -40 on "
-          "hardcore); else not reproduced", judge_alpha_sweep,
+          "hardcore); partial while none does yet and some 0 < alpha < 1 of the sweep has no finished run; "
+          "else not reproduced", judge_alpha_sweep,
           decided_by="hardcore return (last 5 evaluations); walking on normal terrain"),
     Claim("beyond", "AIRL-PPO reaches the expert on normal terrain (beyond the paper)", "(not in the paper)",
           ("airl-tuning", "domain-shift"),
