@@ -11,8 +11,8 @@ import nbformat
 import pytest
 
 from dacairl.ui.checkers import CHECKERS
-from dacairl.ui.labs import (SOLUTIONS, build_student_notebooks, exercise_cells, solution_function,
-                             strip_solution, student_version)
+from dacairl.ui.labs import (SOLUTIONS, build_student_notebooks, exercise_cells, grade_notebooks,
+                             solution_function, strip_solution, student_version)
 
 NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
 
@@ -180,3 +180,46 @@ def test_every_exercise_has_a_solution_and_a_checker():
         solution_function("nope")
     with pytest.raises(KeyError, match="no exercise 'nope'"):
         exercise_cells("nope")
+
+
+def _submission(path: Path, *sources: str) -> Path:
+    """A student's notebook: a markdown cell, then one solution-tagged cell per source."""
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_markdown_cell("# A lab")] + [
+        nbformat.v4.new_code_cell(source, metadata={"tags": ["solution"]}) for source in sources]
+    nbformat.write(nb, path)
+    return path
+
+
+def test_grading_passes_the_teacher_notebooks_and_fails_the_untouched_student_ones(tmp_path):
+    grades = grade_notebooks([NOTEBOOKS])
+    assert [g.exercise for g in grades if g.passed] == [g.exercise for g in grades]
+    assert sorted(g.exercise for g in grades) == sorted(CHECKERS)  # every exercise, once
+    students = grade_notebooks(build_student_notebooks(NOTEBOOKS, tmp_path / "students"))
+    assert len(students) == len(grades) and not any(g.passed for g in students)
+    assert all("still raises NotImplementedError" in g.message for g in students)
+
+
+def test_grading_names_a_wrong_answer_and_a_cell_that_cannot_be_checked(tmp_path):
+    wrong = SOLUTIONS["mixed_actor_loss"].replace("return alpha * loss_dac + (1 - alpha) * loss_airl",
+                                                  "return (1 - alpha) * loss_dac + alpha * loss_airl")
+    assert wrong != SOLUTIONS["mixed_actor_loss"]
+    path = _submission(tmp_path / "05_lab.ipynb", wrong, "def mixed_actor_loss(:\n    pass",
+                       "import not_a_module\n\ndef shaping_gap(h_start, h_end, gamma, steps, terminated):\n    pass",
+                       "x = 1", SOLUTIONS["shaping_gap"])
+    grades = grade_notebooks([path])
+    assert [(g.notebook, g.exercise, g.passed) for g in grades] == [
+        ("05_lab.ipynb", "mixed_actor_loss", False), ("05_lab.ipynb", "?", False),
+        ("05_lab.ipynb", "shaping_gap", False), ("05_lab.ipynb", "?", False), ("05_lab.ipynb", "shaping_gap", True)]
+    assert "alpha" in grades[0].message and not grades[0].message.startswith("Correct")
+    assert grades[1].message.startswith("The cell does not parse")
+    assert grades[2].message == ("The cell does not run: ModuleNotFoundError: No module named 'not_a_module'.")
+    assert grades[3].message.startswith("The cell defines no exercise function")
+    assert grades[4].message.startswith("Correct!")
+
+
+def test_grading_refuses_what_is_not_a_notebook(tmp_path):
+    with pytest.raises(FileNotFoundError, match="neither a notebook"):
+        grade_notebooks([tmp_path / "missing.ipynb"])
+    with pytest.raises(FileNotFoundError, match="no notebooks"):
+        grade_notebooks([tmp_path])

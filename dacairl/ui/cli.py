@@ -8,6 +8,7 @@ exit with status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -34,7 +35,7 @@ from dacairl.learners.run import RunConfig, seed_everything
 from dacairl.policy import load_policy
 from dacairl.ui.demo import run_demo
 from dacairl.ui.explorer import make_filmstrips, unfilmed_policies
-from dacairl.ui.labs import build_student_notebooks
+from dacairl.ui.labs import build_student_notebooks, grade_notebooks
 from dacairl.ui.notebooks import NOTEBOOKS_DIR, execute_all
 from dacairl.ui.plots import save_comparison_figure
 from dacairl.ui.report import ROOT, regenerate, unbacked_numbers
@@ -50,6 +51,7 @@ EPILOG = """examples:
   python -m dacairl train transfer --env BipedalWalker-v3 --hardcore --reward runs/airl-bw/reward_g.pt --steps 600000 --out runs/transfer-g
   python -m dacairl experiments
   python -m dacairl labs --student student-notebooks
+  python -m dacairl labs --grade submissions/
   python -m dacairl sweep domain-shift --size lab --workers 2 --out runs/sweeps
   python -m dacairl sweep reward-transfer --size paper --reuse-from runs/sweeps/domain-shift-paper --out runs/sweeps/rt
   python -m dacairl frames
@@ -366,12 +368,20 @@ def _add_report(sub) -> None:
 
 def _add_labs(sub) -> None:
     """The ``labs`` command."""
-    p = sub.add_parser("labs", help="write the student versions of the lab notebooks (exercises left to do)",
-                       description="Write the student version of every notebooks/*.ipynb into a folder: each "
-                                   "exercise's solution becomes a # TODO and raise NotImplementedError, and the "
-                                   "outputs of exercise and checker cells are removed (see dacairl.ui.labs).")
-    p.add_argument("--student", type=Path, required=True, metavar="OUT",
-                   help="folder for the student notebooks (created if needed; not notebooks/ itself)")
+    p = sub.add_parser("labs", help="write the student versions of the lab notebooks (exercises left to do), "
+                                    "or grade students' notebooks",
+                       description="--student OUT writes the student version of every notebooks/*.ipynb into a "
+                                   "folder: each exercise's solution becomes a # TODO and raise "
+                                   "NotImplementedError, and the outputs of exercise and checker cells are removed. "
+                                   "--grade runs each solution cell of the given notebooks (files or folders) on "
+                                   "its own and its function through the exercise's checker, and prints a table "
+                                   "of what passes; it runs the students' code on this machine "
+                                   "(see dacairl.ui.labs).")
+    task = p.add_mutually_exclusive_group(required=True)
+    task.add_argument("--student", type=Path, metavar="OUT",
+                      help="folder for the student notebooks (created if needed; not notebooks/ itself)")
+    task.add_argument("--grade", type=Path, nargs="+", metavar="NOTEBOOK",
+                      help="students' notebooks, or folders of them, to grade")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
 
 
@@ -657,6 +667,17 @@ def cmd_notebooks(args) -> dict:
 
 
 def cmd_labs(args) -> dict:
+    if args.grade:
+        try:
+            grades = grade_notebooks(args.grade)
+        except FileNotFoundError as exc:
+            raise CLIError(str(exc)) from None
+        if not args.json:
+            width = max([len(f"{g.notebook} {g.exercise}") for g in grades] or [0])
+            for g in grades:
+                print(f"{g.notebook + ' ' + g.exercise:{width}s}  {'PASS' if g.passed else 'FAIL'}  {g.message}")
+            print(f"{sum(g.passed for g in grades)} of {len(grades)} exercises pass")
+        return {"grades": [dataclasses.asdict(g) for g in grades]}
     try:
         written = build_student_notebooks(NOTEBOOKS_DIR, args.student)
     except (ValueError, FileNotFoundError) as exc:

@@ -17,15 +17,25 @@ those cells, stays as it is. ``build_student_notebooks(src_dir, out_dir)`` does 
 
 ``SOLUTIONS`` holds each exercise's solution cell as the notebooks hold it (the tests run the
 checkers on it), and ``exercise_cells(name)`` makes the pair of notebook cells for an exercise.
+``grade_notebooks(paths)`` runs the solution cells of students' notebooks through their checkers, for a
+teacher's table of who passes what.
 """
 
 from __future__ import annotations
 
+import ast
+import contextlib
 import copy
+import io
 import re
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterable
 
 import nbformat
+import numpy as np
+import torch
+from torch.nn import functional as F
 
 from dacairl.io import atomic_write_bytes
 from dacairl.ui.checkers import CHECKERS
@@ -353,5 +363,78 @@ def build_student_notebooks(src_dir: str | Path, out_dir: str | Path) -> list[Pa
     return written
 
 
-__all__ = ["BEGIN_MARKER", "CHECK_TAG", "END_MARKER", "SOLUTIONS", "SOLUTION_TAG", "build_student_notebooks",
-           "exercise_cells", "solution_function", "strip_solution", "student_version"]
+@dataclass(frozen=True)
+class Grade:
+    """One exercise of a graded notebook: the checker's verdict on the function its solution cell defines."""
+
+    notebook: str
+    """The notebook's file name."""
+    exercise: str
+    """The exercise (the function the student completes), or '?' for a solution cell that defines none."""
+    passed: bool
+    """Whether the checker passed the student's function."""
+    message: str
+    """The checker's sentence, or why the cell could not be checked."""
+
+
+def _notebook_paths(paths: Iterable[str | Path]) -> list[Path]:
+    """Every notebook named in ``paths``: a .ipynb file itself, a folder's *.ipynb in name order."""
+    found: list[Path] = []
+    for path in map(Path, paths):
+        if path.is_dir():
+            inside = sorted(path.glob("*.ipynb"))
+            if not inside:
+                raise FileNotFoundError(f"no notebooks (*.ipynb) in {path}")
+            found += inside
+        elif path.suffix == ".ipynb" and path.is_file():
+            found.append(path)
+        else:
+            raise FileNotFoundError(f"{path} is neither a notebook (.ipynb) nor a folder of notebooks")
+    return found
+
+
+def _grade_cell(notebook: str, source: str) -> Grade:
+    """Run one solution cell in a fresh namespace (with the imports a lab's first cell makes) and check the
+    exercise function it defines; the checker's printout is captured, not shown."""
+    try:
+        tree = ast.parse(source)
+    except SyntaxError as exc:
+        return Grade(notebook, "?", False, f"The cell does not parse: {exc.msg} (line {exc.lineno}).")
+    names = [node.name for node in tree.body if isinstance(node, ast.FunctionDef) and node.name in CHECKERS]
+    if not names:
+        return Grade(notebook, "?", False, "The cell defines no exercise function "
+                                           f"(one of {', '.join(CHECKERS)}).")
+    name = names[-1]
+    namespace: dict = {"np": np, "torch": torch, "F": F}
+    quiet = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(quiet):
+            # the students' code, which the caller chose to run
+            exec(compile(tree, f"<{notebook}: {name}>", "exec"), namespace)  # noqa: S102
+    except Exception as exc:  # noqa: BLE001 - a student's cell that fails is graded, not raised
+        return Grade(notebook, name, False, f"The cell does not run: {type(exc).__name__}: {exc}.")
+    with contextlib.redirect_stdout(quiet):
+        result = CHECKERS[name](namespace[name])
+    return Grade(notebook, name, result.passed, result.message)
+
+
+def grade_notebooks(paths: Iterable[str | Path]) -> list[Grade]:
+    """The checker's verdict on every exercise of the notebooks in ``paths`` (files or folders of them).
+
+    Each cell tagged ``solution`` runs on its own in a fresh namespace that holds ``np``, ``torch`` and ``F``
+    (``torch.nn.functional``), as a lab's first cell imports them, and the function it defines goes to its
+    checker. This runs the students' code on this machine: grade only notebooks you would run yourself.
+    A notebook without solution cells gives no grade; a path that is neither raises ``FileNotFoundError``.
+    """
+    grades = []
+    for path in _notebook_paths(paths):
+        nb = nbformat.read(path, as_version=4)
+        for cell in nb.cells:
+            if cell.cell_type == "code" and SOLUTION_TAG in cell.get("metadata", {}).get("tags", []):
+                grades.append(_grade_cell(path.name, cell.source))
+    return grades
+
+
+__all__ = ["BEGIN_MARKER", "CHECK_TAG", "END_MARKER", "SOLUTIONS", "SOLUTION_TAG", "Grade",
+           "build_student_notebooks", "exercise_cells", "grade_notebooks", "solution_function", "strip_solution",
+           "student_version"]
