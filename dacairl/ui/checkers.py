@@ -1085,7 +1085,8 @@ def check_transfer_reward(fn: Callable) -> CheckResult:
 
 #: gymnasium's ``bipedal_walker.py`` constants the reward uses: the world's scale and the motors' torque.
 WALKER_SCALE, WALKER_MOTORS_TORQUE = 30.0, 80.0
-#: Seeds of the random rollouts ``check_walker_reward`` replays (each ends in a fall within 100 steps).
+#: Seeds of the random rollouts ``check_walker_reward`` replays (on the Xeon each ends in a fall within 100 steps;
+#: Box2D is chaotic, so the checker also scores a fall of its own making).
 WALKER_SEEDS = (3, 7)
 
 
