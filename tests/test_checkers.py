@@ -272,7 +272,8 @@ WRONG_ANSWERS = [
     ("walker_reward", "-100 before the torque cost",
      [("    reward -= 0.00035 * MOTORS_TORQUE * np.clip(np.abs(action), 0, 1).sum()\n", ""),
       ("        reward = -100.0\n",
-       "        reward = -100.0\n    reward -= 0.00035 * MOTORS_TORQUE * np.clip(np.abs(action), 0, 1).sum()\n")],
+       "        reward = -100.0\n    reward -= 0.00035 * MOTORS_TORQUE"
+       " * np.clip(np.abs(action), 0, 1).sum()\n")],
      "set it last"),
     ("bootstrap_interval", "95% whatever the confidence", [("tail = (1 - confidence) / 2", "tail = 0.025")],
      "use the confidence argument"),

@@ -225,13 +225,14 @@ def test_cli_labs_grades_students_notebooks(tmp_path, capsys):
     from dacairl.ui.labs import SOLUTIONS
 
     _teacher_notebook(tmp_path / "03_lab.ipynb", SOLUTIONS["shaping_gap"])
-    _teacher_notebook(tmp_path / "05_lab.ipynb", "def mixed_actor_loss(log_prob, q_dac, q_airl, alpha, temp_dac,"
-                                                 " temp_airl=1.0):\n    raise NotImplementedError\n")
+    _teacher_notebook(tmp_path / "05_lab.ipynb", "def mixed_actor_loss(log_prob, q_dac, q_airl, alpha, "
+                                                 "temp_dac, temp_airl=1.0):\n    raise NotImplementedError\n")
     code, out, err = run_cli(["labs", "--grade", str(tmp_path)], capsys)
     assert code == 0, err
     lines = out.splitlines()
-    assert lines[0].startswith("03_lab.ipynb shaping_gap") and "  PASS  Correct!" in lines[0]
-    assert lines[1].startswith("05_lab.ipynb mixed_actor_loss") and "  FAIL  Your function still raises" in lines[1]
+    assert lines[0].startswith(f"{tmp_path / '03_lab.ipynb'} shaping_gap") and "  PASS  Correct!" in lines[0]
+    assert lines[1].startswith(f"{tmp_path / '05_lab.ipynb'} mixed_actor_loss")
+    assert "  FAIL  Your function still raises" in lines[1]
     assert lines[2] == "1 of 2 exercises pass"
     code, out, _ = run_cli(["labs", "--grade", str(tmp_path / "03_lab.ipynb"), "--json"], capsys)
     grades = json.loads(out)["grades"]

@@ -205,17 +205,30 @@ def test_grading_names_a_wrong_answer_and_a_cell_that_cannot_be_checked(tmp_path
                                                   "return (1 - alpha) * loss_dac + alpha * loss_airl")
     assert wrong != SOLUTIONS["mixed_actor_loss"]
     path = _submission(tmp_path / "05_lab.ipynb", wrong, "def mixed_actor_loss(:\n    pass",
-                       "import not_a_module\n\ndef shaping_gap(h_start, h_end, gamma, steps, terminated):\n    pass",
+                       "import not_a_module\n\n"
+                       "def shaping_gap(h_start, h_end, gamma, steps, terminated):\n    pass",
                        "x = 1", SOLUTIONS["shaping_gap"])
     grades = grade_notebooks([path])
     assert [(g.notebook, g.exercise, g.passed) for g in grades] == [
-        ("05_lab.ipynb", "mixed_actor_loss", False), ("05_lab.ipynb", "?", False),
-        ("05_lab.ipynb", "shaping_gap", False), ("05_lab.ipynb", "?", False), ("05_lab.ipynb", "shaping_gap", True)]
+        (str(path), "mixed_actor_loss", False), (str(path), "?", False), (str(path), "shaping_gap", False),
+        (str(path), "?", False), (str(path), "shaping_gap", True)]
     assert "alpha" in grades[0].message and not grades[0].message.startswith("Correct")
     assert grades[1].message.startswith("The cell does not parse")
-    assert grades[2].message == ("The cell does not run: ModuleNotFoundError: No module named 'not_a_module'.")
+    assert grades[2].message == "The cell does not run: ModuleNotFoundError: No module named 'not_a_module'."
     assert grades[3].message.startswith("The cell defines no exercise function")
     assert grades[4].message.startswith("Correct!")
+
+
+def test_grading_tells_two_students_apart_and_survives_a_damaged_notebook(tmp_path):
+    for student in ("alice", "bob"):
+        (tmp_path / student).mkdir()
+        _submission(tmp_path / student / "03_lab.ipynb", SOLUTIONS["shaping_gap"])
+    (tmp_path / "bob" / "04_lab.ipynb").write_text('{"foo": 1}')
+    grades = grade_notebooks([tmp_path / "alice", tmp_path / "bob"])
+    assert [(g.notebook, g.passed) for g in grades] == [
+        (str(tmp_path / "alice" / "03_lab.ipynb"), True), (str(tmp_path / "bob" / "03_lab.ipynb"), True),
+        (str(tmp_path / "bob" / "04_lab.ipynb"), False)]
+    assert grades[2].exercise == "?" and grades[2].message.startswith("Not a readable notebook: ")
 
 
 def test_grading_refuses_what_is_not_a_notebook(tmp_path):

@@ -314,11 +314,12 @@ def test_alpha_sweep_verdict_needs_a_walking_mix_near_minus_40():
     v = report.judge_alpha_sweep([standing], _expert)  # 0.5 and 0.75 could still meet it
     assert v.verdict == report.PARTIAL and v.ours.startswith("no 0 < alpha < 1 walks")
     assert v.ours.endswith("; alpha 0.5, 0.75 not finished yet")
-    training = dict(_mixed(0.5, 0, [300.0] * 5, [-30.0] * 5), complete=False)  # a run still training counts not
+    training = dict(_mixed(0.5, 0, [300.0] * 5, [-30.0] * 5), complete=False)  # still training: counts not
     assert report.judge_alpha_sweep([standing, training], _expert).verdict == report.PARTIAL
     every = [standing, _mixed(0.5, 0, [-100.0] * 5, [-100.0] * 5), _mixed(0.75, 0, [100.0] * 5, [-70.0] * 5)]
     v = report.judge_alpha_sweep(every, _expert)
-    assert v.verdict == report.NOT_REPRODUCED and "the closest, alpha 0.75" in v.ours and "not finished" not in v.ours
+    assert v.verdict == report.NOT_REPRODUCED and "the closest, alpha 0.75" in v.ours
+    assert "not finished" not in v.ours
     walks_short = every[:2] + [_mixed(0.75, 0, [290.0] * 5, [-70.0] * 5)]
     assert report.judge_alpha_sweep(walks_short, _expert).verdict == report.NOT_REPRODUCED
     v = report.judge_alpha_sweep(walks_short[1:], _expert)  # alpha 0.25 not finished: it could still

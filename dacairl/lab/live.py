@@ -313,7 +313,8 @@ def reward_transfer(size: str = "lab", seed: int = 0, out: str | os.PathLike = "
     (the ceiling); each evaluated on the shifted pendulum with the true return."""
     started, b, out = time.perf_counter(), budget(size), Path(out)
     paths = source_paths(size, seed, out, sources, progress=progress)
-    rewards = {"AIRL's g": ("airl-g", paths["airl"]), "DAC's D": ("dac-d", paths["dac"]), "env reward": ("env", None)}
+    rewards = {"AIRL's g": ("airl-g", paths["airl"]), "DAC's D": ("dac-d", paths["dac"]),
+               "env reward": ("env", None)}
     runs = {}
     for name, (arm, path) in rewards.items():
         folder = out / arm

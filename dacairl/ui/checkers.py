@@ -19,7 +19,7 @@ checker returns a ``CheckResult``, truthy on a pass, so tests and graders can in
 | ``check_airl_discriminator`` | AIRL's f, logit and reward | ``AIRLDiscriminator`` f / logits / reward |
 | ``check_mixed_actor_loss`` | ``alpha L_DAC + (1 - alpha) L_AIRL`` | ``MixedSAC.compute_loss_pi`` |
 | ``check_augmented_set`` | the DAC-augmented expert set of size m | ``take_episodes``, ``concatenate`` |
-| ``check_sac_losses`` | SAC's soft Bellman target and actor loss | ``SAC`` ``compute_loss_q`` / ``_pi`` |
+| ``check_sac_losses`` | SAC's soft Bellman target and actor loss | ``SAC``'s target and ``compute_loss_pi`` |
 | ``check_transfer_reward`` | g(s) plus the termination term gamma g(s_a) / (1 - gamma) | ``AIRLReward`` |
 | ``check_walker_reward`` | BipedalWalker's reward of one step | the environment's own rewards |
 | ``check_bootstrap_interval`` | the percentile-bootstrap interval of a mean over seeds | every resample |
@@ -986,7 +986,8 @@ def _sac_problem(fn: Callable) -> None:
 
 def check_sac_losses(fn: Callable) -> CheckResult:
     """Check ``fn(rewards, terminated, truncated, q_next, next_log_prob, q_new, log_prob, gamma, temperature)
-    -> (target, actor_loss)`` against ``SAC.compute_loss_q`` / ``compute_loss_pi``."""
+    -> (target, actor_loss)`` against ``SAC``: its ``compute_loss_pi``, and the target its ``compute_loss_q``
+    regresses onto (the tests check that this target is the one ``compute_loss_q`` uses)."""
     return _run("sac_losses", _sac_problem, fn,
                 "y = r + gamma (1 - terminated) (min Q' - temp log pi'), detached; the actor minimises "
                 "mean(temp log pi - min Q).")
@@ -1085,8 +1086,8 @@ def check_transfer_reward(fn: Callable) -> CheckResult:
 
 #: gymnasium's ``bipedal_walker.py`` constants the reward uses: the world's scale and the motors' torque.
 WALKER_SCALE, WALKER_MOTORS_TORQUE = 30.0, 80.0
-#: Seeds of the random rollouts ``check_walker_reward`` replays (on the Xeon each ends in a fall within 100 steps;
-#: Box2D is chaotic, so the checker also scores a fall of its own making).
+#: Seeds of the random rollouts ``check_walker_reward`` replays. Box2D is chaotic, so where (and whether) they
+#: fall depends on the CPU; the checker also scores a fall of its own making and a step at x < 0.
 WALKER_SEEDS = (3, 7)
 
 
@@ -1203,8 +1204,8 @@ def _walker_problem(fn: Callable) -> None:
 
 def check_walker_reward(fn: Callable) -> CheckResult:
     """Check ``fn(x, obs, action, prev_shaping, hull_touched) -> (reward, shaping)`` against
-    BipedalWalker-v3's own rewards, step by step along two random rollouts that end in a fall, and at
-    x < 0."""
+    BipedalWalker-v3's own rewards, step by step along two random rollouts, then on a fall and a step at x < 0
+    of its own."""
     return _run("walker_reward", _walker_problem, fn,
                 "r_t = Phi_t - Phi_(t-1) - 0.00035 * 80 * sum_i min(|a_i|, 1), with "
                 "Phi = 130 x / 30 - 5 |hull angle|, and -100 instead when the hull touches the ground or "
@@ -1390,7 +1391,7 @@ def check_shaping_gap(fn: Callable) -> CheckResult:
     g."""
     return _run("shaping_gap", _shaping_problem, fn,
                 "The shaping terms telescope: gamma^T (1 - terminated) h(s_T) - h(s_0). Only the two ends "
-                "count, never the actions in between.")
+                "count: h of every state in between cancels.")
 
 
 #: Every checker by the name of the exercise it checks (the function the student completes).

@@ -370,13 +370,13 @@ def _add_labs(sub) -> None:
     """The ``labs`` command."""
     p = sub.add_parser("labs", help="write the student versions of the lab notebooks (exercises left to do), "
                                     "or grade students' notebooks",
-                       description="--student OUT writes the student version of every notebooks/*.ipynb into a "
-                                   "folder: each exercise's solution becomes a # TODO and raise "
-                                   "NotImplementedError, and the outputs of exercise and checker cells are removed. "
-                                   "--grade runs each solution cell of the given notebooks (files or folders) on "
-                                   "its own and its function through the exercise's checker, and prints a table "
-                                   "of what passes; it runs the students' code on this machine "
-                                   "(see dacairl.ui.labs).")
+                       description="--student OUT writes the student version of every notebooks/*.ipynb "
+                                   "into a folder: each exercise's solution becomes a # TODO and raise "
+                                   "NotImplementedError, and the outputs of exercise and checker cells are "
+                                   "removed. --grade runs each solution cell of the given notebooks (files "
+                                   "or folders) on its own and its function through the exercise's checker, "
+                                   "and prints a table of what passes; it runs the students' code on this "
+                                   "machine (see dacairl.ui.labs).")
     task = p.add_mutually_exclusive_group(required=True)
     task.add_argument("--student", type=Path, metavar="OUT",
                       help="folder for the student notebooks (created if needed; not notebooks/ itself)")
@@ -675,7 +675,8 @@ def cmd_labs(args) -> dict:
         if not args.json:
             width = max([len(f"{g.notebook} {g.exercise}") for g in grades] or [0])
             for g in grades:
-                print(f"{g.notebook + ' ' + g.exercise:{width}s}  {'PASS' if g.passed else 'FAIL'}  {g.message}")
+                verdict = "PASS" if g.passed else "FAIL"
+                print(f"{g.notebook + ' ' + g.exercise:{width}s}  {verdict}  {g.message}")
             print(f"{sum(g.passed for g in grades)} of {len(grades)} exercises pass")
         return {"grades": [dataclasses.asdict(g) for g in grades]}
     try:

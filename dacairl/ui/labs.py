@@ -34,8 +34,6 @@ from typing import Iterable
 
 import nbformat
 import numpy as np
-import torch
-from torch.nn import functional as F
 
 from dacairl.io import atomic_write_bytes
 from dacairl.ui.checkers import CHECKERS
@@ -368,7 +366,7 @@ class Grade:
     """One exercise of a graded notebook: the checker's verdict on the function its solution cell defines."""
 
     notebook: str
-    """The notebook's file name."""
+    """The notebook's path, as found under the paths given (``alice/05_alpha_sweep.ipynb``)."""
     exercise: str
     """The exercise (the function the student completes), or '?' for a solution cell that defines none."""
     passed: bool
@@ -394,8 +392,8 @@ def _notebook_paths(paths: Iterable[str | Path]) -> list[Path]:
 
 
 def _grade_cell(notebook: str, source: str) -> Grade:
-    """Run one solution cell in a fresh namespace (with the imports a lab's first cell makes) and check the
-    exercise function it defines; the checker's printout is captured, not shown."""
+    """Run one solution cell in a fresh namespace that holds ``np`` (every lab's first code cell imports numpy
+    as np) and check the exercise function it defines; the checker's printout is captured, not shown."""
     try:
         tree = ast.parse(source)
     except SyntaxError as exc:
@@ -405,7 +403,7 @@ def _grade_cell(notebook: str, source: str) -> Grade:
         return Grade(notebook, "?", False, "The cell defines no exercise function "
                                            f"(one of {', '.join(CHECKERS)}).")
     name = names[-1]
-    namespace: dict = {"np": np, "torch": torch, "F": F}
+    namespace: dict = {"np": np}
     quiet = io.StringIO()
     try:
         with contextlib.redirect_stdout(quiet):
@@ -421,20 +419,27 @@ def _grade_cell(notebook: str, source: str) -> Grade:
 def grade_notebooks(paths: Iterable[str | Path]) -> list[Grade]:
     """The checker's verdict on every exercise of the notebooks in ``paths`` (files or folders of them).
 
-    Each cell tagged ``solution`` runs on its own in a fresh namespace that holds ``np``, ``torch`` and ``F``
-    (``torch.nn.functional``), as a lab's first cell imports them, and the function it defines goes to its
-    checker. This runs the students' code on this machine: grade only notebooks you would run yourself.
-    A notebook without solution cells gives no grade; a path that is neither raises ``FileNotFoundError``.
+    Each cell tagged ``solution`` runs on its own in a fresh namespace that holds ``np`` (as every lab's
+    first code cell imports it), and the function it defines goes to its checker. This runs the students'
+    code on this machine: grade only notebooks you would run yourself. A notebook without solution cells
+    gives no grade, one that cannot be read one failed grade ('?'); a path that is neither a notebook nor a
+    folder of them raises ``FileNotFoundError``.
     """
     grades = []
     for path in _notebook_paths(paths):
-        nb = nbformat.read(path, as_version=4)
+        try:
+            nb = nbformat.read(path, as_version=4)
+        except Exception as exc:  # noqa: BLE001 - a damaged submission is graded, the others still are
+            text = " ".join(str(exc).split())[:200]
+            why = f"Not a readable notebook: {type(exc).__name__}: {text}."
+            grades.append(Grade(str(path), "?", False, why))
+            continue
         for cell in nb.cells:
             if cell.cell_type == "code" and SOLUTION_TAG in cell.get("metadata", {}).get("tags", []):
-                grades.append(_grade_cell(path.name, cell.source))
+                grades.append(_grade_cell(str(path), cell.source))
     return grades
 
 
 __all__ = ["BEGIN_MARKER", "CHECK_TAG", "END_MARKER", "SOLUTIONS", "SOLUTION_TAG", "Grade",
-           "build_student_notebooks", "exercise_cells", "grade_notebooks", "solution_function", "strip_solution",
-           "student_version"]
+           "build_student_notebooks", "exercise_cells", "grade_notebooks", "solution_function",
+           "strip_solution", "student_version"]

@@ -247,9 +247,11 @@ def shift_curve(curve: Mapping[str, Any], ax=None, title: str | None = None):
 
 
 def reward_surface(grid: Mapping[str, Any], ax=None, title: str | None = None):
-    """AIRL's recovered reward g over the pole's angle and angular velocity (``dacairl.lab.live.reward_grid``).
+    """AIRL's recovered reward g over the pole's angle and angular velocity
+    (``dacairl.lab.live.reward_grid``).
 
-    The title (``title``, or a default) always ends with g(s_a), the absorbing state's reward, when the grid has it."""
+    The title (``title``, or a default) always ends with g(s_a), the absorbing state's reward, when the grid
+    has it."""
     plt = _plt()
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 4))

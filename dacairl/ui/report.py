@@ -873,18 +873,18 @@ def judge_alpha_sweep(records: list[dict], expert: Callable[[str], float] = expe
                 f"{hardcore.versus(FIG10_PAPER)}; final hardcore "
                 + ("falls not recorded" if falls == "-" else f"falls {falls}") + ")")
 
-    # an alpha of the sweep with no finished run yet could still meet the bar: no final 'not reproduced' before
+    # an alpha of the sweep with no finished run could still meet the bar: no 'not reproduced' until each has one
     pending = [a for a in ALPHAS if 0.0 < a < 1.0 and a not in {row["alpha"] for row in rows}]
-    short = (PARTIAL, f"; alpha {', '.join(f'{a:g}' for a in pending)} not finished yet") if pending \
-        else (NOT_REPRODUCED, "")
+    short_of_it = PARTIAL if pending else NOT_REPRODUCED
+    to_come = f"; alpha {', '.join(f'{a:g}' for a in pending)} not finished yet" if pending else ""
     if not walking:
         best = max(rows, key=lambda row: row["normal_last"] or -math.inf)
         return Verdict(f"no 0 < alpha < 1 walks (normal terrain at least {walk:.1f}); the closest, "
-                       + describe(best) + short[1], short[0])
+                       + describe(best) + to_come, short_of_it)
     best = max(walking, key=lambda row: row["hardcore_last"])
     if best["hardcore_last"] >= FIG10_HARDCORE_BAR:
         return Verdict("best walking 0 < alpha < 1, " + describe(best), REPRODUCED)
-    return Verdict("best walking 0 < alpha < 1, " + describe(best) + short[1], short[0])
+    return Verdict("best walking 0 < alpha < 1, " + describe(best) + to_come, short_of_it)
 
 
 def _overrides(record: dict) -> tuple:
@@ -1250,8 +1250,8 @@ def claim_text(paper: str, about: str | None = None, width: int = 110) -> str:
     parts = []
     for claim in chosen:
         v = claim_verdict(claim)
-        fields = (("the paper", claim.paper_number), ("this project", v.ours), ("decided by", claim.decided_by),
-                  ("verdict", v.verdict))
+        fields = (("the paper", claim.paper_number), ("this project", v.ours),
+                  ("decided by", claim.decided_by), ("verdict", v.verdict))
         parts.append("\n".join([textwrap.fill(f"{claim.paper}: {claim.claim}", width)]
                                + [textwrap.fill(f"{name}: {text}", width, initial_indent="  ",
                                                 subsequent_indent="    ") for name, text in fields]))
