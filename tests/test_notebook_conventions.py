@@ -199,6 +199,44 @@ def test_each_exercise_is_followed_by_its_checker(path):
                 f"code cell {i}: a checker cell follows its exercise"
 
 
+def _calls_an_exercise_unguarded(source: str, names) -> list[str]:
+    """The exercise functions ``source`` calls outside a ``try`` that catches ``NotImplementedError``."""
+    import ast
+
+    guarded: set[int] = set()
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Try) and any("NotImplementedError" in ast.unparse(h.type or ast.Name("x"))
+                                             for h in node.handlers):
+            guarded |= {id(n) for statement in node.body for n in ast.walk(statement)}
+    calls = [node for node in ast.walk(tree)
+             if isinstance(node, ast.Call) and isinstance(node.func, ast.Name)]
+    return [node.func.id for node in calls if node.func.id in names and id(node) not in guarded]
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_the_student_version_runs_through_before_its_exercises_are_done(path):
+    """Run All on a student notebook must not stop at a cell that uses an exercise not yet written: outside
+    the exercise and checker cells, a call of the student's function catches NotImplementedError."""
+    from dacairl.ui.labs import CHECK_TAG, SOLUTION_TAG, SOLUTIONS
+
+    for index, cell in enumerate(json.loads(path.read_text())["cells"]):
+        tags = cell["metadata"].get("tags", [])
+        if cell["cell_type"] != "code" or SOLUTION_TAG in tags or CHECK_TAG in tags:
+            continue
+        assert _calls_an_exercise_unguarded("".join(cell["source"]), SOLUTIONS) == [], \
+            f"cell {index} calls an exercise function that raises NotImplementedError in the student version"
+
+
+def test_the_guard_rule_finds_an_unguarded_call():
+    unguarded = "low, high = bootstrap_interval([1, 2], rng)"
+    assert _calls_an_exercise_unguarded(unguarded, {"bootstrap_interval"}) == ["bootstrap_interval"]
+    guarded = "try:\n    bootstrap_interval([1, 2], rng)\nexcept NotImplementedError:\n    pass"
+    assert _calls_an_exercise_unguarded(guarded, {"bootstrap_interval"}) == []
+    wrong_guard = "try:\n    bootstrap_interval([1, 2], rng)\nexcept ValueError:\n    pass"
+    assert _calls_an_exercise_unguarded(wrong_guard, {"bootstrap_interval"}) == ["bootstrap_interval"]
+
+
 def test_every_exercise_is_in_a_notebook():
     from dacairl.ui.labs import SOLUTIONS
 
