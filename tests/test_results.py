@@ -124,6 +124,25 @@ def test_publish_merges_finished_and_running_runs(tmp_path, specs):
     assert all(json.loads(line) for line in path.read_text().splitlines())  # strict JSON lines
 
 
+def test_publish_keeps_the_progress_that_got_furthest(tmp_path, specs):
+    """A run begun again from scratch (its checkpoint lost with a machine) does not hide the published
+    progress of its earlier try until it passes it."""
+    results = tmp_path / "results"
+    first, again = tmp_path / "first", tmp_path / "again"
+    _write_metrics(first / "runs" / specs[1].run_id, [{"step": 3000, "eval/return_mean": 30.0}])
+    publish(first, results)
+    _write_metrics(again / "runs" / specs[1].run_id, [{"step": 1000, "eval/return_mean": 10.0}])
+    publish(again, results)
+    (rec,) = load_results("sanity", "quick", results)
+    assert rec["steps"] == 3000 and rec["final_eval"]["mean"] == 30.0
+    shutil.rmtree(again)
+    _write_metrics(again / "runs" / specs[1].run_id, [{"step": 1000, "eval/return_mean": 10.0},
+                                                      {"step": 4000, "eval/return_mean": 40.0}])
+    publish(again, results)
+    (rec,) = load_results("sanity", "quick", results)
+    assert rec["steps"] == 4000 and rec["final_eval"]["mean"] == 40.0
+
+
 def test_publish_refuses_a_folder_that_is_not_a_sweep(tmp_path):
     with pytest.raises(FileNotFoundError, match="not a sweep folder"):
         publish(tmp_path / "nothing", tmp_path / "results")

@@ -175,7 +175,9 @@ def publish(sweep_dir: str | os.PathLike, results_dir: str | os.PathLike | None 
     """Merge a sweep's records (and its unfinished runs' progress) into ``assets/results/``.
 
     Returns ``{results file: number of records written to it}``. A finished run's record replaces
-    its progress record; files are rewritten atomically. With ``policies``, each finished run's
+    its progress record, and a progress record replaces one that reached fewer steps (never one that got
+    further: a run begun again from scratch keeps the published progress until it passes it); files are
+    rewritten atomically. With ``policies``, each finished run's
     final policy (and AIRL's reward ``g``) is copied to ``assets/results/policies/<run_id>[.reward_g].pt``
     and named in the record's ``shipped`` field (a few hundred kB each), so notebooks can film them.
     """
@@ -202,8 +204,11 @@ def publish(sweep_dir: str | os.PathLike, results_dir: str | os.PathLike | None 
     for path, recs in by_file.items():
         merged = {r["run_id"]: r for r in read_records(path)}
         for r in recs:
-            if merged.get(r["run_id"], {}).get("complete") and not r.get("complete"):
+            published = merged.get(r["run_id"], {})
+            if published.get("complete") and not r.get("complete"):
                 continue  # never replace a finished run with a progress snapshot
+            if not r.get("complete") and published and r["steps"] < published.get("steps", 0):
+                continue  # nor with one that got less far (a run begun again after its checkpoint was lost)
             merged[r["run_id"]] = r
         ordered = sorted(merged.values(), key=lambda r: (r["algo"], r.get("learner", ""), r["env_id"], r["seed"],
                                                          r["run_id"]))
