@@ -70,15 +70,24 @@ def test_cli_report_check_names_the_stale_files_and_report_repairs_them(tmp_path
     monkeypatch.setattr(report, "GENERATED", {page: ("claims",)})
     monkeypatch.setattr(report, "QUOTING", {})
     monkeypatch.setattr("dacairl.ui.cli.ROOT", tmp_path)
+    drawn = []  # the figures (tests/test_figures.py draws them): where report asks for them
+
+    def write_figures(out):
+        drawn.append(out)
+        return [out / "fig6.png"]
+
+    monkeypatch.setattr("dacairl.ui.cli.write_figures", write_figures)
     code, out, err = cli(["report", "--check"])
-    assert code == 2 and out == ""
+    assert code == 2 and out == "" and drawn == []  # --check draws nothing
     assert err == "error: out of date with assets/: page.md; run `python -m dacairl report`\n"
     code, out, _ = cli(["report", "--json"])
-    assert code == 0 and json.loads(out) == {"rewritten": ["page.md"], "unbacked": {}} and page.read_text() == current
+    assert code == 0 and page.read_text() == current
+    assert json.loads(out) == {"rewritten": ["page.md"], "unbacked": {}, "figures": ["docs/figures/fig6.png"]}
+    assert drawn == [tmp_path / "docs" / "figures"]
     code, out, _ = cli(["report", "--check"])
     assert code == 0 and out == "generated files are up to date\n"
     code, out, _ = cli(["report"])
-    assert code == 0 and out == "README.md and docs/ regenerated from assets/\n"
+    assert code == 0 and out == "README.md and docs/ regenerated from assets/; figures: docs/figures/fig6.png\n"
 
 
 def test_cli_reference_holds_every_command_help():
@@ -681,12 +690,13 @@ def test_cli_report_names_prose_that_quotes_a_number_no_table_shows(tmp_path, mo
     monkeypatch.setattr(report, "GENERATED", {page: ("claims",)})
     monkeypatch.setattr(report, "QUOTING", {page: (page,)})
     monkeypatch.setattr("dacairl.ui.cli.ROOT", tmp_path)
+    monkeypatch.setattr("dacairl.ui.cli.write_figures", lambda out: [])
     code, out, err = cli(["report", "--check"])
     assert code == 2 and out == ""
     assert err == ("error: prose quotes numbers that no generated table shows: page.md quotes -71.9; "
                    "edit the prose\n")
     code, out, err = cli(["report", "--json"])
-    assert code == 0 and json.loads(out) == {"rewritten": [], "unbacked": {"page.md": ["-71.9"]}}
+    assert code == 0 and json.loads(out) == {"rewritten": [], "unbacked": {"page.md": ["-71.9"]}, "figures": []}
     assert err == ("warning: prose quotes numbers that no generated table shows any more: page.md quotes -71.9; "
                    "edit the prose\n")
 

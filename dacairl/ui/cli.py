@@ -38,6 +38,7 @@ from dacairl.ui.explorer import make_filmstrips, unfilmed_policies
 from dacairl.ui.labs import build_student_notebooks, grade_notebooks
 from dacairl.ui.notebooks import NOTEBOOKS_DIR, execute_all
 from dacairl.ui.plots import save_comparison_figure
+from dacairl.ui.figures import write_figures
 from dacairl.ui.report import ROOT, regenerate, unbacked_numbers
 
 EPILOG = """examples:
@@ -360,7 +361,7 @@ def _add_report(sub) -> None:
     p = sub.add_parser("report", help="regenerate the README's verdict table and docs/ tables from assets/",
                        description="Rewrite the blocks between <!-- NAME:start/end --> markers in README.md, "
                                    "docs/results.md, docs/benchmarks.md and docs/cli.md from assets/ and the "
-                                   "CLI's parsers.")
+                                   "CLI's parsers, and draw the paper's curves of today's runs into docs/figures/.")
     p.add_argument("--check", action="store_true", help="exit 2 if a generated file is out of date, or if the "
                    "hand-written prose of docs/results.md quotes a result that no generated table shows")
     _common(p)
@@ -702,12 +703,13 @@ def cmd_report(args) -> dict:
         if not args.json:
             print("generated files are up to date")
         return {"stale": []}
+    figures = [str(path.relative_to(ROOT)) for path in write_figures(ROOT / "docs" / "figures")]
     if not args.json:
-        print("README.md and docs/ regenerated from assets/")
+        print(f"README.md and docs/ regenerated from assets/; figures: {', '.join(figures) or 'none'}")
     if unbacked:  # the blocks are current; the hand-written text around them is the reader's to fix
         print(f"warning: prose quotes numbers that no generated table shows any more: {says}; edit the prose",
               file=sys.stderr)
-    return {"rewritten": names, "unbacked": unbacked}
+    return {"rewritten": names, "unbacked": unbacked, "figures": figures}
 
 
 def _check_run_folder(args, learner: str, hidden: tuple[int, ...]) -> None:
