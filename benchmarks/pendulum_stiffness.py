@@ -108,7 +108,8 @@ def table(results: dict[str, list[dict]]) -> str:
         for r in rows:
             lines.append(f"| {name} | {r['gain']:g} | {r['mean_length']:.0f} | "
                          + " | ".join(f"{k:.1f}" for k in r["K"])
-                         + f" | {r['r2']:.2f} | {r['sign_flips']:.2f} | {r['angle_std']:.4f} | {r['mean_abs_action']:.2f} |")
+                         + f" | {r['r2']:.2f} | {r['sign_flips']:.2f} | {r['angle_std']:.4f}"
+                         + f" | {r['mean_abs_action']:.2f} |")
     return "\n".join(lines)
 
 
@@ -119,14 +120,16 @@ def main(argv: list[str] | None = None) -> None:
                         help="measure this policy file instead of training the imitators (repeatable)")
     parser.add_argument("--gains", type=float, nargs="+", default=[1.0, 0.5], help="motor gains to test")
     parser.add_argument("--episodes", type=int, default=3, help="deterministic episodes per policy and gain")
-    parser.add_argument("--out", type=Path, default=Path("runs/stiffness"), help="run folder of the trained imitators")
+    parser.add_argument("--out", type=Path, default=Path("runs/stiffness"),
+                        help="run folder of the trained imitators")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     named = dict(item.split("=", 1) for item in args.policy)
     if not named:
         named = train_imitators(args.seed, args.out / f"seed{args.seed}")
     policies = {"expert": load_expert(ENV_ID), **{name: load_policy(path) for name, path in named.items()}}
-    results = {name: [measure(policy, gain, args.episodes) for gain in args.gains] for name, policy in policies.items()}
+    results = {name: [measure(policy, gain, args.episodes) for gain in args.gains]
+               for name, policy in policies.items()}
     machine = provenance()["machine"]
     print(f"{ENV_ID}, seed {args.seed}, {args.episodes} deterministic episodes per row, on {machine.get('cpu')}:\n")
     print(table(results))
