@@ -70,13 +70,15 @@ def fig8(expert: Callable[[str], float]):
     return axes[0].figure
 
 
-def fig10(key: str = "eval/hardcore_return_mean"):
-    """Fig. 10, DAC-regulated AIRL: one panel per alpha, the hardcore return (or ``key``) with the paper's -40."""
+def fig10(key: str = "eval/hardcore_return_mean", expert: Callable[[str], float] | None = None):
+    """Fig. 10, DAC-regulated AIRL: one panel per alpha, the hardcore return (or ``key``) with the paper's -40
+    (on normal terrain, the expert's return when ``expert`` is given)."""
     records = todays(load_results("alpha-sweep", "paper"))
     if not records:
         return None
     terrain = "hardcore" if "hardcore" in key else "normal"
-    lines = {"the paper, settled": -40.0} if terrain == "hardcore" else None
+    lines = ({"the paper, settled": -40.0} if terrain == "hardcore"
+             else {"expert": round(expert("BipedalWalker-v3"), 1)} if expert else None)
     axes = plots.record_panels(records, panel_of=alpha_of, panel_title=lambda a: f"alpha {a:g}", key=key,
                                title=f"Fig. 10: DAC-regulated AIRL on BipedalWalker-v3, {terrain} return "
                                "(trained on normal terrain)", lines=lines)
@@ -94,7 +96,7 @@ def write_figures(out: str | Path | None = None, expert: Callable[[str], float] 
     out = Path(out or FIGURES)
     plt = plots._plt()
     drawn = {"fig2": fig2(expert), "fig6": fig6(expert), "fig8": fig8(expert), "fig10-hardcore": fig10(),
-             "fig10-normal": fig10("eval/return_mean")}
+             "fig10-normal": fig10("eval/return_mean", expert)}
     written = []
     for name, fig in drawn.items():
         if fig is not None:
