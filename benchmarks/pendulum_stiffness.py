@@ -8,10 +8,10 @@ measures each policy as a feedback controller. Along deterministic episodes it f
 ``a = K s + c`` to the policy's actions by least squares (``feedback_fit``; s = cart position, pole angle,
 cart velocity, pole angular velocity) and prints K, the fit's R^2, the share of steps whose action changes
 sign (``sign_flip_share``: how much the controller over-corrects) and the spread of the pole's angle, as
-trained and on the weaker motor. A larger K is a stiffer controller: halving the motor halves the push that
-each unit of K buys, so a controller with K to spare still balances and one with K near the minimum does not.
+trained and on the weaker motor. A larger K is a stiffer controller; halving the motor halves the push that
+each unit of K buys (whether the imitators hold because their K is larger is what the numbers are read for).
 
-    python benchmarks/pendulum_stiffness.py --seed 0          # trains the lesson's DAC and AIRL (about 2.5 min)
+    python benchmarks/pendulum_stiffness.py --seed 0    # trains the lesson's DAC and AIRL (2.5-8 min)
     python benchmarks/pendulum_stiffness.py --policy DAC=runs/live/dac-vs-airl/dac/policy.pt
 
 Without ``--policy`` it trains both imitators as ``dacairl.lab.live.dac_vs_airl`` does (the lab size, the
@@ -52,14 +52,14 @@ def sign_flip_share(actions: np.ndarray) -> float:
     return float(np.mean(signs[1:] != signs[:-1])) if len(actions) > 1 else 0.0
 
 
-def episodes(policy, gain: float, n: int, seed: int = EVAL_SEED_BASE) -> tuple[np.ndarray, np.ndarray, list[int]]:
+def episodes(policy, gain: float, n: int,
+             seed: int = EVAL_SEED_BASE) -> tuple[np.ndarray, np.ndarray, list[int]]:
     """States and deterministic actions along ``n`` episodes on the motor at ``gain`` (1: as trained), and
     each episode's length (1000 at the time limit)."""
     obs_rows, act_rows, lengths = [], [], []
+    shift = None if gain == 1.0 else PhysicsShift(actuator_gain=gain)
     for episode in range(n):
-        env = make_env(ENV_ID, seed=seed + episode)
-        if gain != 1.0:
-            PhysicsShift(actuator_gain=gain).apply(env)
+        env = make_env(ENV_ID, seed=seed + episode, shift=shift)
         obs, _ = env.reset(seed=seed + episode)
         length = 0
         while True:
@@ -76,7 +76,7 @@ def episodes(policy, gain: float, n: int, seed: int = EVAL_SEED_BASE) -> tuple[n
 
 
 def measure(policy, gain: float, n: int) -> dict:
-    """The controller's numbers on the motor at ``gain``: mean episode length, K, c, R^2, sign flips, angle."""
+    """A controller's numbers on the motor at ``gain``: mean episode length, K, c, R^2, sign flips, angle."""
     obs, actions, lengths = episodes(policy, gain, n)
     gains, offset, r2 = feedback_fit(obs, actions)
     return {"gain": gain, "mean_length": float(np.mean(lengths)), "K": [float(k) for k in gains],
@@ -93,7 +93,8 @@ def train_imitators(seed: int, out: Path) -> dict[str, str]:
 
     size, b = "lab", live.budget("lab")
     expert = collect_expert_dataset(live.LIVE_ENV, b.expert_size, seed=seed, progress=False)
-    dac = DAC(expert, live.dac_config(size)).train(live.run_config(size, seed, b.dac_steps), run_dir=out / "dac")
+    dac = DAC(expert, live.dac_config(size)).train(live.run_config(size, seed, b.dac_steps),
+                                                   run_dir=out / "dac")
     airl = AIRL(expert, live.airl_config(size)).train(live.run_config(size, seed, b.airl_steps),
                                                       run_dir=out / "airl")
     return {"DAC (TD3)": str(dac.policy_path), "AIRL (PPO)": str(airl.policy_path)}
@@ -131,7 +132,9 @@ def main(argv: list[str] | None = None) -> None:
     results = {name: [measure(policy, gain, args.episodes) for gain in args.gains]
                for name, policy in policies.items()}
     machine = provenance()["machine"]
-    print(f"{ENV_ID}, seed {args.seed}, {args.episodes} deterministic episodes per row, on {machine.get('cpu')}:\n")
+    trained = f"the lesson's imitators of seed {args.seed}" if not args.policy else "the policy files given"
+    print(f"{ENV_ID}, the expert and {trained}, {args.episodes} deterministic episodes per row, "
+          f"on {machine.get('cpu')}:\n")
     print(table(results))
 
 

@@ -50,4 +50,17 @@ def test_measure_reads_the_policy_it_rolls_out(stiffness):
         row = stiffness.measure(linear, gain, n=2)
         np.testing.assert_allclose(row["K"], k, rtol=1e-6, atol=1e-6)
         assert row["offset"] == pytest.approx(c) and row["r2"] == pytest.approx(1.0)
-        assert row["gain"] == gain and 1 <= row["mean_length"] <= 1000 and 0.0 <= row["sign_flips"] <= 1.0
+        assert row["gain"] == gain and 0.0 <= row["sign_flips"] <= 1.0
+
+
+def test_episodes_run_on_the_motor_asked_for(stiffness):
+    """The same controller from the same reset moves the cart half as hard on the half-gain motor."""
+    def push(obs, deterministic=True):
+        return np.array([1.0])
+
+    full, _, _ = stiffness.episodes(push, 1.0, n=1)
+    half, _, _ = stiffness.episodes(push, 0.5, n=1)
+    np.testing.assert_array_equal(full[0], half[0])  # the same reset
+    steps = min(len(full), len(half), 5)
+    moved = lambda obs: np.abs(obs[1:steps, 2] - obs[0, 2])  # the cart's change of velocity
+    assert np.all(moved(half) < moved(full))

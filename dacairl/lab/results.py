@@ -6,7 +6,8 @@ run folders with checkpoints and replay buffers) and one small record per finish
 
     python -m dacairl results publish /path/to/sweep      # -> assets/results/<experiment>-<size>.jsonl
 
-``publish`` merges by ``run_id`` (a record already published is replaced by the newer one), and it
+``publish`` merges by ``run_id`` (a record already published is replaced by the newer one, except that progress
+never replaces a finished record nor progress that reached more steps), and it
 also publishes runs that are **still training** as *progress records*: ``"complete": false``, the
 steps reached so far, the learning curve so far and the last evaluation, read from the run's
 ``metrics.csv``. So a long paper-scale run can be shown honestly while it goes on ("seed 0, 350k of

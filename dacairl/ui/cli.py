@@ -35,10 +35,10 @@ from dacairl.learners.run import RunConfig, seed_everything
 from dacairl.policy import load_policy
 from dacairl.ui.demo import run_demo
 from dacairl.ui.explorer import make_filmstrips, unfilmed_policies
+from dacairl.ui.figures import write_figures
 from dacairl.ui.labs import build_student_notebooks, grade_notebooks
 from dacairl.ui.notebooks import NOTEBOOKS_DIR, execute_all
 from dacairl.ui.plots import save_comparison_figure
-from dacairl.ui.figures import write_figures
 from dacairl.ui.report import ROOT, regenerate, unbacked_numbers
 
 EPILOG = """examples:

@@ -1,10 +1,11 @@
-"""The figures of docs/results.md: the paper's learning curves (Figs. 2, 6, 8 and 10) drawn from the published
-runs of today's defaults at the paper's budget, written by ``python -m dacairl report`` into ``docs/figures/``.
+"""The figures of docs/results.md: the paper's learning curves (Figs. 2, 6, 8 and 10) drawn from the
+published runs of today's defaults at the paper's budget, written by ``python -m dacairl report`` into
+``docs/figures/``.
 
 Each figure draws every seed of every run (``plots.record_curves``: a run still training is dashed and says
-the steps it reached), with the expert's return and the paper's number where it has one. Runs of earlier rule
-sets stay in the tables (``report``), not in the figures: one figure, one set of rules. The figures are
-regenerated from ``assets/results/`` like the tables; ``report --check`` compares the tables only, since a PNG's
+the steps it reached), with the expert's return and the paper's number where it has one. Runs of earlier
+rule sets stay in the tables (``report``), not in the figures: one figure, one set of rules. The figures are
+redrawn from ``assets/results/`` with the tables; ``report --check`` compares the tables only, since a PNG's
 bytes may differ between machines.
 """
 
@@ -13,14 +14,17 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
+import matplotlib.pyplot as plt
+
 from dacairl.lab import compat
 from dacairl.lab.results import alpha_of, augmentation_of, load_results, stand_in_records
 from dacairl.ui import plots
+from dacairl.ui.report import expert_return
 
 FIGURES = Path(__file__).resolve().parents[2] / "docs" / "figures"
 
 
-def todays(records: list[dict]) -> list[dict]:
+def of_todays_defaults(records: list[dict]) -> list[dict]:
     """The records of runs made with today's defaults (no pinned setting at an earlier value)."""
     return [r for r in records if not compat.rules_label(compat.rule_set(r))]
 
@@ -31,13 +35,13 @@ def _expert_lines(env_id: str, expert: Callable[[str], float]) -> dict[str, floa
 
 
 def fig2(expert: Callable[[str], float]):
-    """Fig. 2, sanity: DAC and AIRL on InvertedPendulum-v5 and Hopper-v5, one panel per task (None: no runs)."""
-    records = todays(load_results("sanity", "paper"))
+    """Fig. 2, sanity: DAC and AIRL on InvertedPendulum-v5 and Hopper-v5, a panel per task (None: no runs)."""
+    records = of_todays_defaults(load_results("sanity", "paper"))
     envs = sorted({r["env_id"] for r in records})
     if not envs:
         return None
-    plt = plots._plt()
-    fig, axes = plt.subplots(1, len(envs), figsize=(6.0 * len(envs), 4.0), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(1, len(envs), figsize=(6.0 * len(envs), 4.0), squeeze=False,
+                             layout="constrained")
     for ax, env_id in zip(axes[0], envs):
         plots.record_curves([r for r in records if r["env_id"] == env_id], ax=ax,
                             title=f"{env_id} (50k expert transitions)", lines=_expert_lines(env_id, expert))
@@ -48,7 +52,8 @@ def fig2(expert: Callable[[str], float]):
 def fig6(expert: Callable[[str], float]):
     """Fig. 6, sample efficiency: DAC and AIRL on BipedalWalker-v3, normal terrain (airl-tuning's runs of
     today's AIRL count, as in the verdict)."""
-    records = todays(load_results("domain-shift", "paper") + stand_in_records("domain-shift", "paper"))
+    records = of_todays_defaults(load_results("domain-shift", "paper")
+                                 + stand_in_records("domain-shift", "paper"))
     if not records:
         return None
     ax = plots.record_curves(records, title="Fig. 6: DAC and AIRL on BipedalWalker-v3, normal terrain "
@@ -59,7 +64,7 @@ def fig6(expert: Callable[[str], float]):
 
 def fig8(expert: Callable[[str], float]):
     """Fig. 8, augmentation on normal terrain: DAC-AIRL and AIRL-only, one panel per n -> m."""
-    records = [r for r in todays(load_results("augmentation-normal", "paper"))
+    records = [r for r in of_todays_defaults(load_results("augmentation-normal", "paper"))
                if r["algo"] in ("dac-airl", "airl-only")]
     if not records:
         return None
@@ -73,7 +78,7 @@ def fig8(expert: Callable[[str], float]):
 def fig10(key: str = "eval/hardcore_return_mean", expert: Callable[[str], float] | None = None):
     """Fig. 10, DAC-regulated AIRL: one panel per alpha, the hardcore return (or ``key``) with the paper's -40
     (on normal terrain, the expert's return when ``expert`` is given)."""
-    records = todays(load_results("alpha-sweep", "paper"))
+    records = of_todays_defaults(load_results("alpha-sweep", "paper"))
     if not records:
         return None
     terrain = "hardcore" if "hardcore" in key else "normal"
@@ -88,21 +93,22 @@ def fig10(key: str = "eval/hardcore_return_mean", expert: Callable[[str], float]
     return axes[0].figure
 
 
-def write_figures(out: str | Path | None = None, expert: Callable[[str], float] | None = None) -> list[Path]:
-    """Draw every figure that has runs and save it as ``out/<name>.png``; the paths written."""
-    from dacairl.ui.report import expert_return  # the report's tables read the same expert cards
-
-    expert = expert or expert_return
+def write_figures(out: str | Path | None = None,
+                  expert: Callable[[str], float] = expert_return) -> list[Path]:
+    """Draw every figure that has runs and save it as ``out/<name>.png`` (a figure without runs any more is
+    removed, so no stale picture stays); the paths written."""
     out = Path(out or FIGURES)
-    plt = plots._plt()
     drawn = {"fig2": fig2(expert), "fig6": fig6(expert), "fig8": fig8(expert), "fig10-hardcore": fig10(),
              "fig10-normal": fig10("eval/return_mean", expert)}
     written = []
     for name, fig in drawn.items():
-        if fig is not None:
-            written.append(plots.save_figure(fig, out / f"{name}.png"))
-            plt.close(fig)
+        path = out / f"{name}.png"
+        if fig is None:
+            path.unlink(missing_ok=True)
+            continue
+        written.append(plots.save_figure(fig, path))
+        plt.close(fig)
     return written
 
 
-__all__ = ["FIGURES", "todays", "fig2", "fig6", "fig8", "fig10", "write_figures"]
+__all__ = ["FIGURES", "of_todays_defaults", "fig2", "fig6", "fig8", "fig10", "write_figures"]
