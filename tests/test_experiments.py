@@ -915,3 +915,23 @@ def test_the_mix_pins_the_reference_size_of_airls_discriminator_and_old_runs_kee
     assert "airl_disc.reward_hidden" in kept
     for before in compat.unpinned("mixed", "sac", quick.overrides, kept):
         assert dict(before)["airl_disc.reward_hidden"] == (32, 32)
+
+
+def test_a_sweep_says_when_a_run_it_starts_is_published_already(tmp_path):
+    """A run about to start from step 0 whose finished record or earlier progress is published is named, with
+    how far the earlier try got; a run that resumes from its own folder is not."""
+    from dacairl.lab.results import results_path
+
+    specs = ex.grid("sanity", "quick")
+    results, out = tmp_path / "results", tmp_path / "sweep"
+    path = results_path("sanity", "quick", results)
+    results.mkdir()
+    append_record(path, {"run_id": specs[0].run_id, "complete": False, "steps": 340_000})
+    append_record(path, {"run_id": specs[1].run_id, "complete": True, "steps": 600_000})
+    notes = sweeps.published_notices(specs, out, results)
+    assert len(notes) == 2
+    assert specs[0].run_id in notes[0] and "340,000 steps" in notes[0] and "starts from step 0" in notes[0]
+    assert specs[1].run_id in notes[1] and "published as finished" in notes[1]
+    (out / "runs" / specs[0].run_id).mkdir(parents=True)  # it has begun here: it resumes, nothing to say
+    assert [specs[0].run_id in n for n in sweeps.published_notices(specs, out, results)] == [False]
+    assert sweeps.published_notices(specs, out, tmp_path / "nothing") == []

@@ -69,7 +69,7 @@ from dacairl.lab.experiments import (ALGO_NAMES, Experiment, PipelineSpec, RunSp
                                      dac_source_command, get_experiment, size_label)
 from dacairl.lab.pipeline import FigureWriter, is_results_folder, run_pipeline
 from dacairl.lab.records import RECORDS_FILE, append_record, make_pipeline_records, make_record, read_records
-from dacairl.lab.results import DISC_SUFFIX, RESULTS_DIR
+from dacairl.lab.results import DISC_SUFFIX, RESULTS_DIR, load_results
 
 try:
     import fcntl
@@ -298,6 +298,32 @@ def _before(experiment: Experiment, spec: Spec, key: str) -> RunSpec:
     return replace(spec, overrides=compat.before_pin(spec.algo, spec.learner, spec.overrides, key, kept))
 
 
+def published_notices(specs: Iterable[Spec], out_dir: str | os.PathLike,
+                      results_dir: str | os.PathLike | None = None) -> list[str]:
+    """A line for each run about to start from step 0 in ``out_dir`` (no run folder of its own there) that
+    ``assets/results`` (or ``results_dir``) already holds: finished, so it trains again, or as the progress
+    of an earlier try whose folder is elsewhere (or lost with its machine)."""
+    out, published = [], {}
+    for spec in specs:
+        if (Path(out_dir) / "runs" / spec.run_id).exists():
+            continue  # it resumes from its own folder
+        key = (spec.experiment, spec.size)
+        if key not in published:
+            published[key] = {r["run_id"]: r for r in load_results(*key, results_dir)}
+        for run_id in spec.record_ids:
+            record = published[key].get(run_id)
+            if record is None:
+                continue
+            if record.get("complete", True):
+                out.append(f"note: {run_id} is published as finished in assets/results; it trains again here")
+            else:
+                out.append(f"note: {run_id} starts from step 0 here; assets/results holds an earlier try's "
+                           f"progress at {record['steps']:,} steps, whose run folder is not in {out_dir} (give "
+                           "that sweep folder as --out to continue it); `results publish` keeps that progress "
+                           "until this run passes it")
+    return out
+
+
 def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
               only_env: str | Iterable[str] | None = None, select: Callable[[Spec], bool] | None = None,
               file: TextIO | None = None, reuse_from: Iterable[str | os.PathLike] = (),
@@ -345,6 +371,8 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
         rules = "" if before is None else f" (as they ran before the default {before} changed)"
         say(f"sweep {name} ({size}){rules}: {len(specs)} runs, {len(skipped)} already recorded in {records_path}, "
             f"{len(todo)} to run on {where}")
+        for line in published_notices(todo, out_dir):  # shown with --no-progress too: compute may be wasted
+            print(line, file=stream, flush=True)
         failed: dict[str, str] = {}
         ran: list[str] = []
         if todo:
@@ -535,4 +563,4 @@ def _sweep_lock(out_dir: Path) -> _Lock:
 
 
 __all__ = ["BACKENDS", "SweepError", "SweepReport", "dataset_path", "ensure_dataset", "missing_experts", "run_one",
-           "run_sweep", "select_runs", "sweep", "transfer_reward_path"]
+           "published_notices", "run_sweep", "select_runs", "sweep", "transfer_reward_path"]
