@@ -151,6 +151,12 @@ def _matching(value: torch.Tensor, variants: dict[str, Any]) -> str | None:
     return None
 
 
+def _matching_number(value: float, variants: dict[str, float], tol: float) -> str | None:
+    """The hint of the first variant the number ``value`` equals within ``tol`` (relative and absolute), if any."""
+    return next((hint for hint, candidate in variants.items() if np.isclose(value, candidate, rtol=tol, atol=tol)),
+                None)
+
+
 def _matching_everywhere(values: list[torch.Tensor], variants: list[dict[str, Any]]) -> str | None:
     """The hint of the first mistake whose variant equals the student's value on every case.
 
@@ -1118,11 +1124,9 @@ def _walker_shaping_hint(x: float, angle: float, got: float) -> str:
         "The shaping has both terms: 130 x / SCALE for progress and -5 |hull angle| (obs[0]) for the tilt.":
             130 * x / WALKER_SCALE,
     }
-    for hint, value in variants.items():
-        if np.isclose(got, value, rtol=1e-5, atol=1e-5):
-            return hint
-    return (f"The shaping is 130 x / SCALE - 5 |hull angle| (SCALE = 30, the hull angle is obs[0]): at "
-            f"x = {x:.3f} and angle {angle:.4f} it is {right:.4f}, got {got:.4f}.")
+    return _matching_number(got, variants, 1e-5) or (
+        f"The shaping is 130 x / SCALE - 5 |hull angle| (SCALE = 30, the hull angle is obs[0]): at "
+        f"x = {x:.3f} and angle {angle:.4f} it is {right:.4f}, got {got:.4f}.")
 
 
 def _walker_variants(x: float, angle: float, action: np.ndarray, prev: float,
@@ -1180,9 +1184,9 @@ def _walker_problem(fn: Callable) -> None:
             if not np.isclose(shaping, 130 * x / WALKER_SCALE - 5.0 * abs(angle), rtol=1e-5, atol=1e-5):
                 raise _Hint(_walker_shaping_hint(x, angle, shaping))
             if not np.isclose(reward, env_reward, rtol=1e-5, atol=1e-5):
-                for hint, value in _walker_variants(x, angle, action, prev, touched).items():
-                    if np.isclose(reward, value, rtol=1e-5, atol=1e-5):
-                        raise _Hint(hint)
+                hint = _matching_number(reward, _walker_variants(x, angle, action, prev, touched), 1e-5)
+                if hint:
+                    raise _Hint(hint)
                 ground = " and the hull on the ground" if touched else ""
                 raise _Hint(f"On a step at x = {x:.3f}, hull angle {angle:.4f}, action "
                             f"{np.round(action, 2).tolist()}{ground}, the environment paid {env_reward:.4f}, "
@@ -1192,10 +1196,8 @@ def _walker_problem(fn: Callable) -> None:
     obs, action = np.zeros(24, np.float32), np.full(4, 0.5)
     reward, _ = (float(v) for v in _call(fn, 12.0, obs, action, 51.0, True))
     if reward != -100.0:
-        for hint, value in _walker_variants(12.0, 0.0, action, 51.0, True).items():
-            if np.isclose(reward, value, rtol=1e-5, atol=1e-5):
-                raise _Hint(hint)
-        raise _Hint(f"A step whose hull touches the ground ends the episode with -100, got {reward:.4f}.")
+        raise _Hint(_matching_number(reward, _walker_variants(12.0, 0.0, action, 51.0, True), 1e-5)
+                    or f"A step whose hull touches the ground ends the episode with -100, got {reward:.4f}.")
     reward, _ = (float(v) for v in _call(fn, -0.5, obs, np.zeros(4), 0.0, False))
     if reward != -100.0:
         raise _Hint("Walking off the course backwards (x < 0) also ends the episode with -100, as a fall "
@@ -1375,9 +1377,9 @@ def _shaping_problem(fn: Callable) -> None:
             raise _Hint(f"Return one number, the gap, got {type(got).__name__}.") from None
         if np.isclose(got, gap, rtol=1e-6, atol=1e-6):
             continue
-        for hint, value in _shaping_variants(h0, h_end, gamma, steps, terminated).items():
-            if np.isclose(got, value, rtol=1e-6, atol=1e-6):
-                raise _Hint(hint)
+        hint = _matching_number(got, _shaping_variants(h0, h_end, gamma, steps, terminated), 1e-6)
+        if hint:
+            raise _Hint(hint)
         where = "ends in a true termination" if terminated else "is cut by the time limit"
         raise _Hint(f"On a trajectory of {steps} steps (gamma = {gamma}) that {where}, with "
                     f"h(s_0) = {h0:.3f} and h(s_T) = {h_end:.3f}, the return of f minus that of g is "
