@@ -14,14 +14,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
-import matplotlib.pyplot as plt
-
 from dacairl.lab import compat
+from dacairl.lab.pipeline import REACHED_SHARE
 from dacairl.lab.results import alpha_of, augmentation_of, load_results, stand_in_records
 from dacairl.ui import plots
-from dacairl.ui.report import expert_return
+from dacairl.ui.report import DOCS, expert_return
 
-FIGURES = Path(__file__).resolve().parents[2] / "docs" / "figures"
+FIGURES = DOCS / "figures"
 
 
 def of_todays_defaults(records: list[dict]) -> list[dict]:
@@ -31,7 +30,7 @@ def of_todays_defaults(records: list[dict]) -> list[dict]:
 
 def _expert_lines(env_id: str, expert: Callable[[str], float]) -> dict[str, float]:
     value = expert(env_id)
-    return {"expert": round(value, 1), "90% of expert": round(0.9 * value, 1)}
+    return {"expert": round(value, 1), f"{REACHED_SHARE:.0%} of expert": round(REACHED_SHARE * value, 1)}
 
 
 def fig2(expert: Callable[[str], float]):
@@ -40,7 +39,7 @@ def fig2(expert: Callable[[str], float]):
     envs = sorted({r["env_id"] for r in records})
     if not envs:
         return None
-    fig, axes = plt.subplots(1, len(envs), figsize=(6.0 * len(envs), 4.0), squeeze=False,
+    fig, axes = plots._plt().subplots(1, len(envs), figsize=(6.0 * len(envs), 4.0), squeeze=False,
                              layout="constrained")
     for ax, env_id in zip(axes[0], envs):
         plots.record_curves([r for r in records if r["env_id"] == env_id], ax=ax,
@@ -107,7 +106,7 @@ def write_figures(out: str | Path | None = None,
             path.unlink(missing_ok=True)
             continue
         written.append(plots.save_figure(fig, path))
-        plt.close(fig)
+        plots._plt().close(fig)
     return written
 
 
