@@ -9,7 +9,6 @@ import shlex
 import shutil
 import statistics
 
-import pytest
 
 from dacairl.lab import sweep as sweep_module
 from dacairl.lab.experiments import EXPERIMENTS, SIZES, grid

@@ -32,7 +32,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 import torch
-from torch import nn
 
 from dacairl.nets import SquashedGaussianActor, TwinQ, polyak_update
 from dacairl.learners.replay import Batch, absorbing_rows, real_row_mean
@@ -222,7 +221,3 @@ class SAC:
         self.critic_opt.load_state_dict(state["critic_opt"])
         self.temperature_opt.load_state_dict(state["temperature_opt"] if "temperature_opt" in state
                                              else state["alpha_opt"])
-
-    @property
-    def policy_module(self) -> nn.Module:
-        return self.actor

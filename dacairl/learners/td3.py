@@ -36,7 +36,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
-from torch import nn
 
 from dacairl.nets import DeterministicActor, TwinQ, polyak_update
 from dacairl.learners.replay import Batch, absorbing_rows, real_row_mean
@@ -206,7 +205,3 @@ class TD3:
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
         self.n_updates = int(state["n_updates"])
-
-    @property
-    def policy_module(self) -> nn.Module:
-        return self.actor

@@ -380,7 +380,7 @@ def alpha_png(alpha: float) -> tuple[bytes, str]:
     fig = Figure(figsize=(10, 3.6))
     ax_l, ax_q = fig.subplots(1, 2)
     ax_l.plot(MEANS, out["weighted_dac"], color="C0", label=f"alpha L_DAC (alpha {alpha:g})")
-    ax_l.plot(MEANS, out["weighted_airl"], color="C1", label=f"(1 - alpha) L_AIRL")
+    ax_l.plot(MEANS, out["weighted_airl"], color="C1", label="(1 - alpha) L_AIRL")
     ax_l.plot(MEANS, out["total"], color="k", linewidth=2, label="their sum: the actor's loss")
     y0 = float(np.interp(CURRENT_MEAN, MEANS, out["total"]))
     direction = -np.sign(out["gradient"])

@@ -39,7 +39,7 @@ from dacairl.lab.experiments import (ALGO_NAMES, ALPHAS, AUGMENTATIONS_HARDCORE,
                                      EXPERIMENTS, PIPELINE_ARMS, augmentation_label)
 from dacairl.lab.live import LESSONS, first_at, load_live, published_seeds
 from dacairl.lab.pipeline import REACHED_SHARE
-from dacairl.lab.results import (LAST_EVALS, alpha_of, arm_of, augmentation_of, episode_outcomes, final_table,
+from dacairl.lab.results import (LAST_EVALS, arm_of, augmentation_of, episode_outcomes, final_table,
                                  load_pipeline_results, load_results, steps_to)
 from dacairl.lab.stats import Difference, SeedSummary, difference, summarize
 
