@@ -77,6 +77,16 @@ def test_python_dash_m_help():
     assert proc.returncode == 0 and "usage: python -m dacairl" in proc.stdout
 
 
+def test_the_command_line_loads_no_notebook_plotting_or_statistics_library():
+    # nbformat (jsonschema), scipy, matplotlib and ipywidgets take seconds to import together: `--help` and
+    # every command that needs none of them (train, evaluate, sweep) must not pay for them
+    heavy = ("nbformat", "scipy", "matplotlib", "ipywidgets")
+    code = f"import sys, dacairl.ui.cli; print([m for m in {heavy!r} if m in sys.modules])"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
+
+
 def test_no_command_is_an_error(capsys):
     code, _, err = run_cli([], capsys)
     assert code == 2 and "COMMAND" in err

@@ -16,7 +16,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 #: Resamples of the bootstrap: enough that the interval's ends are stable to the printed digit.
 RESAMPLES = 10_000
@@ -74,6 +73,8 @@ def summarize(values: Sequence[float], seed: int = 0) -> SeedSummary:
         return SeedSummary(1, mean, None, None)
     if np.all(x == x[0]):  # every resample has the same mean
         return SeedSummary(int(x.size), mean, mean, mean)
+    from scipy import stats  # loaded when first needed: it takes a second to import
+
     result = stats.bootstrap((x,), np.mean, confidence_level=CONFIDENCE, n_resamples=RESAMPLES,
                              method="percentile", rng=np.random.default_rng(seed))
     ci = result.confidence_interval
@@ -132,6 +133,8 @@ def difference(a: Sequence[float], b: Sequence[float], paired: bool = False, see
         return Difference(mean, None, None, False)
     if np.all(x == x[0]) and np.all(y == y[0]):
         return Difference(mean, mean, mean, False)
+    from scipy import stats
+
     result = stats.bootstrap((x, y), lambda u, v, axis: u.mean(axis=axis) - v.mean(axis=axis),
                              confidence_level=CONFIDENCE, n_resamples=RESAMPLES, method="percentile",
                              rng=np.random.default_rng(seed))

@@ -34,7 +34,6 @@ from dacairl.learners.replay import ReplayBuffer
 from dacairl.learners.run import RunConfig, seed_everything
 from dacairl.policy import load_policy
 from dacairl.ui.demo import run_demo
-from dacairl.ui.explorer import make_filmstrips, unfilmed_policies
 from dacairl.ui.figures import write_figures
 from dacairl.ui.labs import build_student_notebooks, grade_notebooks
 from dacairl.ui.notebooks import NOTEBOOKS_DIR, execute_all
@@ -899,6 +898,8 @@ def cmd_results(args) -> dict:
                           policies=not args.no_policies)
     except FileNotFoundError as exc:
         raise CLIError(str(exc)) from None
+    from dacairl.ui.explorer import make_filmstrips, unfilmed_policies  # ipywidgets, matplotlib: only here
+
     unfilmed = [] if args.no_policies else unfilmed_policies()
     if args.frames and unfilmed:
         wanted = set(unfilmed)
@@ -914,6 +915,8 @@ def cmd_results(args) -> dict:
 
 
 def cmd_frames(args) -> dict:
+    from dacairl.ui.explorer import make_filmstrips
+
     done = make_filmstrips(force=args.force, progress=not args.no_progress and not args.json)
     if not args.json:
         made = sum(v == "made" for v in done.values())

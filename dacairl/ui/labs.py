@@ -30,13 +30,15 @@ import io
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable
+from typing import TYPE_CHECKING, Iterable
 
-import nbformat
 import numpy as np
 
 from dacairl.io import atomic_write_bytes
 from dacairl.ui.checkers import CHECKERS
+
+if TYPE_CHECKING:  # nbformat (with jsonschema) takes seconds to import: loaded where a notebook is read
+    import nbformat
 
 #: The cell tag of an exercise cell (its solution is between the markers) and of its checker cell.
 SOLUTION_TAG, CHECK_TAG = "solution", "check"
@@ -268,6 +270,8 @@ def exercise_cells(name: str) -> list[nbformat.NotebookNode]:
     """The two code cells of exercise ``name`` in a teacher notebook: its solution, then its checker."""
     if name not in CHECKERS:
         raise KeyError(f"no exercise {name!r}; exercises: {', '.join(CHECKERS)}")
+    import nbformat
+
     source = SOLUTIONS[name].rstrip("\n")
     check = f"from dacairl.ui.checkers import {CHECKERS[name].__name__}\n\n{CHECKERS[name].__name__}({name});"
     return [nbformat.v4.new_code_cell(source, metadata={"tags": [SOLUTION_TAG]}),
@@ -346,6 +350,8 @@ def build_student_notebooks(src_dir: str | Path, out_dir: str | Path) -> list[Pa
     sources = sorted(src_dir.glob("*.ipynb"))
     if not sources:
         raise FileNotFoundError(f"no notebooks (*.ipynb) in {src_dir}")
+    import nbformat
+
     students = []
     for path in sources:
         try:
@@ -425,6 +431,8 @@ def grade_notebooks(paths: Iterable[str | Path]) -> list[Grade]:
     gives no grade, one that cannot be read one failed grade ('?'); a path that is neither a notebook nor a
     folder of them raises ``FileNotFoundError``.
     """
+    import nbformat
+
     grades = []
     for path in _notebook_paths(paths):
         try:
