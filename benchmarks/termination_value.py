@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dacairl.algorithms.airl import load_reward
+from dacairl.algorithms.airl_reward import load_reward
 from dacairl.data import collect_expert_dataset, load_dataset
 from dacairl.envs import make_env
 from dacairl.lab.compat import record_rules

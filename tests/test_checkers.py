@@ -479,7 +479,7 @@ def test_transfer_reference_is_the_shipped_reward_files_rule():
     the same gamma g(s_a) / (1 - gamma) as the solution at a termination."""
     from pathlib import Path
 
-    from dacairl.algorithms.airl import load_reward
+    from dacairl.algorithms.airl_reward import load_reward
     from dacairl.ui.checkers import TRANSFER_CASES, _transfer_reward_of
 
     for seed, _, _, absorbing_value, _, _, _ in TRANSFER_CASES:

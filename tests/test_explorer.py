@@ -16,6 +16,7 @@ from dacairl.lab.sweep import SweepReport, select_runs
 from dacairl.lab.records import read_records
 from dacairl.lab.results import RESULTS_DIR, arm_of
 from dacairl.ui import explorer as ex
+from dacairl.ui import filmstrips as fs
 from dacairl.ui import cli
 from dacairl.ui.cli import build_parser, cmd_sweep
 
@@ -115,7 +116,7 @@ def test_unpublished_run_says_not_run_with_its_command(tmp_path):
     assert "python -m dacairl results publish runs/sweeps/domain-shift-paper" in explorer.missing.value
     # its policy is not in this folder: the caption says no filmstrip yet, and how to make one
     assert "no filmstrip yet" in explorer.frames.children[0].value
-    assert ex.FILMSTRIP_COMMAND in explorer.frames.children[0].value
+    assert fs.FILMSTRIP_COMMAND in explorer.frames.children[0].value
 
 
 def test_a_stand_in_run_fills_its_grid_point_and_says_whose_it_is(tmp_path):
@@ -163,36 +164,36 @@ def test_environment_without_hardcore_says_so():
 
 
 def test_filmstrip_is_deterministic_small_and_goes_stale(tmp_path):
-    source = min((r for r in ex.shipped_records() if r["env_id"] == "BipedalWalker-v3"),
+    source = min((r for r in fs.shipped_records() if r["env_id"] == "BipedalWalker-v3"),
                  key=lambda r: (r.get("final_hardcore_eval") or {}).get("lengths", [10**9])[0])  # the shortest episode
     results = tmp_path / "results"
     (results / "policies").mkdir(parents=True)
     record = dict(source, run_id="test_run", shipped={"policy": "policies/test_run.pt"})
     shutil.copy(RESULTS_DIR / source["shipped"]["policy"], results / "policies" / "test_run.pt")
     (results / f"{record['experiment']}-{record['size']}.jsonl").write_text(json.dumps(record) + "\n")
-    assert ex.make_filmstrips(results, progress=False) == {"test_run": "made"}
-    path = ex.frames_path("test_run", results)
+    assert fs.make_filmstrips(results, progress=False) == {"test_run": "made"}
+    path = fs.frames_path("test_run", results)
     first = path.read_bytes()
     assert len(first) < 60_000
-    _, text = ex.read_filmstrip(path)
-    assert text["terrain"] == "hardcore" and text["seed"] == str(ex.FILMSTRIP_SEED)
+    _, text = fs.read_filmstrip(path)
+    assert text["terrain"] == "hardcore" and text["seed"] == str(fs.FILMSTRIP_SEED)
     steps = [int(s) for s in text["frame_steps"].split()]
-    assert len(steps) == ex.FILMSTRIP_FRAMES and steps[0] == 0 and steps[-1] == int(text["length"])
-    assert ex.make_filmstrips(results, progress=False) == {"test_run": "kept"}
-    assert ex.make_filmstrips(results, force=True, progress=False) == {"test_run": "made"}
+    assert len(steps) == fs.FILMSTRIP_FRAMES and steps[0] == 0 and steps[-1] == int(text["length"])
+    assert fs.make_filmstrips(results, progress=False) == {"test_run": "kept"}
+    assert fs.make_filmstrips(results, force=True, progress=False) == {"test_run": "made"}
     assert path.read_bytes() == first  # the same episode, the same bytes
     data, caption = ex.filmstrip_caption(record, results)
     assert data == first and "STALE" not in caption and f"return {text['return']}" in caption
-    other = next(r for r in ex.shipped_records() if r["shipped"]["policy"] != source["shipped"]["policy"])
+    other = next(r for r in fs.shipped_records() if r["shipped"]["policy"] != source["shipped"]["policy"])
     shutil.copy(RESULTS_DIR / other["shipped"]["policy"], results / "policies" / "test_run.pt")
     assert "STALE" in ex.filmstrip_caption(record, results)[1]
 
 
 def test_every_shipped_policy_has_a_current_filmstrip():
-    """assets/results/frames/ films every shipped policy as it is now (else: run ex.FILMSTRIP_COMMAND)."""
-    for record in ex.shipped_records():
-        path = ex.frames_path(record["run_id"])
-        assert path.exists(), f"no filmstrip of {record['run_id']}; make it with {ex.FILMSTRIP_COMMAND}"
-        _, text = ex.read_filmstrip(path)
-        assert text["policy_sha256"] == ex._sha256(RESULTS_DIR / record["shipped"]["policy"]), record["run_id"]
+    """assets/results/frames/ films every shipped policy as it is now (else: run fs.FILMSTRIP_COMMAND)."""
+    for record in fs.shipped_records():
+        path = fs.frames_path(record["run_id"])
+        assert path.exists(), f"no filmstrip of {record['run_id']}; make it with {fs.FILMSTRIP_COMMAND}"
+        _, text = fs.read_filmstrip(path)
+        assert text["policy_sha256"] == fs.file_sha256(RESULTS_DIR / record["shipped"]["policy"]), record["run_id"]
         assert path.stat().st_size < 60_000

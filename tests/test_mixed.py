@@ -16,7 +16,7 @@ import torch
 
 import dacairl
 from cli_helpers import cli
-from dacairl.algorithms.airl import load_reward
+from dacairl.algorithms.airl_reward import load_reward
 from dacairl.data import to_absorbing
 from dacairl.algorithms.discriminators import AIRLDiscriminatorConfig, DACDiscriminatorConfig
 from dacairl.io import read_metrics, safe_torch_load

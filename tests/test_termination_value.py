@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dacairl.algorithms.airl import AIRL, AIRLConfig, load_reward
+from dacairl.algorithms.airl import AIRL, AIRLConfig
+from dacairl.algorithms.airl_reward import load_reward
 from dacairl.algorithms.discriminators import AIRLDiscriminatorConfig, DiscBatch
 from dacairl.learners import PPOConfig, RunConfig
 

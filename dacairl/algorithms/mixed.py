@@ -77,7 +77,8 @@ from typing import Callable, NamedTuple
 import torch
 
 from dacairl.algorithms.adversarial import AdversarialConfig, AdversarialTrainer
-from dacairl.algorithms.airl import save_reward_g, with_wrapped_log_prob
+from dacairl.algorithms.airl import with_wrapped_log_prob
+from dacairl.algorithms.airl_reward import save_reward_g
 from dacairl.data import TransitionDataset
 from dacairl.algorithms.discriminators import (AIRLDiscriminator, AIRLDiscriminatorConfig, DACDiscriminator,
                              DACDiscriminatorConfig, DiscBatch, with_default_penalty)

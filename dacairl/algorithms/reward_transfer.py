@@ -31,7 +31,7 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from dacairl.algorithms.airl import AIRLReward, load_reward
+from dacairl.algorithms.airl_reward import AIRLReward, load_reward
 from dacairl.algorithms.augment import DISC_FORMAT, DACScore, load_dac_score
 from dacairl.envs import env_info, make_env
 from dacairl.io import safe_torch_load

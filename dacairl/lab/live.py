@@ -32,7 +32,8 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from dacairl.algorithms.airl import AIRL, AIRLConfig, load_reward
+from dacairl.algorithms.airl import AIRL, AIRLConfig
+from dacairl.algorithms.airl_reward import load_reward
 from dacairl.algorithms.augment import save_dac_discriminator
 from dacairl.algorithms.dac import DAC, DACConfig
 from dacairl.algorithms.discriminators import AIRLDiscriminatorConfig, DACDiscriminatorConfig

@@ -41,7 +41,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from dacairl.algorithms.airl import AIRLReward
+from dacairl.algorithms.airl_reward import AIRLReward
 from dacairl.algorithms.augment import rank_episodes
 from dacairl.algorithms.discriminators import (AIRLDiscriminator, AIRLDiscriminatorConfig, DACDiscriminator,
                                                DACDiscriminatorConfig, DiscBatch)

@@ -35,6 +35,7 @@ from dacairl.learners.run import RunConfig, seed_everything
 from dacairl.policy import load_policy
 from dacairl.ui.demo import run_demo
 from dacairl.ui.figures import write_figures
+from dacairl.ui.filmstrips import make_filmstrips, unfilmed_policies
 from dacairl.ui.labs import build_student_notebooks, grade_notebooks
 from dacairl.ui.notebooks import NOTEBOOKS_DIR, execute_all
 from dacairl.ui.plots import save_comparison_figure
@@ -498,7 +499,7 @@ def _add_frames(sub) -> None:
     p = sub.add_parser("frames", help="film every shipped policy of assets/results/ into a filmstrip PNG "
                                       "(what the explorer shows)",
                        description="Precompute one filmstrip per shipped policy of assets/results/policies/ into "
-                                   "assets/results/frames/<run_id>.png (dacairl.ui.explorer.make_filmstrips): a "
+                                   "assets/results/frames/<run_id>.png (dacairl.ui.filmstrips.make_filmstrips): a "
                                    "deterministic episode, a few seconds per policy. A filmstrip of the same "
                                    "policy file is kept.")
     p.add_argument("--force", action="store_true", help="film every policy again, even when up to date")
@@ -898,8 +899,6 @@ def cmd_results(args) -> dict:
                           policies=not args.no_policies)
     except FileNotFoundError as exc:
         raise CLIError(str(exc)) from None
-    from dacairl.ui.explorer import make_filmstrips, unfilmed_policies  # ipywidgets, matplotlib: only here
-
     unfilmed = [] if args.no_policies else unfilmed_policies()
     if args.frames and unfilmed:
         wanted = set(unfilmed)
@@ -915,8 +914,6 @@ def cmd_results(args) -> dict:
 
 
 def cmd_frames(args) -> dict:
-    from dacairl.ui.explorer import make_filmstrips
-
     done = make_filmstrips(force=args.force, progress=not args.no_progress and not args.json)
     if not args.json:
         made = sum(v == "made" for v in done.values())
