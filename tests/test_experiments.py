@@ -935,3 +935,22 @@ def test_a_sweep_says_when_a_run_it_starts_is_published_already(tmp_path):
     (out / "runs" / specs[0].run_id).mkdir(parents=True)  # it has begun here: it resumes, nothing to say
     assert [specs[0].run_id in n for n in sweeps.published_notices(specs, out, results)] == [False]
     assert sweeps.published_notices(specs, out, tmp_path / "nothing") == []
+
+
+def test_a_sweep_says_where_each_run_it_resumes_goes_on_from(tmp_path):
+    """A run with its own folder resumes from its checkpoint's step (or starts again without one); a pipeline at
+    its first unfinished stage; a run without a folder is not named."""
+    runs = ex.grid("sanity", "quick")[:3]
+    pipeline = ex.grid("augmentation-normal", "quick")[0]
+    folders = tmp_path / "runs"
+    (folders / runs[0].run_id).mkdir(parents=True)
+    torch.save({"step": 12_345, "episodes": 7}, folders / runs[0].run_id / "checkpoint.pt")
+    (folders / runs[1].run_id).mkdir()  # interrupted before its first checkpoint
+    (folders / pipeline.run_id).mkdir()
+    notes = sweeps.resume_notices([*runs, pipeline], tmp_path)
+    assert notes == [f"resuming {runs[0].run_id} from its checkpoint at step 12,345 of {runs[0].steps:,}",
+                     f"{runs[1].run_id} starts again from step 0: its folder holds no checkpoint yet",
+                     f"resuming {pipeline.run_id} at its first unfinished stage"]
+    (folders / runs[0].run_id / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    note, = sweeps.resume_notices(runs[:1], tmp_path)
+    assert note.startswith(f"{runs[0].run_id} cannot resume: ") and "not a readable checkpoint" in note

@@ -70,6 +70,7 @@ from dacairl.lab.experiments import (ALGO_NAMES, Experiment, PipelineSpec, RunSp
 from dacairl.lab.pipeline import FigureWriter, is_results_folder, run_pipeline
 from dacairl.lab.records import RECORDS_FILE, append_record, make_pipeline_records, make_record, read_records
 from dacairl.lab.results import DISC_SUFFIX, RESULTS_DIR, load_results
+from dacairl.learners.run import checkpoint_step
 
 try:
     import fcntl
@@ -324,6 +325,27 @@ def published_notices(specs: Iterable[Spec], out_dir: str | os.PathLike,
     return out
 
 
+def resume_notices(specs: Iterable[Spec], out_dir: str | os.PathLike) -> list[str]:
+    """A line for each run that goes on from its own folder in ``out_dir``: the step of its checkpoint (a
+    pipeline: at its first unfinished stage), or that it starts again because no checkpoint was written yet."""
+    out = []
+    for spec in specs:
+        folder = Path(out_dir) / "runs" / spec.run_id
+        if not folder.is_dir():
+            continue
+        if isinstance(spec, PipelineSpec):
+            out.append(f"resuming {spec.run_id} at its first unfinished stage")
+            continue
+        try:
+            step = checkpoint_step(folder)
+        except ValueError as exc:
+            out.append(f"{spec.run_id} cannot resume: {exc}")
+            continue
+        out.append(f"resuming {spec.run_id} from its checkpoint at step {step:,} of {spec.steps:,}" if step is not None
+                   else f"{spec.run_id} starts again from step 0: its folder holds no checkpoint yet")
+    return out
+
+
 def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True, *,
               only_env: str | Iterable[str] | None = None, select: Callable[[Spec], bool] | None = None,
               file: TextIO | None = None, reuse_from: Iterable[str | os.PathLike] = (),
@@ -371,8 +393,8 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
         rules = "" if before is None else f" (as they ran before the default {before} changed)"
         say(f"sweep {name} ({size}){rules}: {len(specs)} runs, {len(skipped)} already recorded in {records_path}, "
             f"{len(todo)} to run on {where}")
-        for line in published_notices(todo, out_dir):  # shown with --no-progress too: compute may be wasted
-            print(line, file=stream, flush=True)
+        for line in published_notices(todo, out_dir) + resume_notices(todo, out_dir):  # with --no-progress too:
+            print(line, file=stream, flush=True)  # where each run starts, and compute that may be wasted
         failed: dict[str, str] = {}
         ran: list[str] = []
         if todo:
@@ -563,4 +585,4 @@ def _sweep_lock(out_dir: Path) -> _Lock:
 
 
 __all__ = ["BACKENDS", "SweepError", "SweepReport", "dataset_path", "ensure_dataset", "missing_experts", "run_one",
-           "published_notices", "run_sweep", "select_runs", "sweep", "transfer_reward_path"]
+           "published_notices", "resume_notices", "run_sweep", "select_runs", "sweep", "transfer_reward_path"]

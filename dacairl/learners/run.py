@@ -1,6 +1,6 @@
 """The bookkeeping every training loop shares, on-policy (PPO) and off-policy (SAC, TD3 and the adversarial
 trainers on them): what to train for (``RunConfig``), what a run returns (``TrainResult``), seeding,
-evaluating the policy as training does, and a run folder's config.json and result.json.
+evaluating the policy as training does, and a run folder's config.json, result.json and checkpoint step.
 """
 
 from __future__ import annotations
@@ -152,3 +152,18 @@ def write_config(run_dir: Path, step: int, record: dict[str, Any]) -> None:
         atomic_write_json(path, old)
     else:
         atomic_write_json(path, {**record, "provenance": provenance()})
+
+
+def checkpoint_step(run_dir: str | Path) -> int | None:
+    """The env step of ``run_dir/checkpoint.pt``, where a resumed run goes on from (None: no checkpoint yet).
+
+    The file is memory-mapped, so reading the step of a 50 MB checkpoint (its replay buffer) takes
+    milliseconds. An unreadable file raises ``ValueError``, as loading it to resume does."""
+    path = Path(run_dir) / "checkpoint.pt"
+    if not path.is_file():
+        return None
+    try:
+        step = torch.load(path, map_location="cpu", weights_only=True, mmap=True)["step"]
+    except Exception as exc:  # torch raises several types for truncated or foreign files
+        raise ValueError(f"{path} is not a readable checkpoint ({type(exc).__name__}: {exc})") from None
+    return int(step)
