@@ -308,7 +308,7 @@ def test_airl_learns_inverted_pendulum(expert):
     bias in the dacairl.algorithms.airl docstring.
     """
     config = AIRLConfig(ppo=PPOConfig(n_steps=1024, ent_coef=0.0), entropy_from_learner=False,
-                        entropy_weight=1.0,  # f - log pi; PPO's default 0.1 reaches 33 of 1000 in these 12k steps
+                        entropy_weight=1.0,  # f - log pi; AIRL-PPO's default w = 0.1 reaches 33 of 1000 in these 12k steps
                         disc=AIRLDiscriminatorConfig(reward_hidden=(32,), potential_hidden=(32, 32)),
                         disc_batch_size=128, disc_updates_per_round=8)
     run = RunConfig(env_id=ENV, total_steps=12_288, eval_every=0, eval_episodes=5)

@@ -932,7 +932,9 @@ def test_a_sweep_says_when_a_run_it_starts_is_published_already(tmp_path):
     assert len(notes) == 2
     assert specs[0].run_id in notes[0] and "340,000 steps" in notes[0] and "starts from step 0" in notes[0]
     assert specs[1].run_id in notes[1] and "published as finished" in notes[1]
-    (out / "runs" / specs[0].run_id).mkdir(parents=True)  # it has begun here: it resumes, nothing to say
+    (out / "runs" / specs[0].run_id).mkdir(parents=True)  # begun here, before its first checkpoint: from step 0
+    assert [specs[0].run_id in n for n in sweeps.published_notices(specs, out, results)] == [True, False]
+    torch.save({"step": 25_000}, out / "runs" / specs[0].run_id / "checkpoint.pt")  # it resumes: nothing to say
     assert [specs[0].run_id in n for n in sweeps.published_notices(specs, out, results)] == [False]
     assert sweeps.published_notices(specs, out, tmp_path / "nothing") == []
 
@@ -954,3 +956,9 @@ def test_a_sweep_says_where_each_run_it_resumes_goes_on_from(tmp_path):
     (folders / runs[0].run_id / "checkpoint.pt").write_bytes(b"not a checkpoint")
     note, = sweeps.resume_notices(runs[:1], tmp_path)
     assert note.startswith(f"{runs[0].run_id} cannot resume: ") and "not a readable checkpoint" in note
+    assert note.endswith("delete it to train the run again from step 0")
+    # trained to the end but not recorded (the sweep was stopped in between): recorded without training
+    (folders / runs[0].run_id / "config.json").write_text(json.dumps({"run": {"total_steps": runs[0].steps}}))
+    (folders / runs[0].run_id / "result.json").write_text(json.dumps({"steps": runs[0].steps}))
+    assert sweeps.resume_notices(runs[:1], tmp_path) == [
+        f"{runs[0].run_id} has finished in its folder: it is recorded without training"]

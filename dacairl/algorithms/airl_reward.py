@@ -169,8 +169,8 @@ class AIRLReward:
 
 
 def load_reward(path: str | os.PathLike, env_id: str | None = None) -> AIRLReward:
-    """Load a reward file written by ``AIRL.save_reward`` (``weights_only=True``); with ``env_id``, refuse
-    a reward learned on another environment."""
+    """Load a reward file written by ``save_reward_g`` (``AIRL.save_reward``, ``Mixed.save_reward``) with
+    ``weights_only=True``; with ``env_id``, refuse a reward learned on another environment."""
     payload = safe_torch_load(path)
     if not isinstance(payload, dict) or payload.get("format") != REWARD_FORMAT:
         raise ValueError(f"{path} is not an AIRL reward file (no '{REWARD_FORMAT}' header)")

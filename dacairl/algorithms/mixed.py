@@ -43,7 +43,7 @@ Fu et al.'s ending (nothing after a termination) falling early is the best a pol
 wrapped rows as ``dacairl.algorithms.airl`` with SAC does, so the absorbing state is worth
 ``f(s_a, 0, s_a) = g(s_a) + (gamma - 1) h(s_a)`` per step, learned like any other reward; its
 ``log pi(a|s)`` is the current actor's, and 0 in the self-loop (the policy has no choice there). AIRL's g,
-h and the discount are exported as ``run_dir/reward_g.pt`` in ``dacairl.algorithms.airl``'s format. See
+h and the discount are exported as ``run_dir/reward_g.pt`` in ``dacairl.algorithms.airl_reward``'s format. See
 docs/findings/airl-termination-bias.md.
 
 What an update costs next to DAC on SAC, and where its time goes: docs/findings/mixed-speed.md.
@@ -329,7 +329,7 @@ class Mixed(AdversarialTrainer):
         return {"reward_path": str(self.save_reward(run_dir / "reward_g.pt"))}
 
     def save_reward(self, path: str | os.PathLike) -> Path:
-        """Write AIRL's g and h (raw observations: SAC normalises nothing) in ``dacairl.algorithms.airl``'s format."""
+        """Write AIRL's g and h (raw observations: SAC normalises nothing) in ``dacairl.algorithms.airl_reward``'s format."""
         return save_reward_g(path, self.disc_airl, self.config.airl_disc, self.expert.env_id, None,
                              {"algo": self.algo, "learner": self.config.learner, "alpha": self.config.alpha,
                               "disc_updates": self.disc_updates}, absorbing=True)

@@ -301,12 +301,13 @@ def _before(experiment: Experiment, spec: Spec, key: str) -> RunSpec:
 
 def published_notices(specs: Iterable[Spec], out_dir: str | os.PathLike,
                       results_dir: str | os.PathLike | None = None) -> list[str]:
-    """A line for each run about to start from step 0 in ``out_dir`` (no run folder of its own there) that
+    """A line for each run about to start from step 0 in ``out_dir`` (no run folder with a checkpoint there) that
     ``assets/results`` (or ``results_dir``) already holds: finished, so it trains again, or as the progress
     of an earlier try whose folder is elsewhere (or lost with its machine)."""
     out, published = [], {}
     for spec in specs:
-        if (Path(out_dir) / "runs" / spec.run_id).exists():
+        folder = Path(out_dir) / "runs" / spec.run_id
+        if folder.exists() and (isinstance(spec, PipelineSpec) or _has_checkpoint(folder)):
             continue  # it resumes from its own folder
         key = (spec.experiment, spec.size)
         if key not in published:
@@ -325,9 +326,15 @@ def published_notices(specs: Iterable[Spec], out_dir: str | os.PathLike,
     return out
 
 
+def _has_checkpoint(folder: Path) -> bool:
+    """Whether a run folder holds a checkpoint to resume from (readable or not: a run with one does not start over)."""
+    return (folder / "checkpoint.pt").is_file()
+
+
 def resume_notices(specs: Iterable[Spec], out_dir: str | os.PathLike) -> list[str]:
     """A line for each run that goes on from its own folder in ``out_dir``: the step of its checkpoint (a
-    pipeline: at its first unfinished stage), or that it starts again because no checkpoint was written yet."""
+    pipeline: at its first unfinished stage), that it has finished there and is only recorded, that it starts
+    again because no checkpoint was written yet, or that its checkpoint cannot be read."""
     out = []
     for spec in specs:
         folder = Path(out_dir) / "runs" / spec.run_id
@@ -336,10 +343,13 @@ def resume_notices(specs: Iterable[Spec], out_dir: str | os.PathLike) -> list[st
         if isinstance(spec, PipelineSpec):
             out.append(f"resuming {spec.run_id} at its first unfinished stage")
             continue
+        if _finished(spec, folder):
+            out.append(f"{spec.run_id} has finished in its folder: it is recorded without training")
+            continue
         try:
             step = checkpoint_step(folder)
         except ValueError as exc:
-            out.append(f"{spec.run_id} cannot resume: {exc}")
+            out.append(f"{spec.run_id} cannot resume: {exc}; delete it to train the run again from step 0")
             continue
         out.append(f"resuming {spec.run_id} from its checkpoint at step {step:,} of {spec.steps:,}" if step is not None
                    else f"{spec.run_id} starts again from step 0: its folder holds no checkpoint yet")
