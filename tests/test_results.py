@@ -119,8 +119,10 @@ def test_publish_merges_finished_and_running_runs(tmp_path, specs):
     # a second sweep folder holding an older, unfinished copy of that run never replaces the finished record
     other = tmp_path / "other"
     _write_metrics(other / "runs" / specs[1].run_id, [{"step": 500, "eval/return_mean": 1.0}])
-    publish(other, results)
+    kept = []
+    publish(other, results, kept=kept)
     assert {r["run_id"]: r for r in load_results("sanity", "quick", results)}[specs[1].run_id]["complete"] is True
+    assert kept == [f"kept {specs[1].run_id}: published as finished; this sweep's run is at 500 steps"]
     assert all(json.loads(line) for line in path.read_text().splitlines())  # strict JSON lines
 
 
@@ -132,15 +134,32 @@ def test_publish_keeps_the_progress_that_got_furthest(tmp_path, specs):
     _write_metrics(first / "runs" / specs[1].run_id, [{"step": 3000, "eval/return_mean": 30.0}])
     publish(first, results)
     _write_metrics(again / "runs" / specs[1].run_id, [{"step": 1000, "eval/return_mean": 10.0}])
-    publish(again, results)
+    kept = []
+    publish(again, results, kept=kept)
     (rec,) = load_results("sanity", "quick", results)
     assert rec["steps"] == 3000 and rec["final_eval"]["mean"] == 30.0
+    assert kept == [f"kept {specs[1].run_id}: its published progress reached 3,000 steps; this sweep's run is at "
+                    "1,000 and replaces it once it passes that"]
     shutil.rmtree(again)
     _write_metrics(again / "runs" / specs[1].run_id, [{"step": 1000, "eval/return_mean": 10.0},
                                                       {"step": 4000, "eval/return_mean": 40.0}])
     publish(again, results)
     (rec,) = load_results("sanity", "quick", results)
     assert rec["steps"] == 4000 and rec["final_eval"]["mean"] == 40.0
+
+
+def test_results_publish_prints_what_it_kept(tmp_path, monkeypatch):
+    def fake_publish(sweep_dir, include_progress=True, policies=True, kept=None):
+        kept.append("kept run-a: its published progress reached 3,000 steps; ...")
+        return {"assets/results/sanity-quick.jsonl": 1}
+
+    monkeypatch.setattr("dacairl.ui.cli.publish", fake_publish)
+    code, out, _ = cli(["results", "publish", tmp_path, "--no-policies"])
+    assert code == 0 and out.splitlines() == ["assets/results/sanity-quick.jsonl: 1 records",
+                                              "kept run-a: its published progress reached 3,000 steps; ..."]
+    code, out, _ = cli(["results", "publish", tmp_path, "--no-policies", "--json"])
+    assert code == 0 and json.loads(out.splitlines()[-1])["kept"] == ["kept run-a: its published progress reached "
+                                                                      "3,000 steps; ..."]
 
 
 def test_publish_refuses_a_folder_that_is_not_a_sweep(tmp_path):

@@ -172,7 +172,7 @@ def _last_outcomes(last: dict[str, float], prefix: str) -> dict[str, float]:
 
 
 def publish(sweep_dir: str | os.PathLike, results_dir: str | os.PathLike | None = None,
-            include_progress: bool = True, policies: bool = True) -> dict[str, int]:
+            include_progress: bool = True, policies: bool = True, kept: list[str] | None = None) -> dict[str, int]:
     """Merge a sweep's records (and its unfinished runs' progress) into ``assets/results/``.
 
     Returns ``{results file: number of records written to it}``. A finished run's record replaces
@@ -180,7 +180,8 @@ def publish(sweep_dir: str | os.PathLike, results_dir: str | os.PathLike | None 
     further: a run begun again from scratch keeps the published progress until it passes it); files are
     rewritten atomically. With ``policies``, each finished run's
     final policy (and AIRL's reward ``g``) is copied to ``assets/results/policies/<run_id>[.reward_g].pt``
-    and named in the record's ``shipped`` field (a few hundred kB each), so notebooks can film them.
+    and named in the record's ``shipped`` field (a few hundred kB each), so notebooks can film them. A list
+    given as ``kept`` receives one line for each sweep record that the published one stays in place of.
     """
     sweep_dir = Path(sweep_dir)
     if (sweep_dir / "pipeline.json").exists():
@@ -206,10 +207,16 @@ def publish(sweep_dir: str | os.PathLike, results_dir: str | os.PathLike | None 
         merged = {r["run_id"]: r for r in read_records(path)}
         for r in recs:
             published = merged.get(r["run_id"], {})
-            if published.get("complete") and not r.get("complete"):
-                continue  # never replace a finished run with a progress snapshot
+            if published.get("complete") and not r.get("complete"):  # never replace a finished run with progress
+                if kept is not None:
+                    kept.append(f"kept {r['run_id']}: published as finished; this sweep's run is at "
+                                f"{r['steps']:,} steps")
+                continue
             if not r.get("complete") and published and r["steps"] < published.get("steps", 0):
-                continue  # nor with one that got less far (a run begun again after its checkpoint was lost)
+                if kept is not None:  # nor with progress that got less far (a run begun again from step 0)
+                    kept.append(f"kept {r['run_id']}: its published progress reached {published['steps']:,} steps; "
+                                f"this sweep's run is at {r['steps']:,} and replaces it once it passes that")
+                continue
             merged[r["run_id"]] = r
         ordered = sorted(merged.values(), key=lambda r: (r["algo"], r.get("learner", ""), r["env_id"], r["seed"],
                                                          r["run_id"]))

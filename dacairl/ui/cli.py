@@ -894,9 +894,10 @@ def cmd_sweep(args) -> dict:
 
 
 def cmd_results(args) -> dict:
+    kept: list[str] = []
     try:
         written = publish(args.sweep_dir, include_progress=not args.no_progress_records,
-                          policies=not args.no_policies)
+                          policies=not args.no_policies, kept=kept)
     except FileNotFoundError as exc:
         raise CLIError(str(exc)) from None
     unfilmed = [] if args.no_policies else unfilmed_policies()
@@ -907,10 +908,12 @@ def cmd_results(args) -> dict:
     if not args.json:
         for path, n in written.items():
             print(f"{path}: {n} records")
+        for line in kept:
+            print(line)
         if unfilmed:
             print(f"{len(unfilmed)} shipped policies have no up-to-date filmstrip; make them with "
                   f"`python -m dacairl frames` (or publish with --frames)")
-    return {"written": written, "unfilmed": unfilmed}
+    return {"written": written, "kept": kept, "unfilmed": unfilmed}
 
 
 def cmd_frames(args) -> dict:
