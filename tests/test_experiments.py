@@ -962,3 +962,26 @@ def test_a_sweep_says_where_each_run_it_resumes_goes_on_from(tmp_path):
     (folders / runs[0].run_id / "result.json").write_text(json.dumps({"steps": runs[0].steps}))
     assert sweeps.resume_notices(runs[:1], tmp_path) == [
         f"{runs[0].run_id} has finished in its folder: it is recorded without training"]
+
+
+def test_evaluation_line_names_the_run_its_step_and_both_terrains():
+    row = {"eval/return_mean": -29.317, "eval/fall_rate": 0.0, "eval/hardcore_return_mean": -106.2,
+           "eval/hardcore_fall_rate": 0.75, "losses/q": 1.0}
+    assert sweeps.evaluation_line("run-a", 230_000, row, 600_000) == (
+        "run-a at 230,000/600,000: normal -29.3 (falls 0%), hardcore -106.2 (falls 75%)")
+    assert sweeps.evaluation_line("run-b dac", 2000, {"eval/return_mean": 1000.0}) == "run-b dac at 2,000: normal 1000.0"
+    assert sweeps.evaluation_line("run-a", 230_000, {"losses/q": 1.0}, 600_000) is None  # a row without one
+
+
+def test_the_command_line_sweep_prints_each_evaluation_of_its_runs(tmp_path):
+    """From a worker of the pool, on the command line's stdout (a background run's log); --no-progress: none."""
+    spec = next(s for s in ex.grid("sanity", "quick") if s.algo == "dac" and s.seed == 0)
+    command = [sys.executable, "-m", "dacairl", "sweep", "sanity", "--size", "quick", "--algo", "dac", "--seed", "0",
+               "--env", spec.env_id]
+    proc = subprocess.run([*command, "--out", str(tmp_path / "a")], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    lines = [line for line in proc.stdout.splitlines() if line.startswith(f"{spec.run_id} at ")]
+    assert lines and lines[-1].startswith(f"{spec.run_id} at {spec.steps:,}/{spec.steps:,}: normal "), proc.stdout
+    proc = subprocess.run([*command, "--out", str(tmp_path / "b"), "--no-progress"], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0 and f"{spec.run_id} at " not in proc.stdout

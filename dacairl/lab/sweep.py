@@ -144,8 +144,40 @@ def transfer_reward_path(spec: TransferSpec, out_dir: str | os.PathLike,
     return found[0]
 
 
+def evaluation_line(run_id: str, step: int, row: dict[str, Any], total: int | None = None) -> str | None:
+    """One line for an evaluation row of a training run (None for a row without one): the normal-terrain return
+    and, where recorded, the share of episodes that fell, the hardcore return and its falls."""
+    if "eval/return_mean" not in row:
+        return None
+    parts = []
+    for name, prefix in (("normal", "eval/"), ("hardcore", "eval/hardcore_")):
+        mean = row.get(f"{prefix}return_mean")
+        if mean is None:
+            continue
+        falls = row.get(f"{prefix}fall_rate")
+        parts.append(f"{name} {mean:.1f}" + ("" if falls is None else f" (falls {falls:.0%})"))
+    at = f"{step:,}" if total is None else f"{step:,}/{total:,}"
+    return f"{run_id} at {at}: " + ", ".join(parts)
+
+
+def _evaluation_printer(spec: Spec) -> Callable[..., None]:
+    """A training callback that prints ``evaluation_line`` of each evaluation (a pipeline's with its stage)."""
+    if isinstance(spec, PipelineSpec):
+        def say(stage: str, step: int, row: dict[str, Any]) -> None:
+            line = evaluation_line(f"{spec.run_id} {stage}", step, row)
+            if line:
+                print(line, flush=True)
+    else:
+        def say(step: int, row: dict[str, Any]) -> None:
+            line = evaluation_line(spec.run_id, step, row, spec.steps)
+            if line:
+                print(line, flush=True)
+    return say
+
+
 def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
-            reuse_from: Iterable[str | os.PathLike] = (), figure: FigureWriter | None = None) -> list[dict[str, Any]]:
+            reuse_from: Iterable[str | os.PathLike] = (), figure: FigureWriter | None = None,
+            evaluations: bool = False) -> list[dict[str, Any]]:
     """Train ``spec`` in ``out_dir/runs/<run_id>/`` (resuming) and return its records, in ``record_ids`` order.
 
     The unit of work of a sweep: a process-pool worker calls it, and so would a Ray task. A
@@ -157,18 +189,20 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
     ``reuse_from`` trained with the same record (``dacairl.lab.pipeline.same_run``), is copied from there
     instead of trained again. It does not write ``records.jsonl`` (the caller appends the returned records). A
     finished folder is not trained again. On an error, the traceback is also written to
-    ``run_dir/error.txt``. ``figure`` draws a pipeline's comparison figure (``run_pipeline``).
+    ``run_dir/error.txt``. ``figure`` draws a pipeline's comparison figure (``run_pipeline``). With
+    ``evaluations``, each evaluation prints a line (``evaluation_line``) to this process's stdout.
     """
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
     run_dir = out_dir / "runs" / spec.run_id
     with _Lock(out_dir / ".locks" / f"{spec.run_id}.lock",
                f"another process is training {spec.run_id} in {out_dir} (stop it, or wait for it to finish)"):
-        return _run_one(spec, out_dir, run_dir, progress, reuse_from, figure)
+        return _run_one(spec, out_dir, run_dir, progress, reuse_from, figure,
+                        _evaluation_printer(spec) if evaluations else None)
 
 
 def _run_one(spec: Spec, out_dir: Path, run_dir: Path, progress: bool, reuse_from: Iterable[str | os.PathLike],
-             figure: FigureWriter | None) -> list[dict[str, Any]]:
+             figure: FigureWriter | None, callback: Callable[..., None] | None) -> list[dict[str, Any]]:
     """``run_one``'s work, under the run's lock."""
     try:
         if isinstance(spec, PipelineSpec):
@@ -179,7 +213,8 @@ def _run_one(spec: Spec, out_dir: Path, run_dir: Path, progress: bool, reuse_fro
             others += sorted(p.parent for sweep_dir in reuse_from for p in Path(sweep_dir).glob("runs/*/config.json"))
             others += sorted(p.parent for sweep_dir in reuse_from for p in Path(sweep_dir).glob("runs/*/pipeline.json"))
             others += [Path(folder) for folder in reuse_from if is_results_folder(folder)]  # published runs
-            run_pipeline(spec.config, run_dir, progress=progress, reuse_from=others, figure=figure)
+            run_pipeline(spec.config, run_dir, progress=progress, reuse_from=others, figure=figure,
+                         callback=callback)
             return make_pipeline_records(spec, run_dir, out_dir)
         if isinstance(spec, TransferSpec):
             source = transfer_reward_path(spec, out_dir, reuse_from)
@@ -187,14 +222,15 @@ def _run_one(spec: Spec, out_dir: Path, run_dir: Path, progress: bool, reuse_fro
                 run_dir.mkdir(parents=True, exist_ok=True)
                 reward = None if source is None else load_transfer_reward(source, spec.env_id)
                 train_on_reward(reward, spec.run_config(), spec.ppo_config(), run_dir=run_dir, resume=True,
-                                progress=progress, reward_path=None if source is None else str(source))
+                                progress=progress, callback=callback,
+                                reward_path=None if source is None else str(source))
             (run_dir / "error.txt").unlink(missing_ok=True)
             return [make_record(spec, run_dir, out_dir)]
         data = ensure_dataset(out_dir, spec.env_id, spec.expert_size, spec.data_seed)
         if not _finished(spec, run_dir):
             run_dir.mkdir(parents=True, exist_ok=True)
             trainer = spec.trainer(load_dataset(data, env_id=spec.env_id))
-            trainer.train(spec.run_config(), run_dir=run_dir, resume=True, progress=progress)
+            trainer.train(spec.run_config(), run_dir=run_dir, resume=True, progress=progress, callback=callback)
         (run_dir / "error.txt").unlink(missing_ok=True)
         return [make_record(spec, run_dir, out_dir, data)]
     except Exception:
@@ -419,7 +455,10 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
                     ensure_dataset(out_dir, *key, progress=progress)
             finally:
                 torch.set_num_threads(threads)
-            run = _run_pool if backend == "local" else partial(_run_ray, address=ray_address)
+            # a pool worker prints its evaluations to the stdout it inherits: only where the sweep speaks there
+            # (the command line's, not a notebook's or a test's captured stream, nor stderr under --json)
+            run = (partial(_run_pool, evaluations=progress and stream is sys.__stdout__) if backend == "local"
+                   else partial(_run_ray, address=ray_address))
             ran, failed = run(todo, out_dir, n_workers, records_path, done, say, reuse_from, figure)
     by_id = {r["run_id"]: r for r in read_records(records_path)}
     report = SweepReport([by_id[i] for s in specs for i in s.record_ids if i in by_id], ran, skipped, failed,
@@ -432,12 +471,14 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
 
 
 def _run_pool(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Path, recorded: set[str],
-              say: Callable[[str], None], reuse_from: list[str], figure: FigureWriter | None
-              ) -> tuple[list[str], dict[str, str]]:
+              say: Callable[[str], None], reuse_from: list[str], figure: FigureWriter | None,
+              evaluations: bool = False) -> tuple[list[str], dict[str, str]]:
+    """The runs on a pool of spawned processes; with ``evaluations`` each prints a line per evaluation to the
+    stdout it shares with this process."""
     collect = _Collector(len(todo), records_path, recorded, say)
     with ProcessPoolExecutor(max_workers=n_workers, mp_context=multiprocessing.get_context("spawn"),
                              initializer=_init_pool_worker) as pool:
-        futures = {pool.submit(run_one, spec, str(out_dir), False, reuse_from, figure): spec for spec in todo}
+        futures = {pool.submit(run_one, spec, str(out_dir), False, reuse_from, figure, evaluations): spec for spec in todo}
         for future in as_completed(futures):
             collect(futures[future], future.result)
     return collect.ran, collect.failed
@@ -541,7 +582,7 @@ def sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1, pr
     | size     | 'quick', 'lab' or 'paper' |
     | out_dir  | sweep folder: ``data/``, ``runs/<run_id>/``, ``records.jsonl`` (see the module docstring) |
     | workers  | processes in the local pool (``spawn``, one torch thread each) |
-    | progress | print one line per finished run (to ``file``, default stdout) |
+    | progress | print one line per finished run (to ``file``, default stdout); on the local pool, when that is the process's own stdout, also one per evaluation of each run |
     | only_env | only the runs on this environment (or these) |
     | select   | only the runs for which ``select(spec)`` is true |
     | reuse_from | other sweep folders: a pipeline stage that one of their runs already trained with the same record is copied (``run_one``) |

@@ -469,7 +469,8 @@ def _add_sweep(sub) -> None:
                         "folder (assets/results) lends its published runs the same way: a pipeline stage takes a "
                         "finished run's shipped policy, so a 600k-step DAC need not train again")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
-    p.add_argument("--no-progress", action="store_true", help="no line per finished run")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no line per finished run, nor per evaluation of a run (the local backend prints those)")
 
 
 def _add_results(sub) -> None:
