@@ -417,8 +417,9 @@ def _add_sweep(sub) -> None:
                                    "OUT/data/ (collected once from the shipped experts), run folders in "
                                    "OUT/runs/<run_id>/, one JSON line per finished run appended to "
                                    "OUT/records.jsonl. Rerunning the same command skips recorded runs and "
-                                   "resumes interrupted ones from their checkpoints; stopping a sweep (Ctrl-C, kill) "
-                                   "stops its workers within seconds. A run of an augmentation "
+                                   "resumes interrupted ones from their checkpoints (it says from which step); "
+                                   "stopping a sweep (Ctrl-C, kill) stops its workers within seconds. Each "
+                                   "evaluation of a run prints a line (local backend). A run of an augmentation "
                                    "experiment is a DAC-AIRL pipeline (OUT/runs/<run_id>/ is its folder, "
                                    "resumed at its first unfinished stage) with one record per arm: DAC, "
                                    "DAC-AIRL, AIRL-only.",
