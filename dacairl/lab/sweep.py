@@ -162,17 +162,14 @@ def evaluation_line(run_id: str, step: int, row: dict[str, Any], total: int | No
 
 def _evaluation_printer(spec: Spec) -> Callable[..., None]:
     """A training callback that prints ``evaluation_line`` of each evaluation (a pipeline's with its stage)."""
+    def show(name: str, step: int, row: dict[str, Any], total: int | None = None) -> None:
+        line = evaluation_line(name, step, row, total)
+        if line:
+            print(line, flush=True)
+
     if isinstance(spec, PipelineSpec):
-        def say(stage: str, step: int, row: dict[str, Any]) -> None:
-            line = evaluation_line(f"{spec.run_id} {stage}", step, row)
-            if line:
-                print(line, flush=True)
-    else:
-        def say(step: int, row: dict[str, Any]) -> None:
-            line = evaluation_line(spec.run_id, step, row, spec.steps)
-            if line:
-                print(line, flush=True)
-    return say
+        return lambda stage, step, row: show(f"{spec.run_id} {stage}", step, row)
+    return lambda step, row: show(spec.run_id, step, row, spec.steps)
 
 
 def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
@@ -478,7 +475,8 @@ def _run_pool(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Pat
     collect = _Collector(len(todo), records_path, recorded, say)
     with ProcessPoolExecutor(max_workers=n_workers, mp_context=multiprocessing.get_context("spawn"),
                              initializer=_init_pool_worker) as pool:
-        futures = {pool.submit(run_one, spec, str(out_dir), False, reuse_from, figure, evaluations): spec for spec in todo}
+        futures = {pool.submit(run_one, spec, str(out_dir), False, reuse_from, figure, evaluations): spec
+                   for spec in todo}
         for future in as_completed(futures):
             collect(futures[future], future.result)
     return collect.ran, collect.failed

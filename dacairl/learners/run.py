@@ -157,8 +157,8 @@ def write_config(run_dir: Path, step: int, record: dict[str, Any]) -> None:
 def checkpoint_step(run_dir: str | Path) -> int | None:
     """The env step of ``run_dir/checkpoint.pt``, where a resumed run goes on from (None: no checkpoint yet).
 
-    The file is memory-mapped, so reading the step of a 50 MB checkpoint (its replay buffer) takes
-    milliseconds. An unreadable file raises ``ValueError``, as loading it to resume does."""
+    The file is memory-mapped, so reading the step does not load the replay buffer it holds. An unreadable
+    file raises ``ValueError``, as loading it to resume does."""
     path = Path(run_dir) / "checkpoint.pt"
     if not path.is_file():
         return None
