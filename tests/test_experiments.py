@@ -524,12 +524,19 @@ def test_a_pool_worker_stops_when_its_sweep_dies(tmp_path):
     assert flag.exists() and flag.read_text() == "interrupted"
 
 
-def test_a_sweep_on_ray_trains_the_same_runs_as_the_pool(swept, tmp_path):
-    """backend='ray' (a local Ray of 2 CPUs, started and stopped by the sweep): the same records, to the bit."""
+def test_a_sweep_on_ray_trains_the_same_runs_as_the_pool(swept, tmp_path, capfd):
+    """backend='ray' (a local Ray of 2 CPUs, started and stopped by the sweep): the same records, to the bit; on
+    the command line's stdout the driver prints each evaluation its tasks send, before the run's own line."""
     out, records, _ = swept
-    log = io.StringIO()
-    on_ray = sweep("sanity", "quick", tmp_path / "ray", workers=2, only_env=IP, file=log, backend="ray")
-    assert "Ray (a local cluster of 2 CPU(s))" in log.getvalue()
+    on_ray = sweep("sanity", "quick", tmp_path / "ray", workers=2, only_env=IP, file=sys.__stdout__, backend="ray")
+    log = capfd.readouterr().out
+    assert "Ray (a local cluster of 2 CPU(s))" in log
+    for record in records:
+        steps = record["steps"]
+        evaluations = [i for i, line in enumerate(log.splitlines()) if line.startswith(f"{record['run_id']} at ")]
+        finished = next(i for i, line in enumerate(log.splitlines()) if f"] {record['run_id']}: " in line)
+        assert len(evaluations) == len(record["curve"]["step"]) and evaluations[-1] < finished, log
+        assert log.splitlines()[evaluations[-1]].startswith(f"{record['run_id']} at {steps:,}/")  # PPO: whole rollouts
     assert [r["run_id"] for r in on_ray] == [r["run_id"] for r in records]
     for pool_record, ray_record in zip(records, on_ray):
         assert ray_record["final_eval"] == pool_record["final_eval"]

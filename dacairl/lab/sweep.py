@@ -160,12 +160,18 @@ def evaluation_line(run_id: str, step: int, row: dict[str, Any], total: int | No
     return f"{run_id} at {at}: " + ", ".join(parts)
 
 
-def _evaluation_printer(spec: Spec) -> Callable[..., None]:
-    """A training callback that prints ``evaluation_line`` of each evaluation (a pipeline's with its stage)."""
+def print_line(line: str) -> None:
+    """Print ``line`` to this process's stdout at once (a pool worker's evaluations: the sweep's log)."""
+    print(line, flush=True)
+
+
+def _evaluation_printer(spec: Spec, sink: Callable[[str], None]) -> Callable[..., None]:
+    """A training callback that hands ``sink`` the ``evaluation_line`` of each evaluation (a pipeline's with its
+    stage)."""
     def show(name: str, step: int, row: dict[str, Any], total: int | None = None) -> None:
         line = evaluation_line(name, step, row, total)
         if line:
-            print(line, flush=True)
+            sink(line)
 
     if isinstance(spec, PipelineSpec):
         return lambda stage, step, row: show(f"{spec.run_id} {stage}", step, row)
@@ -174,7 +180,7 @@ def _evaluation_printer(spec: Spec) -> Callable[..., None]:
 
 def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
             reuse_from: Iterable[str | os.PathLike] = (), figure: FigureWriter | None = None,
-            evaluations: bool = False) -> list[dict[str, Any]]:
+            evaluations: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
     """Train ``spec`` in ``out_dir/runs/<run_id>/`` (resuming) and return its records, in ``record_ids`` order.
 
     The unit of work of a sweep: a process-pool worker calls it, and so would a Ray task. A
@@ -186,8 +192,8 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
     ``reuse_from`` trained with the same record (``dacairl.lab.pipeline.same_run``), is copied from there
     instead of trained again. It does not write ``records.jsonl`` (the caller appends the returned records). A
     finished folder is not trained again. On an error, the traceback is also written to
-    ``run_dir/error.txt``. ``figure`` draws a pipeline's comparison figure (``run_pipeline``). With
-    ``evaluations``, each evaluation prints a line (``evaluation_line``) to this process's stdout.
+    ``run_dir/error.txt``. ``figure`` draws a pipeline's comparison figure (``run_pipeline``). Each
+    evaluation's ``evaluation_line`` goes to ``evaluations`` where given (``print_line``: this process's stdout).
     """
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
@@ -195,7 +201,7 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
     with _Lock(out_dir / ".locks" / f"{spec.run_id}.lock",
                f"another process is training {spec.run_id} in {out_dir} (stop it, or wait for it to finish)"):
         return _run_one(spec, out_dir, run_dir, progress, reuse_from, figure,
-                        _evaluation_printer(spec) if evaluations else None)
+                        None if evaluations is None else _evaluation_printer(spec, evaluations))
 
 
 def _run_one(spec: Spec, out_dir: Path, run_dir: Path, progress: bool, reuse_from: Iterable[str | os.PathLike],
@@ -453,9 +459,11 @@ def run_sweep(name: str, size: str, out_dir: str | os.PathLike, workers: int = 1
             finally:
                 torch.set_num_threads(threads)
             # a pool worker prints its evaluations to the stdout it inherits: only where the sweep speaks there
-            # (the command line's, not a notebook's or a test's captured stream, nor stderr under --json)
-            run = (partial(_run_pool, evaluations=progress and stream is sys.__stdout__) if backend == "local"
-                   else partial(_run_ray, address=ray_address))
+            # (the command line's, not a notebook's or a test's captured stream, nor stderr under --json); Ray's
+            # tasks send theirs to this process, which prints them on that stdout too
+            evaluations = progress and stream is sys.__stdout__
+            run = (partial(_run_pool, evaluations=evaluations) if backend == "local"
+                   else partial(_run_ray, address=ray_address, evaluations=evaluations))
             ran, failed = run(todo, out_dir, n_workers, records_path, done, say, reuse_from, figure)
     by_id = {r["run_id"]: r for r in read_records(records_path)}
     report = SweepReport([by_id[i] for s in specs for i in s.record_ids if i in by_id], ran, skipped, failed,
@@ -475,24 +483,28 @@ def _run_pool(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Pat
     collect = _Collector(len(todo), records_path, recorded, say)
     with ProcessPoolExecutor(max_workers=n_workers, mp_context=multiprocessing.get_context("spawn"),
                              initializer=_init_pool_worker) as pool:
-        futures = {pool.submit(run_one, spec, str(out_dir), False, reuse_from, figure, evaluations): spec
+        futures = {pool.submit(run_one, spec, str(out_dir), False, reuse_from, figure,
+                               print_line if evaluations else None): spec
                    for spec in todo}
         for future in as_completed(futures):
             collect(futures[future], future.result)
     return collect.ran, collect.failed
 
 
-def _ray_run_one(spec: Spec, out_dir: str, reuse_from: list[str], figure: FigureWriter | None
-                 ) -> list[dict[str, Any]]:
-    """A Ray task: ``run_one`` with one torch thread (as a pool worker has)."""
+def _ray_run_one(spec: Spec, out_dir: str, reuse_from: list[str], figure: FigureWriter | None,
+                 lines: Any = None) -> list[dict[str, Any]]:
+    """A Ray task: ``run_one`` with one torch thread (as a pool worker has), putting its evaluation lines on the
+    Ray queue ``lines`` where given."""
     _init_worker()
-    return run_one(spec, out_dir, False, reuse_from, figure)
+    return run_one(spec, out_dir, False, reuse_from, figure, None if lines is None else lines.put)
 
 
 def _run_ray(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Path, recorded: set[str],
              say: Callable[[str], None], reuse_from: list[str], figure: FigureWriter | None,
-             address: str | None = None) -> tuple[list[str], dict[str, str]]:
+             address: str | None = None, evaluations: bool = False) -> tuple[list[str], dict[str, str]]:
     """The runs as Ray tasks of one CPU each; this process (only it) appends their records, as with the pool.
+    With ``evaluations`` the tasks put a line per evaluation on a Ray queue, which this process prints each
+    second to its stdout (the workers' own output stays theirs: ``log_to_driver=False``).
 
     ``address`` None starts a local Ray of ``n_workers`` CPUs for the sweep; otherwise this process joins that
     cluster ('auto': the one ``ray start`` runs here), whose nodes must see ``out_dir`` at the same path and
@@ -508,17 +520,36 @@ def _run_ray(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Path
         # include_dashboard=False: the dashboard needs ray[default]; log_to_driver=False: runs report here
         ray.init(address=address, num_cpus=None if address else n_workers, include_dashboard=False,
                  log_to_driver=False)
+    lines = None
     try:
+        if evaluations:
+            from ray.util.queue import Queue
+
+            lines = Queue(actor_options={"num_cpus": 0})  # holds no CPU that a run could train on
         task = ray.remote(num_cpus=1, max_retries=0)(_ray_run_one)
-        pending = {task.remote(spec, str(out_dir), reuse_from, figure): spec for spec in todo}
+        pending = {task.remote(spec, str(out_dir), reuse_from, figure, lines): spec for spec in todo}
         collect = _Collector(len(todo), records_path, recorded, say)
         while pending:
-            (ref,), _ = ray.wait(list(pending), num_returns=1)
-            collect(pending.pop(ref), partial(_ray_result, ray, ref))
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=None if lines is None else 1.0)
+            _print_queued(lines)
+            for ref in ready:
+                collect(pending.pop(ref), partial(_ray_result, ray, ref))
+        _print_queued(lines)
     finally:
+        if lines is not None and not own:
+            lines.shutdown(force=True)  # a Ray that is not the sweep's own keeps running: end the queue's actor
         if own:
             ray.shutdown()
     return collect.ran, collect.failed
+
+
+def _print_queued(lines: Any) -> None:
+    """Print, in order, the evaluation lines that Ray tasks have put on the queue ``lines`` (None: nothing)."""
+    if lines is None:
+        return
+    waiting = lines.qsize()
+    for line in lines.get_nowait_batch(waiting) if waiting else ():
+        print_line(line)
 
 
 def _ray_result(ray, ref) -> list[dict[str, Any]]:

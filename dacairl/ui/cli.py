@@ -419,7 +419,7 @@ def _add_sweep(sub) -> None:
                                    "OUT/records.jsonl. Rerunning the same command skips recorded runs and "
                                    "resumes interrupted ones from their checkpoints (it says from which step); "
                                    "stopping a sweep (Ctrl-C, kill) stops its workers within seconds. Each "
-                                   "evaluation of a run prints a line (local backend). A run of an augmentation "
+                                   "evaluation of a run prints a line (on Ray too: the driver prints them). A run of an augmentation "
                                    "experiment is a DAC-AIRL pipeline (OUT/runs/<run_id>/ is its folder, "
                                    "resumed at its first unfinished stage) with one record per arm: DAC, "
                                    "DAC-AIRL, AIRL-only.",
@@ -471,7 +471,7 @@ def _add_sweep(sub) -> None:
                         "finished run's shipped policy, so a 600k-step DAC need not train again")
     p.add_argument("--json", action="store_true", help="print one final JSON line of results")
     p.add_argument("--no-progress", action="store_true",
-                   help="no line per finished run, nor per evaluation of a run (the local backend prints those)")
+                   help="no line per finished run, nor per evaluation of a run")
 
 
 def _add_results(sub) -> None:
