@@ -531,10 +531,9 @@ def _run_ray(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Path
         collect = _Collector(len(todo), records_path, recorded, say)
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=None if lines is None else 1.0)
-            _print_queued(lines)
+            _print_queued(lines)  # a finished task's lines are all queued: they print before its own line
             for ref in ready:
                 collect(pending.pop(ref), partial(_ray_result, ray, ref))
-        _print_queued(lines)
     finally:
         if lines is not None and not own:
             lines.shutdown(force=True)  # a Ray that is not the sweep's own keeps running: end the queue's actor
