@@ -531,12 +531,12 @@ def test_a_sweep_on_ray_trains_the_same_runs_as_the_pool(swept, tmp_path, capfd)
     on_ray = sweep("sanity", "quick", tmp_path / "ray", workers=2, only_env=IP, file=sys.__stdout__, backend="ray")
     log = capfd.readouterr().out
     assert "Ray (a local cluster of 2 CPU(s))" in log
+    printed = log.splitlines()
     for record in records:
-        steps = record["steps"]
-        evaluations = [i for i, line in enumerate(log.splitlines()) if line.startswith(f"{record['run_id']} at ")]
-        finished = next(i for i, line in enumerate(log.splitlines()) if f"] {record['run_id']}: " in line)
+        evaluations = [i for i, line in enumerate(printed) if line.startswith(f"{record['run_id']} at ")]
+        finished = next(i for i, line in enumerate(printed) if f"] {record['run_id']}: " in line)
         assert len(evaluations) == len(record["curve"]["step"]) and evaluations[-1] < finished, log
-        assert log.splitlines()[evaluations[-1]].startswith(f"{record['run_id']} at {steps:,}/")  # PPO: whole rollouts
+        assert printed[evaluations[-1]].startswith(f"{record['run_id']} at {record['steps']:,}/")  # PPO: whole rollouts
     assert [r["run_id"] for r in on_ray] == [r["run_id"] for r in records]
     for pool_record, ray_record in zip(records, on_ray):
         assert ray_record["final_eval"] == pool_record["final_eval"]

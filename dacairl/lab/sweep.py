@@ -160,7 +160,7 @@ def evaluation_line(run_id: str, step: int, row: dict[str, Any], total: int | No
     return f"{run_id} at {at}: " + ", ".join(parts)
 
 
-def print_line(line: str) -> None:
+def _print_line(line: str) -> None:
     """Print ``line`` to this process's stdout at once (a pool worker's evaluations: the sweep's log)."""
     print(line, flush=True)
 
@@ -193,7 +193,7 @@ def run_one(spec: Spec, out_dir: str | os.PathLike, progress: bool = False,
     instead of trained again. It does not write ``records.jsonl`` (the caller appends the returned records). A
     finished folder is not trained again. On an error, the traceback is also written to
     ``run_dir/error.txt``. ``figure`` draws a pipeline's comparison figure (``run_pipeline``). Each
-    evaluation's ``evaluation_line`` goes to ``evaluations`` where given (``print_line``: this process's stdout).
+    evaluation's ``evaluation_line`` goes to ``evaluations`` where given (``_print_line``: this process's stdout).
     """
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
@@ -484,7 +484,7 @@ def _run_pool(todo: list[Spec], out_dir: Path, n_workers: int, records_path: Pat
     with ProcessPoolExecutor(max_workers=n_workers, mp_context=multiprocessing.get_context("spawn"),
                              initializer=_init_pool_worker) as pool:
         futures = {pool.submit(run_one, spec, str(out_dir), False, reuse_from, figure,
-                               print_line if evaluations else None): spec
+                               _print_line if evaluations else None): spec
                    for spec in todo}
         for future in as_completed(futures):
             collect(futures[future], future.result)
@@ -548,7 +548,7 @@ def _print_queued(lines: Any) -> None:
         return
     waiting = lines.qsize()
     for line in lines.get_nowait_batch(waiting) if waiting else ():
-        print_line(line)
+        _print_line(line)
 
 
 def _ray_result(ray, ref) -> list[dict[str, Any]]:
