@@ -521,6 +521,24 @@ def test_table2_average_over_the_papers_scales(monkeypatch, tmp_path):
     assert block.count("| 1 seed, finished |") == 3 + 9  # the scales, then each of their arms
 
 
+def test_a_seed_still_training_never_stands_in_for_a_finished_one():
+    """Seed 0 of 5k -> 100k finished, seed 1's DAC is at 10k: the cells and the average hold seed 0's arms, the
+    runs column names seed 1's progress, and the outcome table shows the running DAC as a row of its own."""
+    specs = [s for s in grid("augmentation-hardcore", "paper") if s.seed in (0, 1)]
+    finished = [_arm(arm, True, 600_000, 300.0, hc, ([600_000], [300.0]))
+                for spec in specs if spec.seed == 0 for arm, hc in zip(spec.arms(), (-90.0, -50.0, -60.0))]
+    seed1 = next(s for s in specs if s.seed == 1 and (s.expert_size, s.augmented_size) == (5_000, 100_000))
+    running = _arm(seed1.arms()[0], False, 10_000, -100.2, -100.2, ([10_000], [-100.2]))
+    block = report.table2_block(finished + [running])
+    assert "| 5k -> 100k | defaults | -59.8 | -62.1 | -50.0 (1 seed) | -60.0 (1 seed) | -90.0 (1 seed) | 2 seeds, " \
+           "1 finished; seed 1 DAC at 10k of 600k |" in block
+    assert "| average | defaults | -52.5 | -60.0 | -50.0 | -60.0 | | |" in block
+    dac_rows = [line for line in block.splitlines() if line.startswith("| 5k -> 100k | defaults | DAC | ")]
+    assert len(dac_rows) == 2 and dac_rows[0].startswith("| 5k -> 100k | defaults | DAC | -90.0 (1 seed) |")
+    assert dac_rows[0].endswith("| 1 seed, finished |") and dac_rows[1].startswith(
+        "| 5k -> 100k | defaults | DAC | -100.2 (1 seed) |") and dac_rows[1].endswith("at 10k of 600k steps |")
+
+
 def test_results_section_shows_the_alpha_sweep_and_its_budget(monkeypatch, tmp_path):
     from dacairl.lab import results
 

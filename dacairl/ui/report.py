@@ -407,13 +407,21 @@ def transfer_block(records: list[dict], size: str = "paper") -> str:
     return "\n".join(lines)
 
 
-def _pipeline_rows(records: list[dict]) -> dict[tuple[int, int], dict[str, dict]]:
-    """``final_table`` rows of DAC-AIRL pipeline records of one rule set: (n, m) -> arm algo -> row."""
-    out: dict[tuple[int, int], dict[str, dict]] = {}
+def _pipeline_row_lists(records: list[dict]) -> dict[tuple[int, int], dict[str, list[dict]]]:
+    """``final_table`` rows of DAC-AIRL pipeline records of one rule set: (n, m) -> arm algo -> its rows, the
+    finished runs' row first, then the running runs' (``final_table`` never mixes the two)."""
+    out: dict[tuple[int, int], dict[str, list[dict]]] = {}
     for row in final_table(records):
         if row["augmentation"] is not None:
-            out.setdefault(row["augmentation"], {})[row["algo"]] = row
+            out.setdefault(row["augmentation"], {}).setdefault(row["algo"], []).append(row)
     return out
+
+
+def _pipeline_rows(records: list[dict]) -> dict[tuple[int, int], dict[str, dict]]:
+    """One row per (n, m) and arm: its finished runs' where any has finished (a seed still training must not
+    stand in for one that finished), else its running runs' latest evaluations."""
+    return {pair: {algo: rows[0] for algo, rows in arms.items()}
+            for pair, arms in _pipeline_row_lists(records).items()}
 
 
 def _by_rule_set(records: list[dict]) -> list[tuple[tuple, list[dict]]]:
@@ -494,7 +502,8 @@ def table2_block(records: list[dict], size: str = "paper") -> str:
     lines = ["**Table 2 (augmentation, domain shift)**: BipedalWalker-v3, trained on normal terrain; DAC-AIRL = "
              "AIRL on n expert transitions augmented to m by DAC's rollouts, AIRL-only = AIRL on the n alone, the "
              "same steps; average return on the hardcore terrain seeds 42, 1126, 1140, 37 (the paper after 600k "
-             f"steps), {_pipeline_budget(records, size)}. A run still training shows its latest evaluation. "
+             f"steps), {_pipeline_budget(records, size)}. A cell holds the finished runs of its arm, or, while none "
+             "has finished, the latest evaluation of those still training (the runs column names them). "
              "Pipelines of the same n share their DAC and AIRL-only runs (the same data, settings and seed "
              "train the same run; the sweep copies them). " + SETTINGS_NOTE, "",
              "| n -> m | settings | paper DAC-AIRL | paper AIRL-only | dacairl DAC-AIRL | dacairl AIRL-only | "
@@ -527,11 +536,10 @@ def table2_block(records: list[dict], size: str = "paper") -> str:
                   f"| n -> m | settings | arm | hardcore return | {OUTCOME_HEAD} | normal terrain | runs |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
         for pair in sorted(every):
-            for rules, _, rows in groups:
-                for algo in PIPELINE_ARMS:
-                    if algo not in rows.get(pair, {}):
-                        continue
-                    row = rows[pair][algo]
+            for rules, recs, _ in groups:
+                arms = _pipeline_row_lists(recs).get(pair, {})
+                for row in (row for algo in PIPELINE_ARMS for row in arms.get(algo, [])):
+                    algo = row["algo"]
                     lines.append(f"| {augmentation_label(*pair).replace('->', ' -> ')} | {_settings(rules)} | "
                                  f"{ALGO_NAMES[algo]} | {_cell(row['hardcore_by_run'].values())} | "
                                  + " | ".join(_outcome_cells(row))
