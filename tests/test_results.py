@@ -155,11 +155,27 @@ def test_results_publish_prints_what_it_kept(tmp_path, monkeypatch):
 
     monkeypatch.setattr("dacairl.ui.cli.publish", fake_publish)
     code, out, _ = cli(["results", "publish", tmp_path, "--no-policies"])
-    assert code == 0 and out.splitlines() == ["assets/results/sanity-quick.jsonl: 1 records",
-                                              "kept run-a: its published progress reached 3,000 steps; ..."]
+    lines = out.splitlines()
+    assert code == 0 and lines[:2] == ["assets/results/sanity-quick.jsonl: 1 records",
+                                       "kept run-a: its published progress reached 3,000 steps; ..."]
+    # the notebook that prints the sanity records, whose stored outputs nbval compares, is named with its command
+    assert len(lines) == 3 and "nbval compares their stored outputs: 06_mujoco_sanity.ipynb;" in lines[2]
+    assert "`python -m dacairl notebooks 06`" in lines[2]
     code, out, _ = cli(["results", "publish", tmp_path, "--no-policies", "--json"])
     assert code == 0 and json.loads(out.splitlines()[-1])["kept"] == ["kept run-a: its published progress reached "
                                                                       "3,000 steps; ..."]
+
+
+def test_the_notebooks_that_print_an_experiments_records():
+    from dacairl.ui.notebooks import readers_of
+
+    def names(*experiments):
+        return [p.name.split("_")[0] for p in readers_of(experiments)]
+
+    assert names("sanity") == ["06"] and names("alpha-sweep") == ["05"]
+    assert names("augmentation-hardcore") == names("augmentation-normal") == ["04"]
+    assert names("airl-tuning") == names("domain-shift") == ["02", "03"]  # airl-tuning's runs count as domain-shift's
+    assert names("sanity", "reward-transfer") == ["06", "07"] and names("airl-horizon") == names() == []
 
 
 def test_publish_refuses_a_folder_that_is_not_a_sweep(tmp_path):

@@ -37,7 +37,7 @@ from dacairl.ui.demo import run_demo
 from dacairl.ui.figures import write_figures
 from dacairl.ui.filmstrips import make_filmstrips, unfilmed_policies
 from dacairl.ui.labs import build_student_notebooks, grade_notebooks
-from dacairl.ui.notebooks import NOTEBOOKS_DIR, execute_all
+from dacairl.ui.notebooks import NOTEBOOKS_DIR, execute_all, readers_of
 from dacairl.ui.plots import save_comparison_figure
 from dacairl.ui.report import ROOT, regenerate, unbacked_numbers
 
@@ -480,7 +480,9 @@ def _add_results(sub) -> None:
                    "assets/results/<experiment>-<size>.jsonl, keyed by run id. Runs still training are published as "
                    "progress records (complete: false, the steps and curve so far) and replaced by their full record "
                    "once finished. Finished runs' final policies are copied to assets/results/policies/. Then "
-                   "`python -m dacairl report` regenerates the README's verdicts and docs/results.md from them.")
+                   "`python -m dacairl report` regenerates the README's verdicts and docs/results.md from them, and "
+                   "`python -m dacairl notebooks NN` executes again the notebooks that print them (named at the end: "
+                   "nbval compares their stored outputs, so CI fails until they are).")
     p = sub.add_parser("results", help="publish a sweep's records into assets/results/ (what the notebooks, docs/results.md and the "
                             "README's verdicts read)", description=description)
     rsub = p.add_subparsers(dest="results_command", metavar="ACTION", required=True)
@@ -915,7 +917,19 @@ def cmd_results(args) -> dict:
         if unfilmed:
             print(f"{len(unfilmed)} shipped policies have no up-to-date filmstrip; make them with "
                   f"`python -m dacairl frames` (or publish with --frames)")
-    return {"written": written, "kept": kept, "unfilmed": unfilmed}
+    readers = [p.name for p in readers_of(_published_experiments(written))]
+    if readers and not args.json:
+        print(f"these notebooks print the records just published, and nbval compares their stored outputs: "
+              f"{', '.join(readers)}; execute them again with `python -m dacairl notebooks "
+              f"{' '.join(name.split('_')[0] for name in readers)}`, and regenerate the README and docs/results.md "
+              f"with `python -m dacairl report`")
+    return {"written": written, "kept": kept, "unfilmed": unfilmed, "notebooks": readers}
+
+
+def _published_experiments(written: dict[str, int]) -> set[str]:
+    """The experiments of the results files ``publish`` wrote ('assets/results/sanity-paper.jsonl': 'sanity')."""
+    stems = [Path(path).stem for path in written if str(path).endswith(".jsonl")]
+    return {name for stem in stems for name in EXPERIMENTS if stem.startswith(f"{name}-")}
 
 
 def cmd_frames(args) -> dict:

@@ -8,7 +8,9 @@ and stored widget state renders as "Error displaying widget" once the kernel is 
 
 from __future__ import annotations
 
+import json
 import os
+from collections.abc import Iterable
 from pathlib import Path
 
 from dacairl.io import atomic_write_bytes
@@ -54,3 +56,20 @@ def execute_all(names: list[str] | None = None, timeout: int = 900) -> list[Path
         print(f"executing {p.name} ...", flush=True)
         done.append(execute_notebook(p, timeout=timeout))
     return done
+
+
+def readers_of(experiments: Iterable[str]) -> list[Path]:
+    """The notebooks whose code names one of ``experiments`` as a string literal ('"sanity"'), or an experiment
+    whose tables count their runs (``results.STAND_INS``): those print published records, so nbval's stored
+    outputs go stale when those records change, until the notebook is executed again."""
+    from dacairl.lab.results import STAND_INS
+
+    names = set(experiments)
+    names |= {target for source, target in STAND_INS if source in names}
+    found = []
+    for path in sorted(NOTEBOOKS_DIR.glob("*.ipynb")):
+        cells = json.loads(path.read_text()).get("cells", [])
+        code = "\n".join("".join(c.get("source", "")) for c in cells if c.get("cell_type") == "code")
+        if any(f'"{name}"' in code or f"'{name}'" in code for name in names):
+            found.append(path)
+    return found
