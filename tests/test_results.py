@@ -205,6 +205,15 @@ def test_final_table_averages_over_seeds_and_keeps_hardcore_seeds(specs):
     assert running["seeds"] == [2] and running["complete"] == 0 and running["steps"] == 1000
     assert running["normal_mean"] == pytest.approx(300.0) and running["hardcore_per_seed"] == {}
     assert steps_to(recs[0], 1e9) is None
+    from dacairl.ui.report import _status
+
+    assert _status(finished) == "2 seeds, finished" and _status(running) == "1 seed, 0 finished; at 1k of 2k steps"
+    # two runs still training at different steps: the runs cell names each seed's, not only the lesser
+    c, d = (specs[0].__class__.from_dict({**specs[0].to_dict(), "seed": s}) for s in (1, 2))
+    (both,) = final_table([dict(_record(spec, steps, 100.0), complete=False, target_steps=600_000)
+                           for spec, steps in ((c, 540_000), (d, 480_500))])
+    assert both["steps_by_run"] == {1: 540_000, 2: 480_500} and both["steps"] == 480_500
+    assert _status(both) == "2 seeds, 0 finished; seed 1 at 540k, seed 2 at 480k of 600k steps"
 
 
 def test_final_table_keeps_runs_of_each_absorbing_action_apart(specs):

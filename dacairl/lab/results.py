@@ -421,6 +421,7 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
     | seeds | run seeds that went into the row |
     | complete | how many of them finished their budget (all of them, or none) |
     | steps | steps reached (min over the row's runs) and the budget |
+    | steps_by_run | run seed -> the steps that run reached |
     | normal_mean | mean over seeds of each run's last normal-terrain evaluation mean |
     | hardcore_mean | the same on the hardcore seeds (None if not evaluated) |
     | hardcore_per_seed | terrain seed -> mean over runs (finished runs only, which keep each episode) |
@@ -455,6 +456,7 @@ def final_table(records: list[dict[str, Any]], threshold: float | None = None) -
             "seeds": [r["seed"] for r in recs],
             "complete": sum(bool(r.get("complete", True)) for r in recs),
             "steps": min(r["steps"] for r in recs),
+            "steps_by_run": {r["seed"]: r["steps"] for r in recs},
             "target_steps": max(r.get("target_steps", r["steps"]) or r["steps"] for r in recs),
             "normal_mean": _mean((r.get("final_eval") or {}).get("mean") for r in recs),
             "hardcore_mean": _mean((r.get("final_hardcore_eval") or {}).get("mean") for r in recs),

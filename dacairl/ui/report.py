@@ -270,10 +270,16 @@ OUTCOME_NOTE = ("A policy that stands without walking scores about -15 to -40 on
 
 
 def _status(row: dict) -> str:
+    """The runs cell of a ``final_table`` row: '4 seeds, finished', '1 seed, 0 finished; at 540k of 600k steps',
+    and where running seeds reached different steps, each: '2 seeds, 0 finished; seed 1 at 540k, seed 2 at 480k
+    of 600k steps'."""
     n = len(row["seeds"])
     if row["complete"] == n:
         return f"{_plural(n)}, finished"
-    return f"{_plural(n)}, {row['complete']} finished; at {row['steps'] // 1000}k of {row['target_steps'] // 1000}k steps"
+    reached = row.get("steps_by_run") or {}
+    at = (", ".join(f"seed {seed} at {steps // 1000}k" for seed, steps in sorted(reached.items()))
+          if len({steps // 1000 for steps in reached.values()}) > 1 else f"at {row['steps'] // 1000}k")
+    return f"{_plural(n)}, {row['complete']} finished; {at} of {row['target_steps'] // 1000}k steps"
 
 
 def _stand_ins(experiment: str, size: str) -> list[dict]:
