@@ -14,6 +14,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from dacairl.io import atomic_write_bytes
+from dacairl.lab.results import STAND_INS
 
 NOTEBOOKS_DIR = Path(__file__).resolve().parents[2] / "notebooks"
 
@@ -62,8 +63,6 @@ def readers_of(experiments: Iterable[str]) -> list[Path]:
     """The notebooks whose code names one of ``experiments`` as a string literal ('"sanity"'), or an experiment
     whose tables count their runs (``results.STAND_INS``): those print published records, so nbval's stored
     outputs go stale when those records change, until the notebook is executed again."""
-    from dacairl.lab.results import STAND_INS
-
     names = set(experiments)
     names |= {target for source, target in STAND_INS if source in names}
     found = []
