@@ -541,9 +541,10 @@ def table2_block(records: list[dict], size: str = "paper") -> str:
                   "(final evaluation), beside its normal-terrain return. " + OUTCOME_NOTE, "",
                   f"| n -> m | settings | arm | hardcore return | {OUTCOME_HEAD} | normal terrain | runs |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
+        row_lists = [(rules, _pipeline_row_lists(recs)) for rules, recs, _ in groups]
         for pair in sorted(every):
-            for rules, recs, _ in groups:
-                arms = _pipeline_row_lists(recs).get(pair, {})
+            for rules, lists in row_lists:
+                arms = lists.get(pair, {})
                 for row in (row for algo in PIPELINE_ARMS for row in arms.get(algo, [])):
                     algo = row["algo"]
                     lines.append(f"| {augmentation_label(*pair).replace('->', ' -> ')} | {_settings(rules)} | "
